@@ -1,0 +1,13 @@
+# gaga_core: the science. Depends on abseil (Status) and threads only; never on
+# gRPC, SQLite or protobuf.
+add_library(gaga_core
+  math.cc
+  model.cc
+  kinematics.cc
+  explore.cc
+)
+target_include_directories(gaga_core PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(gaga_core
+  PUBLIC absl::status absl::statusor absl::strings Threads::Threads
+  PRIVATE gaga_warnings)
+target_compile_options(gaga_core PRIVATE -O3)

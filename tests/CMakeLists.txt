@@ -1,0 +1,5 @@
+include(GoogleTest)
+add_subdirectory(core)
+if(NOT GAGA_CORE_ONLY)
+  add_subdirectory(server)
+endif()
