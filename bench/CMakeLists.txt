@@ -1,0 +1,5 @@
+# Benchmarks: each prints throughput and ratios against a baseline measured in
+# the same run. Not part of ctest.
+add_executable(explore_bench explore_bench.cc)
+target_link_libraries(explore_bench PRIVATE gaga_translate gaga_warnings)
+target_compile_options(explore_bench PRIVATE -O3)

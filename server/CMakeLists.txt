@@ -1,0 +1,32 @@
+# server/: translates between the proto and core/storage, and runs jobs.
+
+# The five built-in models, embedded so an installed binary needs no data dir.
+set(GAGA_MODEL_FILES
+  ${PROJECT_SOURCE_DIR}/models/apatosaurus.textproto
+  ${PROJECT_SOURCE_DIR}/models/dog.textproto
+  ${PROJECT_SOURCE_DIR}/models/reptile.textproto
+  ${PROJECT_SOURCE_DIR}/models/triceratops.textproto
+  ${PROJECT_SOURCE_DIR}/models/tyrannosaurus.textproto)
+set(EMBEDDED ${CMAKE_CURRENT_BINARY_DIR}/builtin_models.cc)
+string(REPLACE ";" "|" GAGA_MODEL_LIST "${GAGA_MODEL_FILES}")
+add_custom_command(
+  OUTPUT ${EMBEDDED}
+  COMMAND ${CMAKE_COMMAND} "-DMODELS=${GAGA_MODEL_LIST}" -DOUT=${EMBEDDED}
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/embed_models.cmake
+  DEPENDS ${GAGA_MODEL_FILES} ${CMAKE_CURRENT_SOURCE_DIR}/embed_models.cmake
+  COMMENT "Embedding built-in models"
+  VERBATIM)
+
+# Proto <-> core translation: model files, job specs, results.
+add_library(gaga_translate
+  model_io.cc
+  job_spec.cc
+  job_runner.cc
+  ${EMBEDDED})
+target_include_directories(gaga_translate PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(gaga_translate
+  PUBLIC gaga_core gaga_proto absl::status absl::statusor
+  PRIVATE gaga_warnings)
+
+add_executable(gaga-server main.cc)
+target_link_libraries(gaga-server PRIVATE gaga_translate CLI11::CLI11 spdlog::spdlog gaga_warnings)

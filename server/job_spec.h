@@ -1,0 +1,44 @@
+// Job specs: JSON parsing, field validation with violations, and resolution
+// into core parameters. Shared by `gaga-server run`, gRPC and REST.
+//
+// Thread safety: pure functions.
+#ifndef GAGA_SERVER_JOB_SPEC_H_
+#define GAGA_SERVER_JOB_SPEC_H_
+
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "core/explore.h"
+#include "core/model.h"
+#include "gaga/v1/job.pb.h"
+
+namespace gaga {
+
+// An INVALID_ARGUMENT status whose message lists the violations and whose
+// payload (kFieldViolationsUrl) holds them as a serialized gaga.v1.BadRequest.
+inline constexpr char kFieldViolationsUrl[] = "type.googleapis.com/gaga.v1.BadRequest";
+absl::Status InvalidArgumentWithViolations(const std::vector<v1::FieldViolation>& violations);
+// The violations carried by a status (empty if none).
+std::vector<v1::FieldViolation> ViolationsFromStatus(const absl::Status& status);
+
+// Parses the JSON mapping of gaga.v1.JobSpec. Malformed JSON, unknown fields
+// and wrong types are INVALID_ARGUMENT with a violation naming the field.
+absl::StatusOr<v1::JobSpec> ParseJobSpecJson(std::string_view json);
+
+// A spec with every default filled in and every range checked.
+struct ResolvedJob {
+  Model model;
+  LimbKind limb = LimbKind::kHind;
+  SamplingParams sampling;
+};
+
+// Checks every field of `spec` and loads its model (built-in name, or a file
+// path when allow_model_paths). Reports all violations at once.
+absl::StatusOr<ResolvedJob> ResolveJobSpec(const v1::JobSpec& spec, bool allow_model_paths);
+
+}  // namespace gaga
+
+#endif  // GAGA_SERVER_JOB_SPEC_H_

@@ -1,0 +1,121 @@
+// gaga-server: the GAGA service binary.
+//
+//   gaga-server run SPEC.json [--out DIR]   run one job in-process, print the result JSON
+//   gaga-server stand-model FILE --lateral AXIS
+//                                           derive a limb's world_from_root (§3)
+//
+// Exit codes: 0 success, 1 the job failed, 2 usage or invalid input.
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+#include "CLI/CLI.hpp"
+#include "google/protobuf/util/json_util.h"
+#include "server/job_runner.h"
+#include "server/job_spec.h"
+#include "server/model_io.h"
+#include "spdlog/spdlog.h"
+
+namespace {
+
+constexpr int kExitFailed = 1;
+constexpr int kExitUsage = 2;
+
+std::string ToJson(const google::protobuf::Message& m) {
+  google::protobuf::util::JsonPrintOptions opts;
+  opts.preserve_proto_field_names = true;
+  opts.add_whitespace = true;
+  opts.always_print_primitive_fields = true;
+  std::string out;
+  (void)google::protobuf::util::MessageToJsonString(m, &out, opts);
+  return out;
+}
+
+int PrintStatus(const absl::Status& s, int code) {
+  std::cerr << "error: " << absl::StatusCodeToString(s.code()) << ": " << s.message() << "\n";
+  for (const auto& v : gaga::ViolationsFromStatus(s)) std::cerr << "  " << v.field() << ": " << v.description() << "\n";
+  return code;
+}
+
+int Run(const std::string& spec_path, const std::string& out_dir, int threads) {
+  std::stringstream ss;
+  if (spec_path == "-") {
+    ss << std::cin.rdbuf();
+  } else {
+    std::ifstream in(spec_path);
+    if (!in) {
+      std::cerr << "error: cannot read spec file '" << spec_path << "'\n";
+      return kExitUsage;
+    }
+    ss << in.rdbuf();
+  }
+  absl::StatusOr<gaga::v1::JobSpec> spec = gaga::ParseJobSpecJson(ss.str());
+  if (!spec.ok()) return PrintStatus(spec.status(), kExitUsage);
+  absl::StatusOr<gaga::ResolvedJob> job = gaga::ResolveJobSpec(*spec, /*allow_model_paths=*/true);
+  if (!job.ok()) return PrintStatus(job.status(), kExitUsage);
+  absl::StatusOr<gaga::v1::JobResult> result = gaga::RunJob(*job, {threads, {}});
+  if (!result.ok()) return PrintStatus(result.status(), kExitFailed);
+  const std::string json = ToJson(*result);
+  std::cout << json;
+  if (!out_dir.empty()) {
+    std::filesystem::create_directories(out_dir);
+    std::ofstream(std::filesystem::path(out_dir) / "result.json") << json;
+  }
+  return 0;
+}
+
+int StandModel(const std::string& file, const std::string& axis) {
+  absl::StatusOr<gaga::Model> model = gaga::LoadModel(file);
+  if (!model.ok()) return PrintStatus(model.status(), kExitUsage);
+  const std::map<std::string, int> axes = {{"x", 0}, {"y", 1}, {"z", 2}};
+  if (!axes.contains(axis)) {
+    std::cerr << "error: --lateral must be one of x, y, z\n";
+    return kExitUsage;
+  }
+  // The animal's right is the side of the root-frame lateral axis on which the
+  // first joint (hip or scapula) sits; -axis when it sits on the midline.
+  auto print = [&](const char* name, const gaga::Limb& limb) {
+    gaga::Vec3 rightward{};
+    const double side = limb.joints.front().base.t_cm[axes.at(axis)];
+    rightward[axes.at(axis)] = side > 0 ? 1.0 : -1.0;
+    absl::StatusOr<std::array<double, 3>> r = gaga::SolveStandingOrientation(limb, rightward);
+    if (!r.ok()) {
+      std::cout << name << ": " << r.status() << "\n";
+      return;
+    }
+    gaga::Limb stood = limb;
+    stood.world_from_root_r_deg = *r;
+    auto n = gaga::ComputeNeutralPlacement(stood);
+    std::printf("%s: world_from_root_r_deg: [%.3f, %.3f, %.3f]  # right = %s%s, hip height %.2f cm\n", name, (*r)[0],
+                (*r)[1], (*r)[2], side > 0 ? "+" : "-", axis.c_str(), n.ok() ? n->hip_height_cm : -1.0);
+  };
+  print("hind", model->hind);
+  if (model->fore) print("fore", *model->fore);
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"gaga-server: Genetic Algorithm Gait Analysis service"};
+  app.require_subcommand(1);
+  std::string spec_path, out_dir, model_file, axis;
+  int threads = 0;
+  CLI::App* run = app.add_subcommand("run", "Run one job in-process and print its result as JSON");
+  run->add_option("spec", spec_path, "Job spec JSON file ('-' for stdin)")->required();
+  run->add_option("--out", out_dir, "Write result.json and the exports into this directory");
+  run->add_option("--threads", threads, "Worker threads (0 = all cores)")->check(CLI::Range(0, 1024));
+  CLI::App* stand = app.add_subcommand("stand-model", "Derive world_from_root so each limb stands (§3)");
+  stand->add_option("file", model_file, "Model file")->required();
+  stand->add_option("--lateral", axis, "Root-frame lateral axis (x, y or z)")->required();
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : kExitUsage;
+  }
+  spdlog::set_level(spdlog::level::warn);
+  if (*run) return Run(spec_path, out_dir, threads);
+  if (*stand) return StandModel(model_file, axis);
+  return kExitUsage;
+}
