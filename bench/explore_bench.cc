@@ -5,7 +5,7 @@
 // recomputes every joint transform (splines and trig) for every sample, on a
 // prefix of the same enumeration. Prints samples per second and the ratios.
 //
-//   explore_bench [--model NAME] [--limb hind|fore] [--res DEG] [--repeats N]
+//   explore_bench [--model NAME] [--limb hind|fore] [--res DEG] [--repeats N] [--rule spec|dissertation]
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -45,11 +45,14 @@ int main(int argc, char** argv) {
   std::string model_name = "apatosaurus", limb_name = "fore";
   double res = 4.0;
   int repeats = 3;
+  gaga::SamplingRule rule = gaga::SamplingRule::kSpec;
   for (int i = 1; i + 1 < argc; i += 2) {
     if (!std::strcmp(argv[i], "--model")) model_name = argv[i + 1];
     else if (!std::strcmp(argv[i], "--limb")) limb_name = argv[i + 1];
     else if (!std::strcmp(argv[i], "--res")) res = std::atof(argv[i + 1]);
     else if (!std::strcmp(argv[i], "--repeats")) repeats = std::atoi(argv[i + 1]);
+    else if (!std::strcmp(argv[i], "--rule"))
+      rule = std::strcmp(argv[i + 1], "dissertation") ? gaga::SamplingRule::kSpec : gaga::SamplingRule::kDissertation;
   }
   auto model = gaga::LoadModel(model_name);
   if (!model.ok()) {
@@ -58,13 +61,15 @@ int main(int argc, char** argv) {
   }
   const gaga::Limb& limb = limb_name == "fore" ? *model->fore : model->hind;
   auto neutral = gaga::ComputeNeutralPlacement(limb);
-  auto grid = gaga::BuildFdofGrid(limb, {res, 5.0});
+  auto grid = gaga::BuildFdofGrid(limb, {res, 5.0, rule});
   if (!neutral.ok() || !grid.ok()) return 2;
-  std::printf("Explore Space: %s %s at %.2f deg / 5 cm: %lld samples (%.1f MB)\n", model_name.c_str(),
-              limb_name.c_str(), res, static_cast<long long>(grid->total), static_cast<double>(grid->total) * 24.0 / 1e6);
+  std::printf("Explore Space: %s %s at %.2f deg / 5 cm, %s rule: %lld samples (%.1f MB)\n", model_name.c_str(),
+              limb_name.c_str(), res, rule == gaga::SamplingRule::kSpec ? "spec §4" : "dissertation", static_cast<long long>(grid->total), static_cast<double>(grid->total) * 24.0 / 1e6);
 
   double best[3] = {0, 0, 0};
   gaga::LimbSpace space;
+  // Warm-up: allocate and touch the output once so no run pays the page faults.
+  if (!gaga::ExploreLimb(limb, *neutral, *grid, {2, {}}, &space).ok()) return 1;
   for (int threads : {1, 2}) {
     for (int r = 0; r < repeats; ++r) {
       const double t0 = Now();

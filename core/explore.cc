@@ -39,8 +39,17 @@ FdofExcursion ComputeExcursion(const Fdof& f) {
 std::vector<double> SampleFdof(const Fdof& fdof, const SamplingParams& params) {
   const FdofExcursion e = ComputeExcursion(fdof);
   const double r = e.translational ? params.translational_resolution_cm : params.angular_resolution_deg;
-  const int na = StepsFor(e.below, r), nb = StepsFor(e.above, r);
   std::vector<double> v;
+  if (params.rule == SamplingRule::kDissertation) {
+    // n = floor(|max - min| / r) values over [-1, 1], |max - min| on the same
+    // component group (rotation or translation) as the excursions.
+    const double range = e.translational ? Norm3(fdof.max.t_cm, fdof.min.t_cm) : Norm3(fdof.max.r_deg, fdof.min.r_deg);
+    const int n = std::max(1, static_cast<int>(std::floor(range / r + 1e-9)));
+    if (n == 1) return {0.0};
+    for (int j = 0; j < n; ++j) v.push_back(-1.0 + 2.0 * j / (n - 1));
+    return v;
+  }
+  const int na = StepsFor(e.below, r), nb = StepsFor(e.above, r);
   v.reserve(na + nb + 1);
   for (int j = 0; j < na; ++j) v.push_back(-1.0 + static_cast<double>(j) / na);
   v.push_back(0.0);

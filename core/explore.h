@@ -29,10 +29,23 @@ struct StageControl {
   bool IsCancelled() const { return cancelled && cancelled->load(std::memory_order_relaxed); }
 };
 
+// Which per-FDOF sample rule to use.
+enum class SamplingRule {
+  // §4 of the method spec (the default): ceil(a/r) values below neutral, the
+  // neutral, ceil(b/r) values above it.
+  kSpec,
+  // The rule that reproduces the dissertation's Chapter III counts exactly for
+  // the reptile, Apatosaurus and Triceratops tables: n = floor(|max - min| / r)
+  // values (at least 1) evenly spaced over [-1, 1], both extremes included; the
+  // neutral itself is sampled only when n is odd (n = 1 samples only it).
+  kDissertation,
+};
+
 // How finely to sample each FDOF (§4).
 struct SamplingParams {
   double angular_resolution_deg = 5.0;      // > 0
   double translational_resolution_cm = 5.0; // > 0, for translation-only FDOFs
+  SamplingRule rule = SamplingRule::kSpec;
 };
 
 // Upper bound on the number of LROM samples one exploration may produce
@@ -69,9 +82,9 @@ struct FdofExcursion {
 };
 FdofExcursion ComputeExcursion(const Fdof& fdof);
 
-// The §4 sampling rule for one FDOF: ceil(a/r) evenly spaced values in [-1, 0),
-// the neutral 0, and ceil(b/r) values in (0, 1]. Extremes and neutral are
-// always included.
+// The sampled values of one FDOF, ascending. Under SamplingRule::kSpec (§4):
+// ceil(a/r) evenly spaced values in [-1, 0), the neutral 0, and ceil(b/r)
+// values in (0, 1]; extremes and neutral are always included.
 std::vector<double> SampleFdof(const Fdof& fdof, const SamplingParams& params);
 
 // The grid from explicit per-FDOF value lists (each non-empty, in [-1, 1]).

@@ -60,15 +60,18 @@ absl::StatusOr<v1::JobSpec> ParseJobSpecJson(std::string_view json) {
   if (status.ok()) return spec;
   const std::string msg(status.message());
   std::string field = "(body)";
-  static const std::regex kUnknown("Cannot find field: ([A-Za-z_0-9]+)");
-  static const std::regex kFieldName("field \"?([A-Za-z_0-9.]+)\"?");
+  // protobuf 3.21 reports "(parent.path) name: Cannot find field." for unknown
+  // fields and "(path): invalid value ..." for wrong types.
+  static const std::regex kUnknown("^(?:\\(([A-Za-z_0-9.]+)\\) )?([A-Za-z_0-9]+): Cannot find field");
+  static const std::regex kPath("^\\(([A-Za-z_0-9.]+)\\): (.*)");
   std::smatch m;
   std::string description = absl::StrCat("invalid job spec JSON: ", msg);
   if (std::regex_search(msg, m, kUnknown)) {
-    field = m[1];
+    field = m[1].matched ? absl::StrCat(std::string(m[1]), ".", std::string(m[2])) : std::string(m[2]);
     description = "unknown field";
-  } else if (std::regex_search(msg, m, kFieldName)) {
+  } else if (std::regex_search(msg, m, kPath)) {
     field = m[1];
+    description = m[2];
   }
   return InvalidArgumentWithViolations({Violation(field, description)});
 }
@@ -90,6 +93,16 @@ absl::StatusOr<ResolvedJob> ResolveJobSpec(const v1::JobSpec& spec, bool allow_m
              "explore.translational_resolution_cm", &violations);
   if (e.has_angular_resolution_deg()) job.sampling.angular_resolution_deg = e.angular_resolution_deg();
   if (e.has_translational_resolution_cm()) job.sampling.translational_resolution_cm = e.translational_resolution_cm();
+  if (e.has_sampling_rule()) {
+    if (e.sampling_rule() == "spec") {
+      job.sampling.rule = SamplingRule::kSpec;
+    } else if (e.sampling_rule() == "dissertation") {
+      job.sampling.rule = SamplingRule::kDissertation;
+    } else {
+      violations.push_back(Violation("explore.sampling_rule",
+                                     absl::StrCat("must be \"spec\" or \"dissertation\", got \"", e.sampling_rule(), "\"")));
+    }
+  }
 
   if (spec.model().empty()) {
     violations.push_back(Violation("model", "required: a built-in model name"));

@@ -214,11 +214,11 @@ ParsedModel ParseModel(std::string_view content, std::string_view file, ModelFor
     if (!status.ok()) {
       std::string msg(status.message());
       ModelDiagnostic d{fname, 0, 0, "", msg};
-      static const std::regex kField("Cannot find field: ([A-Za-z_0-9]+)");
+      static const std::regex kField("^(?:\\(([A-Za-z_0-9.]+)\\) )?([A-Za-z_0-9]+): Cannot find field");
       std::smatch m;
       if (std::regex_search(msg, m, kField)) {
-        d.field = m[1];
-        d.reason = absl::StrCat("unknown field '", std::string(m[1]), "'");
+        d.field = m[1].matched ? absl::StrCat(std::string(m[1]), ".", std::string(m[2])) : std::string(m[2]);
+        d.reason = absl::StrCat("unknown field '", std::string(m[2]), "'");
       }
       out.errors.push_back(std::move(d));
       return out;
