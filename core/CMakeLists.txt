@@ -5,9 +5,14 @@ add_library(gaga_core
   model.cc
   kinematics.cc
   explore.cc
+  organize.cc
+  ga.cc
+  animate.cc
+  pipeline.cc
+  export.cc
 )
 target_include_directories(gaga_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(gaga_core
-  PUBLIC absl::status absl::statusor absl::strings Threads::Threads
+  PUBLIC absl::status absl::statusor absl::strings absl::str_format Threads::Threads
   PRIVATE gaga_warnings)
 target_compile_options(gaga_core PRIVATE -O3)

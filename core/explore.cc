@@ -156,6 +156,7 @@ absl::Status ExploreLimb(const Limb& limb, const NeutralPlacement& neutral, Fdof
 
   space->grid = std::move(grid);
   space->hip_height_cm = neutral.hip_height_cm;
+  space->neutral_foot_x_cm = neutral.X_WE0.p.x;
   space->positions_cm.resize(static_cast<size_t>(3 * n));
   space->angles_rad.resize(static_cast<size_t>(3 * n));
   float* const pos = space->positions_cm.data();

@@ -102,6 +102,8 @@ struct LimbSpace {
   std::vector<float> positions_cm;  // (n x 3) p_WR, root position in the world frame, cm
   std::vector<float> angles_rad;    // (n x 3) pitch, yaw, roll of the root relative to neutral, rad
   double hip_height_cm = 0;         // h of the neutral placement
+  double neutral_foot_x_cm = 0;     // x of the fixed end effector (the foot print), cm
+  SamplingParams sampling;          // how the grid was sampled
 
   int64_t size() const { return static_cast<int64_t>(positions_cm.size() / 3); }
 };

@@ -1,9 +1,13 @@
-// Runs one resolved job in-process through the core stages and packs the
-// result into the proto. No science here: stage logic lives in core/.
+// Runs one resolved job in-process through the core pipeline stages and packs
+// the result and its exports. No science here: stage logic lives in core/.
 //
 // Thread safety: RunJob may be called concurrently for different jobs.
 #ifndef GAGA_SERVER_JOB_RUNNER_H_
 #define GAGA_SERVER_JOB_RUNNER_H_
+
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "absl/status/statusor.h"
 #include "core/explore.h"
@@ -17,7 +21,14 @@ struct RunOptions {
   StageControl control;
 };
 
-absl::StatusOr<v1::JobResult> RunJob(const ResolvedJob& job, const RunOptions& options);
+struct JobOutput {
+  v1::JobResult result;
+  // Export files by name: animation.csv, animation.bvh, key_poses.svg,
+  // trackway.svg, convergence.svg, space.svg (result.json is the result).
+  std::vector<std::pair<std::string, std::string>> exports;
+};
+
+absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& options);
 
 }  // namespace gaga
 

@@ -50,6 +50,78 @@ void CheckRange(bool has, double value, double lo_exclusive, double hi_inclusive
   }
 }
 
+// Range check with both ends inclusive ([lo, hi]) or exclusive ((lo, hi)).
+void CheckClosed(bool has, double value, double lo, double hi, bool open, const char* field,
+                 std::vector<v1::FieldViolation>* out) {
+  if (!has) return;
+  const bool ok = std::isfinite(value) && (open ? (value > lo && value < hi) : (value >= lo && value <= hi));
+  if (!ok) {
+    out->push_back(Violation(field, absl::StrCat("must be in ", open ? "(" : "[", lo, ", ", hi, open ? ")" : "]",
+                                                 ", got ", value)));
+  }
+}
+
+template <typename T>
+void Set(bool has, T value, T* out) {
+  if (has) *out = value;
+}
+
+void ResolveBiped(const v1::JobSpec& spec, ResolvedJob* job, std::vector<v1::FieldViolation>* v) {
+  const v1::OrganizeParams& o = spec.organize();
+  OrganizeSpec& os = job->biped.organize;
+  CheckClosed(o.has_duty_factor(), o.duty_factor(), 0.5, 1.0, true, "organize.duty_factor", v);
+  CheckRange(o.has_tolerance_deg(), o.tolerance_deg(), 0, 45, "organize.tolerance_deg", v);
+  CheckRange(o.has_step_length_hip_heights(), o.step_length_hip_heights(), 0, 10, "organize.step_length_hip_heights", v);
+  CheckRange(o.has_step_length_cm(), o.step_length_cm(), 0, 10000, "organize.step_length_cm", v);
+  CheckClosed(o.has_step_width_cm(), o.step_width_cm(), 0, 10000, false, "organize.step_width_cm", v);
+  CheckClosed(o.has_box_count(), o.box_count(), 2, 1000, false, "organize.box_count", v);
+  Set(o.has_duty_factor(), o.duty_factor(), &os.duty_factor);
+  if (o.has_tolerance_deg()) os.tolerance_deg = o.tolerance_deg();
+  if (o.has_step_length_hip_heights()) os.step_length_hip_heights = o.step_length_hip_heights();
+  if (o.has_step_length_cm()) os.step_length_cm = o.step_length_cm();
+  if (o.has_step_width_cm()) os.step_width_cm = o.step_width_cm();
+  Set(o.has_box_count(), static_cast<int>(o.box_count()), &os.box_count);
+
+  const v1::GaParams& g = spec.ga();
+  GaParams& gp = job->biped.find_path.ga;
+  CheckClosed(g.has_population(), g.population(), 2, 1000000, false, "ga.population", v);
+  CheckClosed(g.has_iterations(), g.iterations(), 1, 10000000, false, "ga.iterations", v);
+  CheckClosed(g.has_crossover(), g.crossover(), 0, 1, false, "ga.crossover", v);
+  CheckClosed(g.has_mutation(), g.mutation(), 0, 64, false, "ga.mutation", v);
+  CheckClosed(g.has_tournament_probability(), g.tournament_probability(), 0, 1, false, "ga.tournament_probability", v);
+  CheckRange(g.has_target_height_cm(), g.target_height_cm(), 0, 100000, "ga.target_height_cm", v);
+  Set(g.has_population(), static_cast<int>(g.population()), &gp.population);
+  Set(g.has_iterations(), static_cast<int>(g.iterations()), &gp.iterations);
+  Set(g.has_crossover(), g.crossover(), &gp.crossover);
+  Set(g.has_mutation(), g.mutation(), &gp.mutation);
+  Set(g.has_tournament_probability(), g.tournament_probability(), &gp.tournament);
+  Set(g.has_best_selection(), g.best_selection(), &gp.best_selection);
+  Set(g.has_seed(), static_cast<uint64_t>(g.seed()), &gp.seed);
+  if (g.has_target_height_cm()) job->biped.find_path.target_height_cm = g.target_height_cm();
+  const v1::FitnessWeights& w = g.weights();
+  FitnessWeights& fw = job->biped.find_path.weights;
+  const std::tuple<bool, double, double*, const char*> weights[] = {
+      {w.has_pitch(), w.pitch(), &fw.pitch, "ga.weights.pitch"},
+      {w.has_yaw(), w.yaw(), &fw.yaw, "ga.weights.yaw"},
+      {w.has_roll(), w.roll(), &fw.roll, "ga.weights.roll"},
+      {w.has_vertical(), w.vertical(), &fw.vertical, "ga.weights.vertical"},
+      {w.has_lateral(), w.lateral(), &fw.lateral, "ga.weights.lateral"},
+      {w.has_fdof(), w.fdof(), &fw.fdof, "ga.weights.fdof"}};
+  for (const auto& [has, value, dst, field] : weights) {
+    CheckClosed(has, value, 0, 1000, false, field, v);
+    Set(has, value, dst);
+  }
+
+  const v1::AnimateParams& a = spec.animate();
+  CheckClosed(a.has_frames_per_cycle(), a.frames_per_cycle(), 8, 100000, false, "animate.frames_per_cycle", v);
+  CheckRange(a.has_step_height_hip_heights(), a.step_height_hip_heights(), 0, 1, "animate.step_height_hip_heights", v);
+  CheckRange(a.has_cycle_seconds(), a.cycle_seconds(), 0, 1000, "animate.cycle_seconds", v);
+  Set(a.has_frames_per_cycle(), static_cast<int>(a.frames_per_cycle()), &job->biped.animate.frames_per_cycle);
+  Set(a.has_step_height_hip_heights(), a.step_height_hip_heights(), &job->biped.animate.step_height_hip_heights);
+  Set(a.has_cycle_seconds(), a.cycle_seconds(), &job->cycle_seconds);
+  job->explore_only = spec.explore_only();
+}
+
 }  // namespace
 
 absl::StatusOr<v1::JobSpec> ParseJobSpecJson(std::string_view json) {
@@ -103,6 +175,9 @@ absl::StatusOr<ResolvedJob> ResolveJobSpec(const v1::JobSpec& spec, bool allow_m
                                      absl::StrCat("must be \"spec\" or \"dissertation\", got \"", e.sampling_rule(), "\"")));
     }
   }
+
+  ResolveBiped(spec, &job, &violations);
+  job.biped.sampling = job.sampling;
 
   if (spec.model().empty()) {
     violations.push_back(Violation("model", "required: a built-in model name"));

@@ -13,6 +13,7 @@
 #include "absl/status/statusor.h"
 #include "core/explore.h"
 #include "core/model.h"
+#include "core/pipeline.h"
 #include "gaga/v1/job.pb.h"
 
 namespace gaga {
@@ -33,6 +34,9 @@ struct ResolvedJob {
   Model model;
   LimbKind limb = LimbKind::kHind;
   SamplingParams sampling;
+  BipedSpec biped;             // organize, find path and animate (sampling duplicated above)
+  bool explore_only = false;
+  double cycle_seconds = 1.0;  // BVH playback
 };
 
 // Checks every field of `spec` and loads its model (built-in name, or a file

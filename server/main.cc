@@ -1,7 +1,7 @@
 // gaga-server: the GAGA service binary.
 //
 //   gaga-server run SPEC.json [--out DIR]   run one job in-process, print the result JSON
-//   gaga-server stand-model FILE --lateral AXIS
+//   gaga-server stand-model FILE --lateral AXIS [--sprawl DEG]
 //                                           derive a limb's world_from_root (§3)
 //
 // Exit codes: 0 success, 1 the job failed, 2 usage or invalid input.
@@ -54,18 +54,25 @@ int Run(const std::string& spec_path, const std::string& out_dir, int threads) {
   if (!spec.ok()) return PrintStatus(spec.status(), kExitUsage);
   absl::StatusOr<gaga::ResolvedJob> job = gaga::ResolveJobSpec(*spec, /*allow_model_paths=*/true);
   if (!job.ok()) return PrintStatus(job.status(), kExitUsage);
-  absl::StatusOr<gaga::v1::JobResult> result = gaga::RunJob(*job, {threads, {}});
-  if (!result.ok()) return PrintStatus(result.status(), kExitFailed);
-  const std::string json = ToJson(*result);
+  absl::StatusOr<gaga::JobOutput> output = gaga::RunJob(*job, {threads, {}});
+  if (!output.ok()) return PrintStatus(output.status(), kExitFailed);
+  const std::string json = ToJson(output->result);
   std::cout << json;
   if (!out_dir.empty()) {
-    std::filesystem::create_directories(out_dir);
-    std::ofstream(std::filesystem::path(out_dir) / "result.json") << json;
+    std::error_code ec;
+    std::filesystem::create_directories(out_dir, ec);
+    const std::filesystem::path dir(out_dir);
+    std::ofstream(dir / "result.json") << json;
+    for (const auto& [name, text] : output->exports) std::ofstream(dir / name) << text;
+    if (!std::filesystem::exists(dir / "result.json")) {
+      std::cerr << "error: could not write into --out directory '" << out_dir << "'\n";
+      return kExitFailed;
+    }
   }
   return 0;
 }
 
-int StandModel(const std::string& file, const std::string& axis) {
+int StandModel(const std::string& file, const std::string& axis, double sprawl_deg) {
   absl::StatusOr<gaga::Model> model = gaga::LoadModel(file);
   if (!model.ok()) return PrintStatus(model.status(), kExitUsage);
   const std::map<std::string, int> axes = {{"x", 0}, {"y", 1}, {"z", 2}};
@@ -83,6 +90,22 @@ int StandModel(const std::string& file, const std::string& axis) {
     if (!r.ok()) {
       std::cout << name << ": " << r.status() << "\n";
       return;
+    }
+    if (sprawl_deg != 0) {
+      // Sprawl: tilt the standing limb about the world forward axis so that the
+      // foot moves outward (to -x for a right limb) by sprawl_deg.
+      const gaga::Mat3 R0 = gaga::RotationFromEuler({(*r)[0] * gaga::kDegToRad, (*r)[1] * gaga::kDegToRad,
+                                                      (*r)[2] * gaga::kDegToRad});
+      const std::vector<double> zeros(limb.FdofCount(), 0.0);
+      const gaga::Vec3 d = gaga::ChainTransform(limb, zeros).p;
+      gaga::Mat3 best = R0;
+      double best_x = 1e300;
+      for (double sign : {1.0, -1.0}) {
+        const gaga::Mat3 R = gaga::RotZ(sign * sprawl_deg * gaga::kDegToRad) * R0;
+        if ((R * d).x < best_x) best_x = (R * d).x, best = R;
+      }
+      const gaga::Vec3 e = gaga::EulerFromRotation(best);
+      *r = {e.x * gaga::kRadToDeg, e.y * gaga::kRadToDeg, e.z * gaga::kRadToDeg};
     }
     gaga::Limb stood = limb;
     stood.world_from_root_r_deg = *r;
@@ -102,6 +125,7 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   std::string spec_path, out_dir, model_file, axis;
   int threads = 0;
+  double sprawl = 0;
   CLI::App* run = app.add_subcommand("run", "Run one job in-process and print its result as JSON");
   run->add_option("spec", spec_path, "Job spec JSON file ('-' for stdin)")->required();
   run->add_option("--out", out_dir, "Write result.json and the exports into this directory");
@@ -109,6 +133,8 @@ int main(int argc, char** argv) {
   CLI::App* stand = app.add_subcommand("stand-model", "Derive world_from_root so each limb stands (§3)");
   stand->add_option("file", model_file, "Model file")->required();
   stand->add_option("--lateral", axis, "Root-frame lateral axis (x, y or z)")->required();
+  stand->add_option("--sprawl", sprawl, "Tilt the standing limb outward about the forward axis, degrees")
+      ->check(CLI::Range(0.0, 85.0));
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -116,6 +142,6 @@ int main(int argc, char** argv) {
   }
   spdlog::set_level(spdlog::level::warn);
   if (*run) return Run(spec_path, out_dir, threads);
-  if (*stand) return StandModel(model_file, axis);
+  if (*stand) return StandModel(model_file, axis, sprawl);
   return kExitUsage;
 }

@@ -1,0 +1,388 @@
+#include "core/animate.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+
+namespace gaga {
+namespace {
+
+// Rotation vector (axis * angle) of a rotation matrix: the log map.
+Vec3 RotationVector(const Mat3& R) {
+  const double c = std::clamp((R(0, 0) + R(1, 1) + R(2, 2) - 1.0) / 2.0, -1.0, 1.0);
+  const double angle = std::acos(c);
+  const Vec3 w{R(2, 1) - R(1, 2), R(0, 2) - R(2, 0), R(1, 0) - R(0, 1)};
+  const double s = std::sin(angle);
+  if (s < 1e-7) return 0.5 * w;  // small angle (a half turn never occurs between nearby poses)
+  return (angle / (2.0 * s)) * w;
+}
+
+// Solves the n x n system A x = b in place (n <= 6) by Gaussian elimination
+// with partial pivoting; A is row-major.
+void SolveDense(int n, double* A, double* b) {
+  for (int c = 0; c < n; ++c) {
+    int p = c;
+    for (int r = c + 1; r < n; ++r)
+      if (std::fabs(A[r * n + c]) > std::fabs(A[p * n + c])) p = r;
+    if (p != c) {
+      for (int k = 0; k < n; ++k) std::swap(A[c * n + k], A[p * n + k]);
+      std::swap(b[c], b[p]);
+    }
+    const double d = A[c * n + c];
+    if (std::fabs(d) < 1e-300) continue;
+    for (int r = c + 1; r < n; ++r) {
+      const double f = A[r * n + c] / d;
+      for (int k = c; k < n; ++k) A[r * n + k] -= f * A[c * n + k];
+      b[r] -= f * b[c];
+    }
+  }
+  for (int r = n - 1; r >= 0; --r) {
+    double s = b[r];
+    for (int k = r + 1; k < n; ++k) s -= A[r * n + k] * b[k];
+    const double d = A[r * n + r];
+    b[r] = std::fabs(d) < 1e-300 ? 0.0 : s / d;
+  }
+}
+
+struct Quat {
+  double w, x, y, z;
+};
+
+Quat ToQuat(const Mat3& R) {
+  Quat q;
+  const double tr = R(0, 0) + R(1, 1) + R(2, 2);
+  if (tr > 0) {
+    const double s = std::sqrt(tr + 1.0) * 2;
+    q = {0.25 * s, (R(2, 1) - R(1, 2)) / s, (R(0, 2) - R(2, 0)) / s, (R(1, 0) - R(0, 1)) / s};
+  } else if (R(0, 0) > R(1, 1) && R(0, 0) > R(2, 2)) {
+    const double s = std::sqrt(1.0 + R(0, 0) - R(1, 1) - R(2, 2)) * 2;
+    q = {(R(2, 1) - R(1, 2)) / s, 0.25 * s, (R(0, 1) + R(1, 0)) / s, (R(0, 2) + R(2, 0)) / s};
+  } else if (R(1, 1) > R(2, 2)) {
+    const double s = std::sqrt(1.0 + R(1, 1) - R(0, 0) - R(2, 2)) * 2;
+    q = {(R(0, 2) - R(2, 0)) / s, (R(0, 1) + R(1, 0)) / s, 0.25 * s, (R(1, 2) + R(2, 1)) / s};
+  } else {
+    const double s = std::sqrt(1.0 + R(2, 2) - R(0, 0) - R(1, 1)) * 2;
+    q = {(R(1, 0) - R(0, 1)) / s, (R(0, 2) + R(2, 0)) / s, (R(1, 2) + R(2, 1)) / s, 0.25 * s};
+  }
+  return q;
+}
+
+Mat3 FromQuat(Quat q) {
+  const double n = std::sqrt(q.w * q.w + q.x * q.x + q.y * q.y + q.z * q.z);
+  q = {q.w / n, q.x / n, q.y / n, q.z / n};
+  const double w = q.w, x = q.x, y = q.y, z = q.z;
+  return {{1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),  //
+           2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),  //
+           2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)}};
+}
+
+// Blend of two nearby poses: lerp of positions, normalised lerp of rotations.
+Transform Blend(const Transform& a, const Transform& b, double w_b) {
+  Quat qa = ToQuat(a.R), qb = ToQuat(b.R);
+  if (qa.w * qb.w + qa.x * qb.x + qa.y * qb.y + qa.z * qb.z < 0) qb = {-qb.w, -qb.x, -qb.y, -qb.z};
+  const double wa = 1 - w_b;
+  const Quat q{wa * qa.w + w_b * qb.w, wa * qa.x + w_b * qb.x, wa * qa.y + w_b * qb.y, wa * qa.z + w_b * qb.z};
+  return {FromQuat(q), wa * a.p + w_b * b.p};
+}
+
+// The mirror across the sagittal plane x = 0 of a world pose.
+Transform MirrorWorld(const Transform& X) {
+  const Mat3 S{{-1, 0, 0, 0, 1, 0, 0, 0, 1}};
+  return {S * X.R * S, S * X.p};
+}
+
+// Periodic Catmull-Rom curve through keys (times ascending in [0, 1)).
+class CyclicCurves {
+ public:
+  CyclicCurves(std::vector<double> times, std::vector<double> values, int dims)
+      : t_(std::move(times)), v_(std::move(values)), dims_(dims) {}
+
+  void Evaluate(double t, std::span<double> out) const {
+    const int k = static_cast<int>(t_.size());
+    t -= std::floor(t);
+    int i = k - 1;
+    for (int j = 0; j < k - 1; ++j) {
+      if (t >= t_[j] && t < t_[j + 1]) {
+        i = j;
+        break;
+      }
+    }
+    if (t < t_[0]) i = k - 1;
+    auto T = [&](int j) {  // key time, unwrapped around segment i
+      const int m = ((j % k) + k) % k;
+      return t_[m] + std::floor(static_cast<double>(j) / k);
+    };
+    const double t0 = T(i), t1 = T(i + 1);
+    double tt = t;
+    if (tt < t0) tt += 1.0;
+    const double h = t1 - t0, s = (tt - t0) / h;
+    const double h00 = 2 * s * s * s - 3 * s * s + 1, h10 = s * s * s - 2 * s * s + s;
+    const double h01 = -2 * s * s * s + 3 * s * s, h11 = s * s * s - s * s;
+    for (int d = 0; d < dims_; ++d) {
+      auto V = [&](int j) { return v_[(((j % k) + k) % k) * dims_ + d]; };
+      const double m0 = (V(i + 1) - V(i - 1)) / (T(i + 1) - T(i - 1));
+      const double m1 = (V(i + 2) - V(i)) / (T(i + 2) - T(i));
+      out[d] = std::clamp(h00 * V(i) + h10 * h * m0 + h01 * V(i + 1) + h11 * h * m1, -1.0, 1.0);
+    }
+  }
+
+ private:
+  std::vector<double> t_, v_;
+  int dims_;
+};
+
+}  // namespace
+
+double SolveEndEffectorIk(const Limb& limb, const Transform& X_WR, const Transform& target,
+                          double orientation_weight_cm, int max_iterations, std::span<double> values) {
+  const int n = static_cast<int>(values.size());
+  const int rows = orientation_weight_cm > 0 ? 6 : 3;
+  std::vector<double> trial(values.begin(), values.end());
+  auto error = [&](std::span<const double> v, std::array<double, 6>& e) {
+    const Transform X = X_WR * ChainTransform(limb, v);
+    const Vec3 dp = target.p - X.p;
+    e = {dp.x, dp.y, dp.z, 0, 0, 0};
+    if (rows == 6) {
+      const Vec3 r = orientation_weight_cm * RotationVector(target.R * X.R.Transposed());
+      e[3] = r.x;
+      e[4] = r.y;
+      e[5] = r.z;
+    }
+    double s = 0;
+    for (int i = 0; i < rows; ++i) s += e[i] * e[i];
+    return std::sqrt(s);
+  };
+  std::array<double, 6> e{}, e2{};
+  double err = error(values, e);
+  double lambda = 1.0;  // cm
+  std::vector<double> J(static_cast<size_t>(rows) * n);
+  constexpr double kStep = 1e-5;
+  for (int it = 0; it < max_iterations && err > 1e-6; ++it) {
+    // J = d(f)/dv = -d(e)/dv, by forward differences.
+    for (int k = 0; k < n; ++k) {
+      std::copy(values.begin(), values.end(), trial.begin());
+      trial[k] += kStep;
+      error(trial, e2);
+      for (int r = 0; r < rows; ++r) J[r * n + k] = (e[r] - e2[r]) / kStep;
+    }
+    bool improved = false;
+    for (int attempt = 0; attempt < 8 && !improved; ++attempt) {
+      // dv = J^T (J J^T + lambda^2 I)^-1 e
+      double A[36], b[6];
+      for (int r = 0; r < rows; ++r) {
+        b[r] = e[r];
+        for (int c = 0; c < rows; ++c) {
+          double s = 0;
+          for (int k = 0; k < n; ++k) s += J[r * n + k] * J[c * n + k];
+          A[r * rows + c] = s + (r == c ? lambda * lambda : 0.0);
+        }
+      }
+      SolveDense(rows, A, b);
+      for (int k = 0; k < n; ++k) {
+        double dv = 0;
+        for (int r = 0; r < rows; ++r) dv += J[r * n + k] * b[r];
+        trial[k] = std::clamp(values[k] + dv, -1.0, 1.0);
+      }
+      const double err2 = error(trial, e2);
+      if (err2 < err) {
+        std::copy(trial.begin(), trial.end(), values.begin());
+        e = e2;
+        err = err2;
+        lambda = std::max(1e-3, lambda * 0.5);
+        improved = true;
+      } else {
+        lambda *= 4;
+      }
+    }
+    if (!improved) break;
+  }
+  return err;
+}
+
+absl::StatusOr<GaitAnimation> AnimateBipedGait(const Limb& right, const LimbSpace& space, const ConstrainedSpace& cs,
+                                               BipedProblem::Pair pair, const AnimateParams& params) {
+  if (params.frames_per_cycle < 8 || params.frames_per_cycle > 100000) {
+    return absl::InvalidArgumentError("animate.frames_per_cycle: must be in [8, 100000]");
+  }
+  if (!(params.step_height_cm > 0)) return absl::InvalidArgumentError("animate.step_height: must be > 0");
+  if (pair.rd == kNoSample || pair.rlu == kNoSample) {
+    return absl::FailedPreconditionError("animate: the candidate has no RLU sample");
+  }
+  absl::StatusOr<NeutralPlacement> neutral = ComputeNeutralPlacement(right);
+  if (!neutral.ok()) return neutral.status();
+  const Limb left = MirrorLimb(right);
+  const int nf = right.FdofCount();
+  const int nj = static_cast<int>(right.joints.size());
+  const GaitTiming& tm = cs.timing;
+  const double beta = tm.duty_factor;
+
+  GaitAnimation a;
+  a.timing = tm;
+  a.fdofs = nf;
+  a.joints = nj;
+  a.frames = params.frames_per_cycle;
+  // Left events: LD at 0.5, LU at beta + 0.5 - 1 = beta - 0.5, LRD at RD (0), LRU at RU (beta).
+  a.events = {0.0, beta - 0.5, 0.5, beta, 0.5, beta - 0.5, 0.0, beta};
+  a.rd_sample = cs.samples[pair.rd];
+  a.rlu_sample = cs.samples[pair.rlu];
+  a.rld_sample = cs.siblings[pair.rd];
+  a.ru_sample = cs.siblings[pair.rlu];
+
+  // Key configurations (§10): RD at 0, RLU, RLD, RU, mid-swing at (1 + beta) / 2.
+  a.key_times = {0.0, beta - 0.5, 0.5, beta, (1.0 + beta) / 2.0};
+  a.key_values.assign(5 * nf, 0.0);
+  const uint32_t key_samples[4] = {a.rd_sample, a.rlu_sample, a.rld_sample, a.ru_sample};
+  for (int k = 0; k < 4; ++k) space.grid.Decode(key_samples[k], std::span<double>(&a.key_values[k * nf], nf));
+  for (int f = 0; f < nf; ++f) a.key_values[4 * nf + f] = 0.5 * (a.key_values[0 * nf + f] + a.key_values[3 * nf + f]);
+
+  // Prints (Appendix H step 11): the right foot at its neutral world pose,
+  // shifted for the step width; the left print is its mirror half a stride on.
+  const Transform shift = Transform::Translation({cs.grid.shift_x_cm, 0, 0});
+  const Transform PR0 = shift * neutral->X_WE0;
+  const Transform PL0 = Transform::Translation({0, 0, tm.stride_cm / 2}) * MirrorWorld(PR0);
+  const Transform PLm = Transform::Translation({0, 0, -tm.stride_cm / 2}) * MirrorWorld(PR0);
+  a.right_print = PR0;
+  a.R_B_right_root = neutral->X_WR0.R;
+  a.left_print = PL0;
+
+  auto in_right_stance = [&](double t) { return t <= beta; };
+  auto in_left_stance = [&](double t) { return t >= 0.5 || t <= beta - 0.5; };
+  auto left_print_at = [&](double t) { return t >= 0.5 ? PL0 : PLm; };
+
+  // The mid-swing key: position IK of the right foot to step height, midway
+  // between its prints, from the root the left stance limb gives.
+  {
+    CyclicCurves provisional(a.key_times, a.key_values, nf);
+    const double t_mid = a.key_times[4];
+    std::vector<double> vl(nf);
+    provisional.Evaluate(t_mid - 0.5, vl);
+    const Transform root_mid_l = left_print_at(t_mid) * ChainTransform(left, vl).Inverse();
+    const Transform root_mid = root_mid_l * Transform::Rotation(MirrorWorld(neutral->X_WR0).R.Transposed()) *
+                               Transform::Rotation(neutral->X_WR0.R);
+    Transform target = PR0;
+    target.p = {PR0.p.x, params.step_height_cm, PR0.p.z + tm.stride_cm / 2};
+    std::span<double> vmid(&a.key_values[4 * nf], nf);
+    a.mid_swing_ik_error_cm = SolveEndEffectorIk(right, root_mid, target, 0.0, 100, vmid);
+  }
+  const CyclicCurves curves(a.key_times, a.key_values, nf);
+
+  const int F = a.frames;
+  a.time.resize(F);
+  a.root_position_cm.resize(3 * F);
+  a.root_angles_rad.resize(3 * F);
+  a.root_pose.resize(F);
+  a.right_values.resize(static_cast<size_t>(F) * nf);
+  a.left_values.resize(static_cast<size_t>(F) * nf);
+  a.right_joints_cm.resize(static_cast<size_t>(F) * nj * 3);
+  a.left_joints_cm.resize(static_cast<size_t>(F) * nj * 3);
+  a.right_stance.resize(F);
+  a.left_stance.resize(F);
+  const double orientation_weight = space.hip_height_cm;
+  // The body frame B is world-aligned at neutral: X_WB = X_WR * R_WR0^T for the
+  // right root frame and X_WR' * R_WL0^T for the left one (R_WL0 = S R_WR0 S),
+  // so the two limbs' estimates of the body pose are comparable and blendable.
+  const Transform R_BR = Transform::Rotation(neutral->X_WR0.R);
+  const Transform R_BL = Transform::Rotation(MirrorWorld(neutral->X_WR0).R);
+  const Transform R_RB = R_BR.Inverse(), R_LB = R_BL.Inverse();
+  std::vector<double> vr(nf), vl(nf);
+  // Body estimates from one limb's key curve and foot print at stride time t.
+  auto body_from_right = [&](double t) {
+    std::vector<double> v(nf);
+    curves.Evaluate(t, v);
+    return PR0 * ChainTransform(right, v).Inverse() * R_RB;
+  };
+  auto body_from_left = [&](double t) {
+    std::vector<double> v(nf);
+    curves.Evaluate(t - 0.5, v);
+    return left_print_at(t) * ChainTransform(left, v).Inverse() * R_LB;
+  };
+  // Dual support (§6): the body moves from the trailing limb's pose at
+  // touchdown to the leading limb's pose at the trailing limb's lift-off, so it
+  // is continuous with both single-support phases; both stance feet are then
+  // held on their prints by IK.
+  const double ds = beta - 0.5;
+  const Transform ds1_start = body_from_left(0.0), ds1_end = body_from_right(ds);
+  const Transform ds2_start = body_from_right(0.5), ds2_end = body_from_left(beta);
+  for (int f = 0; f < F; ++f) {
+    const double t = static_cast<double>(f) / F;
+    a.time[f] = t;
+    curves.Evaluate(t, vr);
+    curves.Evaluate(t - 0.5, vl);
+    const bool rs = in_right_stance(t), ls = in_left_stance(t);
+    a.right_stance[f] = rs;
+    a.left_stance[f] = ls;
+    const Transform body_r = PR0 * ChainTransform(right, vr).Inverse() * R_RB;
+    const Transform body_l = left_print_at(t) * ChainTransform(left, vl).Inverse() * R_LB;
+    Transform body;
+    if (rs && ls) {
+      a.max_dual_support_mismatch_cm = std::max(a.max_dual_support_mismatch_cm, Norm(body_r.p - body_l.p));
+      body = t <= ds ? Blend(ds1_start, ds1_end, t / ds) : Blend(ds2_start, ds2_end, (t - 0.5) / ds);
+    } else {
+      body = rs ? body_r : body_l;
+    }
+    const Transform root_r = body * R_BR, root_l = body * R_BL;
+    if (rs && ls) {
+      SolveEndEffectorIk(right, root_r, PR0, orientation_weight, 50, vr);
+      SolveEndEffectorIk(left, root_l, left_print_at(t), orientation_weight, 50, vl);
+    }
+    a.root_pose[f] = body;
+    const Vec3 ang = EulerFromRotation(body.R);
+    for (int k = 0; k < 3; ++k) {
+      a.root_position_cm[3 * f + k] = body.p[k];
+      a.root_angles_rad[3 * f + k] = ang[k];
+    }
+    std::copy(vr.begin(), vr.end(), a.right_values.begin() + static_cast<size_t>(f) * nf);
+    std::copy(vl.begin(), vl.end(), a.left_values.begin() + static_cast<size_t>(f) * nf);
+    const std::vector<Transform> jr = JointWorldPoses(right, vr, root_r);
+    const std::vector<Transform> jl = JointWorldPoses(left, vl, root_l);
+    for (int j = 0; j < nj; ++j) {
+      for (int k = 0; k < 3; ++k) {
+        a.right_joints_cm[(static_cast<size_t>(f) * nj + j) * 3 + k] = jr[j].p[k];
+        a.left_joints_cm[(static_cast<size_t>(f) * nj + j) * 3 + k] = jl[j].p[k];
+      }
+    }
+    if (rs) a.max_stance_slip_cm = std::max(a.max_stance_slip_cm, Norm(jr.back().p - PR0.p));
+    if (ls) a.max_stance_slip_cm = std::max(a.max_stance_slip_cm, Norm(jl.back().p - left_print_at(t).p));
+  }
+  return a;
+}
+
+GaitObservables ComputeObservables(const Limb& right, const GaitAnimation& a) {
+  GaitObservables o;
+  auto range = [&](const std::vector<double>& v, int stride, int k) {
+    double lo = v[k], hi = v[k];
+    for (size_t i = k; i < v.size(); i += stride) {
+      lo = std::min(lo, v[i]);
+      hi = std::max(hi, v[i]);
+    }
+    return hi - lo;
+  };
+  o.pitch_deg = range(a.root_angles_rad, 3, 0) * kRadToDeg;
+  o.yaw_deg = range(a.root_angles_rad, 3, 1) * kRadToDeg;
+  o.roll_deg = range(a.root_angles_rad, 3, 2) * kRadToDeg;
+  o.lateral_cm = range(a.root_position_cm, 3, 0);
+  // Vertical displacement about the travel: the root height range.
+  o.vertical_cm = range(a.root_position_cm, 3, 1);
+  int f = 0;
+  for (const Joint& j : right.joints) {
+    for (const Fdof& fd : j.fdofs) {
+      double lo = 1, hi = -1;
+      for (int i = 0; i < a.frames; ++i) {
+        lo = std::min(lo, a.right_values[static_cast<size_t>(i) * a.fdofs + f]);
+        hi = std::max(hi, a.right_values[static_cast<size_t>(i) * a.fdofs + f]);
+      }
+      const Pose6 plo = EvaluateFdof(fd, lo), phi = EvaluateFdof(fd, hi);
+      const FdofExcursion ex = ComputeExcursion(fd);
+      const auto& A = ex.translational ? plo.t_cm : plo.r_deg;
+      const auto& B = ex.translational ? phi.t_cm : phi.r_deg;
+      o.fdof_excursion.push_back(std::sqrt((A[0] - B[0]) * (A[0] - B[0]) + (A[1] - B[1]) * (A[1] - B[1]) +
+                                           (A[2] - B[2]) * (A[2] - B[2])));
+      ++f;
+    }
+  }
+  return o;
+}
+
+}  // namespace gaga

@@ -1,0 +1,51 @@
+// Exports of a gait a lab uses: CSV and BVH animation files and SVG pictures.
+// Pure functions returning the file text; no I/O.
+#ifndef GAGA_CORE_EXPORT_H_
+#define GAGA_CORE_EXPORT_H_
+
+#include <string>
+
+#include "core/animate.h"
+#include "core/ga.h"
+#include "core/model.h"
+#include "core/organize.h"
+
+namespace gaga {
+
+// Footfall numbers over three strides (§12): prints at each touchdown.
+struct Trackway {
+  std::vector<Vec3> right_prints_cm;  // end-effector positions at RD, one per stride
+  std::vector<Vec3> left_prints_cm;   // at LD
+  double stride_cm = 0;               // same-side print to print
+  double pace_cm = 0;                 // contralateral print to print
+  double gauge_cm = 0;                // lateral distance between the left and right print lines
+  double pace_angle_deg = 0;          // angle at a left print between the lines to the two neighbouring right prints
+};
+Trackway ComputeTrackway(const GaitAnimation& anim, int strides = 3);
+
+// One row per frame: time, root pose (cm, deg), stance flags, both limbs' FDOF
+// values and joint world positions (cm).
+std::string AnimationCsv(const Limb& right, const GaitAnimation& anim);
+
+// BVH (Biovision hierarchy) of the skeleton and motion, centimetres: a 6-channel
+// root with the right ("_r") and left ("_l") chains below it. Each joint's
+// OFFSET is its base translation and its position channels add R(base.r) * rom.t;
+// rotation channels are Zrotation Yrotation Xrotation (R = Rz Ry Rx), degrees.
+// One cycle at cycle_seconds.
+std::string AnimationBvh(const Limb& right, const GaitAnimation& anim, double cycle_seconds = 1.0);
+
+// Side view (z forward, y up) of the key poses RD, RLU, RLD, RU and mid-swing
+// as stick skeletons over the ground line.
+std::string KeyPosesSvg(const std::string& title, const GaitAnimation& anim);
+// Top view of the footfall trackway with stride, gauge and pace angle.
+std::string TrackwaySvg(const std::string& title, const Trackway& trackway, bool manus);
+// Best and mean fitness against iteration.
+std::string ConvergenceSvg(const std::string& title, const ConvergenceTrace& trace);
+// The explored space's boxes projected on the sagittal plane (z, y), and the
+// constrained samples coloured by minimum RMS orientation change
+// (green < 15 deg < purple < 30 < yellow < 45 < red, as the dissertation).
+std::string SpaceSvg(const std::string& title, const LimbSpace& space, const ConstrainedSpace& cs);
+
+}  // namespace gaga
+
+#endif  // GAGA_CORE_EXPORT_H_

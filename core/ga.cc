@@ -1,0 +1,217 @@
+#include "core/ga.h"
+
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+
+namespace gaga {
+
+namespace {
+__extension__ typedef unsigned __int128 Uint128;
+uint64_t SplitMix64(uint64_t* x) {
+  uint64_t z = (*x += 0x9e3779b97f4a7c15ULL);
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+  return z ^ (z >> 31);
+}
+uint64_t Rotl(uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
+}  // namespace
+
+Rng::Rng(uint64_t seed) {
+  uint64_t x = seed;
+  for (uint64_t& s : s_) s = SplitMix64(&x);
+}
+
+uint64_t Rng::Next() {
+  const uint64_t result = Rotl(s_[1] * 5, 7) * 9;
+  const uint64_t t = s_[1] << 17;
+  s_[2] ^= s_[0];
+  s_[3] ^= s_[1];
+  s_[1] ^= s_[2];
+  s_[0] ^= s_[3];
+  s_[2] ^= t;
+  s_[3] = Rotl(s_[3], 45);
+  return result;
+}
+
+// Lemire (2019): the high word of x * n is uniform in [0, n) once the low word
+// is outside the short interval [0, 2^64 mod n).
+uint64_t Rng::Below(uint64_t n) {
+  Uint128 m = static_cast<Uint128>(Next()) * n;
+  uint64_t low = static_cast<uint64_t>(m);
+  if (low < n) {
+    const uint64_t threshold = (0 - n) % n;
+    while (low < threshold) {
+      m = static_cast<Uint128>(Next()) * n;
+      low = static_cast<uint64_t>(m);
+    }
+  }
+  return static_cast<uint64_t>(m >> 64);
+}
+
+int IndexBits(uint64_t n) {
+  int b = 0;
+  while (b < 64 && (uint64_t{1} << b) < n) ++b;
+  return b;
+}
+
+int ApplyCrossover(std::span<uint64_t> pop, int bits, double p, Rng& rng) {
+  if (bits < 2 || p <= 0) return 0;
+  const uint64_t n = pop.size();
+  int count = 0;
+  for (size_t i = 0; i < n; ++i) {
+    if (!rng.Chance(p)) continue;
+    const size_t j = rng.Below(n);
+    const int cut = 1 + static_cast<int>(rng.Below(static_cast<uint64_t>(bits - 1)));
+    const uint64_t low = (uint64_t{1} << cut) - 1;
+    const uint64_t a = pop[i], b = pop[j];
+    pop[i] = (b & low) | (a & ~low);
+    pop[j] = (a & low) | (b & ~low);
+    ++count;
+  }
+  return count;
+}
+
+Mutation::Mutation(double q, int64_t bits_per_population, Rng& rng)
+    : q_(q), log1mq_(q < 1.0 && q > 0.0 ? std::log1p(-q) : 0.0), stream_(bits_per_population), pending_(0) {
+  pending_ = NextGap(rng);
+}
+
+// Geometric gap: floor(log(u) / log(1 - q)) failures before the next success.
+int64_t Mutation::NextGap(Rng& rng) const {
+  if (q_ >= 1.0) return 0;
+  if (q_ <= 0.0) return stream_;
+  const double u = 1.0 - rng.Uniform();  // (0, 1]
+  const double g = std::floor(std::log(u) / log1mq_);
+  return g >= static_cast<double>(stream_) ? stream_ : static_cast<int64_t>(g);
+}
+
+int64_t Mutation::Apply(std::span<uint64_t> pop, int bits, Rng& rng) {
+  if (q_ <= 0.0 || bits <= 0) return 0;
+  int64_t flips = 0;
+  int64_t pos = pending_;
+  while (pos < stream_) {
+    pop[pos / bits] ^= uint64_t{1} << (pos % bits);
+    ++flips;
+    pos += 1 + NextGap(rng);
+  }
+  pending_ = pos - stream_;
+  return flips;
+}
+
+int64_t ApplyTournament(std::span<const uint64_t> pop, std::span<const double> fit, double p_fitter, Rng& rng,
+                        std::span<uint64_t> next, int64_t* contested) {
+  const uint64_t n = pop.size();
+  int64_t fitter_picks = 0, pairs = 0;
+  for (size_t i = 0; i < n; ++i) {
+    const size_t j = rng.Below(n);
+    const bool i_fitter = fit[i] >= fit[j];
+    const bool pick_fitter = rng.Chance(p_fitter);
+    next[i] = (i_fitter == pick_fitter) ? pop[i] : pop[j];
+    if (fit[i] != fit[j]) {
+      ++pairs;
+      fitter_picks += pick_fitter;
+    }
+  }
+  if (contested) *contested = pairs;
+  return fitter_picks;
+}
+
+absl::Status ValidateGaParams(const GaParams& p, int bits) {
+  if (p.population < 2 || p.population > 1000000) return absl::InvalidArgumentError("ga.population: must be in [2, 1000000]");
+  if (p.iterations < 1 || p.iterations > 10000000) return absl::InvalidArgumentError("ga.iterations: must be in [1, 10000000]");
+  if (!(p.crossover >= 0 && p.crossover <= 1)) return absl::InvalidArgumentError("ga.crossover: must be in [0, 1]");
+  if (!(p.tournament >= 0 && p.tournament <= 1)) return absl::InvalidArgumentError("ga.tournament_probability: must be in [0, 1]");
+  if (!(p.mutation >= 0 && p.mutation <= 64)) return absl::InvalidArgumentError("ga.mutation: must be in [0, 64]");
+  if (bits < 1 || bits > 64) {
+    return absl::FailedPreconditionError(absl::StrCat("find path: a candidate needs ", bits,
+                                                      " bits; the search space must need 1..64 bits"));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<BipedProblem> BipedProblem::Build(const LimbSpace& space, const ConstrainedSpace& cs,
+                                                 const FitnessWeights& w, double target_height_cm,
+                                                 double sagittal_x_cm) {
+  BipedProblem p;
+  p.cs_ = &cs;
+  p.fdofs_ = space.grid.FdofCount();
+  p.dual_slices_ = cs.dual_support_slices;
+  p.nz_ = cs.grid.nz;
+  const double L = cs.timing.step_length_cm;
+  p.fdof_scale_ = L * w.fdof;
+  p.bits_rd_ = IndexBits(cs.back.size());
+  p.bits_rlu_ = IndexBits(static_cast<uint64_t>(cs.MaxSliceCount()));
+  if (p.bits() < 1 || p.bits() > 64) {
+    return absl::FailedPreconditionError("find path: the constrained space has a single candidate or needs > 64 bits");
+  }
+  const size_t m = cs.samples.size();
+  p.err_.resize(m);
+  p.terms_.resize(5 * m);
+  p.fdof_values_.resize(m * p.fdofs_);
+  p.slice_of_.resize(m);
+  // Per-sample body terms of §8: L (wp |p| + wy |y| + wr |r|) + wv |y_pos - H| + wl |x - x_s|.
+  for (size_t i = 0; i < m; ++i) {
+    const size_t s = cs.samples[i];
+    const float* a = &space.angles_rad[3 * s];
+    const float* x = &space.positions_cm[3 * s];
+    float* t = &p.terms_[5 * i];
+    t[0] = static_cast<float>(L * w.pitch * std::fabs(a[0]));
+    t[1] = static_cast<float>(L * w.yaw * std::fabs(a[1]));
+    t[2] = static_cast<float>(L * w.roll * std::fabs(a[2]));
+    t[3] = static_cast<float>(w.vertical * std::fabs(x[1] - target_height_cm));
+    t[4] = static_cast<float>(w.lateral * std::fabs(x[0] + cs.grid.shift_x_cm - sagittal_x_cm));
+    p.err_[i] = t[0] + t[1] + t[2] + t[3] + t[4];
+    for (int f = 0; f < p.fdofs_; ++f) {
+      p.fdof_values_[i * p.fdofs_ + f] = static_cast<float>(space.grid.Value(f, static_cast<int64_t>(s)));
+    }
+    p.slice_of_[i] = static_cast<uint16_t>(cs.grid.Coord(2, x[2]));
+  }
+  return p;
+}
+
+BipedProblem::Pair BipedProblem::Decode(uint64_t c) const {
+  const ConstrainedSpace& cs = *cs_;
+  const uint64_t rlu_mask = bits_rlu_ >= 64 ? ~uint64_t{0} : (uint64_t{1} << bits_rlu_) - 1;
+  const uint64_t rd_index = (c >> bits_rlu_) % cs.back.size();
+  Pair pair;
+  pair.rd = cs.back[rd_index];
+  const int z = slice_of_[pair.rd] + dual_slices_;
+  if (z >= nz_) return pair;
+  const uint32_t start = cs.slice_start[z], count = cs.slice_start[z + 1] - start;
+  if (count == 0) return pair;
+  pair.rlu = cs.slice_items[start + (c & rlu_mask) % count];
+  return pair;
+}
+
+double BipedProblem::Fitness(uint64_t c) const {
+  const Pair pair = Decode(c);
+  if (pair.rlu == kNoSample) return 0.0;
+  const float* a = &fdof_values_[static_cast<size_t>(pair.rd) * fdofs_];
+  const float* b = &fdof_values_[static_cast<size_t>(pair.rlu) * fdofs_];
+  float df = 0;
+  for (int f = 0; f < fdofs_; ++f) df += std::fabs(a[f] - b[f]);
+  const double e = static_cast<double>(err_[pair.rd]) + err_[pair.rlu] + fdof_scale_ * df;
+  return 1.0 / (1.0 + e);
+}
+
+ErrorTerms BipedProblem::Terms(Pair pair) const {
+  ErrorTerms t;
+  if (pair.rlu == kNoSample) return t;
+  const float* a = &terms_[5 * static_cast<size_t>(pair.rd)];
+  const float* b = &terms_[5 * static_cast<size_t>(pair.rlu)];
+  t.pitch = a[0] + b[0];
+  t.yaw = a[1] + b[1];
+  t.roll = a[2] + b[2];
+  t.vertical = a[3] + b[3];
+  t.lateral = a[4] + b[4];
+  float df = 0;
+  for (int f = 0; f < fdofs_; ++f) {
+    df += std::fabs(fdof_values_[static_cast<size_t>(pair.rd) * fdofs_ + f] -
+                    fdof_values_[static_cast<size_t>(pair.rlu) * fdofs_ + f]);
+  }
+  t.fdof = fdof_scale_ * df;
+  return t;
+}
+
+}  // namespace gaga

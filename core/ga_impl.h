@@ -1,0 +1,71 @@
+// Template implementation of RunGa; included by core/ga.h only.
+#ifndef GAGA_CORE_GA_IMPL_H_
+#define GAGA_CORE_GA_IMPL_H_
+
+#include <algorithm>
+#include <cmath>
+
+namespace gaga {
+
+template <GaProblem P>
+absl::StatusOr<GaResult> RunGa(const P& problem, const GaParams& params, const StageControl& control) {
+  const int bits = problem.bits();
+  if (absl::Status s = ValidateGaParams(params, bits); !s.ok()) return s;
+  const int n = params.population;
+  const uint64_t mask = bits >= 64 ? ~uint64_t{0} : (uint64_t{1} << bits) - 1;
+  Rng rng(params.seed);
+  std::vector<uint64_t> pop(n), next(n);
+  std::vector<double> fit(n);
+  GaResult result;
+  const int stride = std::max(1, (params.iterations + 999) / 1000);
+  result.trace.iteration.reserve(1001);
+  result.trace.best.reserve(1001);
+  result.trace.mean.reserve(1001);
+  for (uint64_t& c : pop) c = rng.Next() & mask;
+
+  const double q = bits > 0 ? std::min(1.0, params.mutation / bits) : 0.0;
+  Mutation mutation(q, static_cast<int64_t>(n) * bits, rng);
+  bool have_best = false;
+
+  for (int it = 1; it <= params.iterations; ++it) {
+    if (control.IsCancelled()) return absl::CancelledError("find path: cancelled");
+    // (a) crossover, (b) mutation.
+    ApplyCrossover(pop, bits, params.crossover, rng);
+    mutation.Apply(pop, bits, rng);
+    // (c) evaluate, (d) keep the global best.
+    double sum = 0;
+    int best_i = 0;
+    for (int i = 0; i < n; ++i) {
+      fit[i] = problem.Fitness(pop[i]);
+      sum += fit[i];
+      if (fit[i] > fit[best_i]) best_i = i;
+    }
+    result.evaluations += n;
+    if (!have_best || fit[best_i] > result.best_fitness) {
+      have_best = true;
+      result.best = pop[best_i];
+      result.best_fitness = fit[best_i];
+      result.best_iteration = it;
+    }
+    if (it % stride == 0 || it == params.iterations || it == 1) {
+      result.trace.iteration.push_back(it);
+      result.trace.best.push_back(result.best_fitness);
+      result.trace.mean.push_back(sum / n);
+    }
+    // (e) selection into the next population.
+    if (params.best_selection) {
+      std::fill(next.begin(), next.end(), result.best);
+    } else {
+      ApplyTournament(pop, fit, params.tournament, rng, next);
+    }
+    pop.swap(next);
+    if (control.on_progress && (it % std::max(1, params.iterations / 100) == 0)) {
+      control.on_progress(static_cast<double>(it) / params.iterations);
+    }
+  }
+  return result;
+}
+
+}  // namespace gaga
+
+#endif  // GAGA_CORE_GA_IMPL_H_

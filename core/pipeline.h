@@ -1,0 +1,84 @@
+// The bipedal GAGA pipeline (§13): Explore Space -> Organize Space -> Find Path
+// -> Animate Path, as separately callable stages so a cache can serve the
+// first two. Every stage takes the model and the earlier stages' outputs as
+// const and writes only its own output.
+#ifndef GAGA_CORE_PIPELINE_H_
+#define GAGA_CORE_PIPELINE_H_
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "core/animate.h"
+#include "core/explore.h"
+#include "core/ga.h"
+#include "core/model.h"
+#include "core/organize.h"
+
+namespace gaga {
+
+// Organize parameters as a job gives them (before converting to cm).
+struct OrganizeSpec {
+  double duty_factor = 0.6;
+  // Sibling tolerance epsilon, degrees. Default: the angular sampling resolution,
+  // the orientation spacing of neighbouring samples, so a sibling that exists on
+  // the sampling grid is found.
+  std::optional<double> tolerance_deg;
+  std::optional<double> step_length_hip_heights;  // default: the limb's default
+  std::optional<double> step_length_cm;           // overrides the multiple when set
+  std::optional<double> step_width_cm;            // default: the neutral stance width
+  int box_count = 50;
+};
+
+struct FindPathSpec {
+  GaParams ga;
+  FitnessWeights weights;
+  std::optional<double> target_height_cm;  // H; default: hip height
+};
+
+struct AnimateSpec {
+  int frames_per_cycle = 100;
+  double step_height_hip_heights = 0.1;
+};
+
+struct BipedSpec {
+  SamplingParams sampling;
+  OrganizeSpec organize;
+  FindPathSpec find_path;
+  AnimateSpec animate;
+};
+
+// Step length in cm for a limb space: the explicit cm value, or the multiple
+// (default: the limb's) of the hip height.
+double StepLengthCm(const OrganizeSpec& spec, const Limb& limb, double hip_height_cm);
+
+// Stage 1: explores the limb (the right side of `kind`).
+absl::Status RunExploreStage(const Limb& limb, const SamplingParams& sampling, int threads,
+                             const StageControl& control, LimbSpace* out);
+
+// Stage 2: organizes and constrains an explored space.
+absl::Status RunOrganizeStage(const Limb& limb, const LimbSpace& space, const OrganizeSpec& spec, int threads,
+                              const StageControl& control, ConstrainedSpace* out);
+
+// Stage 3 result: the GA's best pair with its fitness and error terms.
+struct PathResult {
+  GaResult ga;
+  BipedProblem::Pair pair;
+  ErrorTerms terms;
+  int bits_rd = 0, bits_rlu = 0;
+};
+absl::StatusOr<PathResult> RunFindPathStage(const LimbSpace& space, const ConstrainedSpace& cs,
+                                            const FindPathSpec& spec, const StageControl& control);
+
+// Stage 4.
+struct AnimationResult {
+  GaitAnimation animation;
+  GaitObservables observables;
+};
+absl::StatusOr<AnimationResult> RunAnimateStage(const Limb& limb, const LimbSpace& space, const ConstrainedSpace& cs,
+                                                const PathResult& path, const AnimateSpec& spec);
+
+}  // namespace gaga
+
+#endif  // GAGA_CORE_PIPELINE_H_
