@@ -227,7 +227,7 @@ std::string TrackwaySvg(const std::string& title, const Trackway& t, bool manus)
   std::string s = SvgHeader(W, H, title);
   absl::StrAppendFormat(&s, "<line x1=\"20\" y1=\"%.1f\" x2=\"%d\" y2=\"%.1f\" stroke=\"#bbb\" stroke-dasharray=\"4,4\"/>\n",
                         fr.Y(0), W - 20, fr.Y(0));
-  const double r = std::max(4.0, 0.04 * (fr.X(zmax) - fr.X(zmin)) / std::max<size_t>(1, t.right_prints_cm.size()));
+  const double r = std::max(4.0, 0.04 * (fr.X(zmax) - fr.X(zmin)) / static_cast<double>(std::max<size_t>(1, t.right_prints_cm.size())));
   for (const auto& [v, colour, label] : {std::tuple{&t.right_prints_cm, "#d62728", "R"}, std::tuple{&t.left_prints_cm, "#1f77b4", "L"}}) {
     for (size_t i = 0; i < v->size(); ++i) {
       // Top view: forward z to the right, the animal's left (+x) up.
