@@ -3,3 +3,8 @@
 add_executable(explore_bench explore_bench.cc)
 target_link_libraries(explore_bench PRIVATE gaga_translate gaga_warnings)
 target_compile_options(explore_bench PRIVATE -O3)
+foreach(b organize_bench ga_bench)
+  add_executable(${b} ${b}.cc)
+  target_link_libraries(${b} PRIVATE gaga_translate gaga_warnings)
+  target_compile_options(${b} PRIVATE -O3)
+endforeach()

@@ -1,6 +1,7 @@
 #include "core/organize.h"
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <cmath>
 #include <numeric>
@@ -124,33 +125,96 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
   cs.dual_support_slices = static_cast<int>(std::lround(cs.timing.dual_support_cm / g.box_cm));
   const int nboxes = g.BoxCount();
 
-  // Box of every sample, then a counting sort into per-box runs (CSR).
-  std::vector<uint32_t> box_of(n);
+  // Index (§7 search): RMS < epsilon implies |d| < sqrt(3) * epsilon on each
+  // angle. Samples are counting-sorted by the key (box, pitch cell) with pitch
+  // cells of width w >= sqrt(3) * epsilon (stable, so sample order within a
+  // key), and each key's run is then sorted by (yaw cell, roll) with yaw cells
+  // of the same width. A query scans the 3 x 3 adjacent (pitch, yaw) cells of
+  // its mirrored orientation in the target box and, in each, only the roll
+  // window of +-w (found by binary search). Entries carry their angles.
+  const double eps = cs.tolerance_rad;
+  const float window = static_cast<float>(eps * std::sqrt(3.0) * (1 + 1e-6));
+  float pitch_min = std::numeric_limits<float>::infinity(), pitch_max = -pitch_min;
   for (int64_t s = 0; s < n; ++s) {
-    const int ix = g.Coord(0, pos[3 * s] + g.shift_x_cm);
-    const int iy = g.Coord(1, pos[3 * s + 1]);
-    const int iz = g.Coord(2, pos[3 * s + 2]);
-    box_of[s] = static_cast<uint32_t>(g.Index(ix, iy, iz));
+    pitch_min = std::min(pitch_min, ang[3 * s]);
+    pitch_max = std::max(pitch_max, ang[3 * s]);
   }
-  std::vector<uint32_t> box_start(nboxes + 1, 0);
-  for (int64_t s = 0; s < n; ++s) ++box_start[box_of[s] + 1];
-  std::partial_sum(box_start.begin(), box_start.end(), box_start.begin());
-  std::vector<uint32_t> by_box(n);
-  {
-    std::vector<uint32_t> fill(box_start.begin(), box_start.end() - 1);
-    for (int64_t s = 0; s < n; ++s) by_box[fill[box_of[s]]++] = static_cast<uint32_t>(s);
+  double cell = window;
+  int pitch_cells = static_cast<int>(std::floor((pitch_max - pitch_min) / cell)) + 1;
+  constexpr int64_t kMaxKeys = int64_t{1} << 20;  // keeps the histograms cache-resident
+  while (static_cast<int64_t>(pitch_cells) * nboxes > kMaxKeys && pitch_cells > 1) {
+    cell *= 1.5;  // coarser cells stay correct: the scan covers more than the window
+    pitch_cells = static_cast<int>(std::floor((pitch_max - pitch_min) / cell)) + 1;
   }
-  // Index each box by pitch: sort its run by (pitch, sample) so a query scans a
-  // pitch window only. Keys are copied beside the indices for cache locality.
-  std::vector<float> pitch_sorted(n);
+  const double inv_cell = 1.0 / cell, inv_box = 1.0 / g.box_cm;
+  float yaw_abs = 0;
+  for (int64_t s = 0; s < n; ++s) yaw_abs = std::max(yaw_abs, std::fabs(ang[3 * s + 1]));
+  const float yaw_min = -yaw_abs;  // yaw cells cover the mirrored range too
+  const float inv_ycell = static_cast<float>(1.0 / window);
+  auto yaw_cell = [&](float yaw) { return static_cast<int>((yaw - yaw_min) * inv_ycell); };
+  auto coord = [&](int axis, double v, int count) {
+    return std::clamp(static_cast<int>(std::floor((v - g.min_cm[axis]) * inv_box)), 0, count - 1);
+  };
+  auto pitch_cell = [&](float pitch) {
+    return std::clamp(static_cast<int>((pitch - pitch_min) * inv_cell), 0, pitch_cells - 1);
+  };
+  const int64_t nkeys = static_cast<int64_t>(nboxes) * pitch_cells;
+  std::vector<uint32_t> key(n);
   std::atomic<bool> cancelled{false};
-  ParallelFor(threads, nboxes, 64, p.control, &cancelled, [&](int64_t b0, int64_t b1) {
-    for (int64_t b = b0; b < b1; ++b) {
-      auto first = by_box.begin() + box_start[b], last = by_box.begin() + box_start[b + 1];
-      std::sort(first, last, [&](uint32_t a, uint32_t c) {
-        return ang[3 * a] < ang[3 * c] || (ang[3 * a] == ang[3 * c] && a < c);
+  // Parallel counting sort: per-thread histograms over contiguous sample
+  // ranges, then offsets in (key, thread) order keep the result stable.
+  const int64_t per = (n + threads - 1) / threads;
+  std::vector<std::vector<uint32_t>> hist(threads);
+  auto run_threads = [&](auto&& fn) {
+    std::vector<std::thread> pool;
+    for (int t = 0; t < threads; ++t) pool.emplace_back([&, t] { fn(t); });
+    for (auto& th : pool) th.join();
+  };
+  run_threads([&](int t) {
+    hist[t].assign(nkeys, 0);
+    const int64_t s0 = t * per, s1 = std::min(n, s0 + per);
+    for (int64_t s = s0; s < s1; ++s) {
+      const int box = g.Index(coord(0, pos[3 * s] + g.shift_x_cm, g.nx), coord(1, pos[3 * s + 1], g.ny),
+                              coord(2, pos[3 * s + 2], g.nz));
+      const uint32_t k = static_cast<uint32_t>(static_cast<int64_t>(box) * pitch_cells + pitch_cell(ang[3 * s]));
+      key[s] = k;
+      ++hist[t][k];
+    }
+  });
+  if (p.control.IsCancelled()) return absl::CancelledError("organize: cancelled");
+  std::vector<uint32_t> key_start(nkeys + 1, 0);
+  {
+    uint32_t run = 0;
+    for (int64_t k = 0; k < nkeys; ++k) {
+      key_start[k] = run;
+      for (int t = 0; t < threads; ++t) {
+        const uint32_t c = hist[t][k];
+        hist[t][k] = run;  // becomes this thread's write cursor for key k
+        run += c;
+      }
+    }
+    key_start[nkeys] = run;
+  }
+  struct Entry {
+    float pitch, yaw, roll;
+    uint32_t sample;
+  };
+  std::vector<Entry> sorted(n);
+  run_threads([&](int t) {
+    const int64_t s0 = t * per, s1 = std::min(n, s0 + per);
+    for (int64_t s = s0; s < s1; ++s) {
+      sorted[hist[t][key[s]]++] = {ang[3 * s], ang[3 * s + 1], ang[3 * s + 2], static_cast<uint32_t>(s)};
+    }
+  });
+  hist.clear();
+  std::vector<uint32_t>().swap(key);
+  ParallelFor(threads, nkeys, 256, p.control, &cancelled, [&](int64_t k0, int64_t k1) {
+    for (int64_t k = k0; k < k1; ++k) {
+      std::sort(sorted.begin() + key_start[k], sorted.begin() + key_start[k + 1], [&](const Entry& x, const Entry& y) {
+        const int cx = yaw_cell(x.yaw), cy = yaw_cell(y.yaw);
+        if (cx != cy) return cx < cy;
+        return x.roll < y.roll || (x.roll == y.roll && x.sample < y.sample);
       });
-      for (uint32_t i = box_start[b]; i < box_start[b + 1]; ++i) pitch_sorted[i] = ang[3 * by_box[i]];
     }
   });
   if (cancelled) return absl::CancelledError("organize: cancelled");
@@ -158,62 +222,97 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
   // Visual summary: smallest RMS orientation change from neutral per box.
   cs.box_min_rms_rad.assign(nboxes, std::numeric_limits<float>::quiet_NaN());
   for (int b = 0; b < nboxes; ++b) {
+    const uint32_t i0 = key_start[static_cast<int64_t>(b) * pitch_cells];
+    const uint32_t i1 = key_start[static_cast<int64_t>(b + 1) * pitch_cells];
     float best = std::numeric_limits<float>::infinity();
-    for (uint32_t i = box_start[b]; i < box_start[b + 1]; ++i) {
-      const float* a = ang + 3 * static_cast<size_t>(by_box[i]);
-      best = std::min(best, std::sqrt((a[0] * a[0] + a[1] * a[1] + a[2] * a[2]) / 3.0f));
+    for (uint32_t i = i0; i < i1; ++i) {
+      const Entry& e = sorted[i];
+      best = std::min(best, e.pitch * e.pitch + e.yaw * e.yaw + e.roll * e.roll);
     }
-    if (box_start[b + 1] > box_start[b]) cs.box_min_rms_rad[b] = best;
+    if (i1 > i0) cs.box_min_rms_rad[b] = std::sqrt(best / 3.0f);
   }
 
   // Sibling search (§7): target box = mirrored lateral box, same vertical box,
-  // swing_boxes forward; nearest mirrored orientation under epsilon wins.
-  const double eps = cs.tolerance_rad;
-  const float window = static_cast<float>(eps * std::sqrt(3.0));  // |dp| <= sqrt(3) * RMS
-  std::vector<uint32_t> sibling(n, kNoSample);
-  std::vector<float> sibling_rms(n, 0.0f);
+  // swing_boxes forward; nearest mirrored orientation under epsilon wins (ties:
+  // the lower sample index).
+  // Queries run per source box: all its samples share one target box, so the
+  // target's entries stay in cache. Found pairs are collected per source box
+  // and merged in sample order afterwards (deterministic for any thread count).
+  struct Found {
+    uint32_t sample, sibling;
+    float rms;
+  };
+  std::vector<std::vector<Found>> found(nboxes);
   std::atomic<int64_t> progress_done{0};
-  ParallelFor(threads, n, 1 << 15, p.control, &cancelled, [&](int64_t s0, int64_t s1) {
-    for (int64_t s = s0; s < s1; ++s) {
-      const double xm = -(pos[3 * s] + g.shift_x_cm);  // mirrored across x = 0
-      const int ixm = static_cast<int>(std::floor((xm - g.min_cm.x) / g.box_cm));
-      if (ixm < 0 || ixm >= g.nx) continue;
-      const int iy = g.Coord(1, pos[3 * s + 1]);
-      const int iz = g.Coord(2, pos[3 * s + 2]) + cs.swing_boxes;
+  ParallelFor(threads, nboxes, 16, p.control, &cancelled, [&](int64_t b0, int64_t b1) {
+    int64_t done_here = 0;
+    for (int64_t bs = b0; bs < b1; ++bs) {
+      const uint32_t i0 = key_start[bs * pitch_cells], i1 = key_start[(bs + 1) * pitch_cells];
+      done_here += i1 - i0;
+      if (i0 == i1) continue;
+      const int ix = static_cast<int>(bs % g.nx), iy = static_cast<int>((bs / g.nx) % g.ny);
+      const int iz = static_cast<int>(bs / (static_cast<int64_t>(g.nx) * g.ny)) + cs.swing_boxes;
       if (iz < 0 || iz >= g.nz) continue;
-      const int b = g.Index(ixm, iy, iz);
-      const float* a = ang + 3 * s;
-      const float* lo = pitch_sorted.data() + box_start[b];
-      const float* hi = pitch_sorted.data() + box_start[b + 1];
-      const float* it = std::lower_bound(lo, hi, a[0] - window);
-      double best = eps;
-      uint32_t best_s = kNoSample;
-      for (; it != hi && *it <= a[0] + window; ++it) {
-        const uint32_t t = by_box[box_start[b] + (it - lo)];
-        const double d = MirroredRmsOffset(a, ang + 3 * static_cast<size_t>(t));
-        if (d < best || (d == best && best_s != kNoSample && t < best_s)) {
-          best = d;
-          best_s = t;
+      for (uint32_t i = i0; i < i1; ++i) {
+        const Entry& q = sorted[i];
+        const float* pq = pos + 3 * static_cast<size_t>(q.sample);
+        // The mirrored lateral box of this sample's own position (§7).
+        const double xm = -(pq[0] + g.shift_x_cm);
+        const int ixm = static_cast<int>(std::floor((xm - g.min_cm.x) * inv_box));
+        if (ixm < 0 || ixm >= g.nx) continue;
+        (void)ix;
+        const int64_t b = g.Index(ixm, iy, iz);
+        const float* a = &q.pitch;
+        const int pc = pitch_cell(a[0]);
+        double best = eps;
+        uint32_t best_s = kNoSample;
+        for (int pi = std::max(0, pc - 1); pi <= std::min(pitch_cells - 1, pc + 1); ++pi) {
+          const int64_t k = b * pitch_cells + pi;
+          const Entry* lo = sorted.data() + key_start[k];
+          const Entry* hi = sorted.data() + key_start[k + 1];
+          if (lo == hi) continue;
+          const int yc = yaw_cell(-a[1]);
+          const float r_lo = -a[2] - window, r_hi = -a[2] + window;
+          for (int yi = yc - 1; yi <= yc + 1; ++yi) {
+            const Entry* it = std::lower_bound(lo, hi, std::pair<int, float>{yi, r_lo},
+                                               [&](const Entry& e, const std::pair<int, float>& bound) {
+                                                 const int c = yaw_cell(e.yaw);
+                                                 return c < bound.first || (c == bound.first && e.roll < bound.second);
+                                               });
+            for (; it != hi && yaw_cell(it->yaw) == yi && it->roll <= r_hi; ++it) {
+              const double d = MirroredRmsOffset(a, &it->pitch);
+              if (d < best || (d == best && best_s != kNoSample && it->sample < best_s)) {
+                best = d;
+                best_s = it->sample;
+              }
+            }
+          }
         }
+        if (best_s != kNoSample) found[bs].push_back({q.sample, best_s, static_cast<float>(best)});
       }
-      sibling[s] = best_s;
-      sibling_rms[s] = static_cast<float>(best);
     }
-    const int64_t done = progress_done.fetch_add(s1 - s0) + (s1 - s0);
+    const int64_t done = progress_done.fetch_add(done_here) + done_here;
     if (p.control.on_progress) p.control.on_progress(static_cast<double>(done) / static_cast<double>(n));
   });
   if (cancelled) return absl::CancelledError("organize: cancelled");
-
-  for (int64_t s = 0; s < n; ++s) {
-    if (sibling[s] == kNoSample) continue;
-    cs.samples.push_back(static_cast<uint32_t>(s));
-    cs.siblings.push_back(sibling[s]);
-    cs.sibling_rms_rad.push_back(sibling_rms[s]);
+  {
+    std::vector<Found> all;
+    for (auto& f : found) all.insert(all.end(), f.begin(), f.end());
+    std::vector<std::vector<Found>>().swap(found);
+    std::sort(all.begin(), all.end(), [](const Found& x, const Found& y) { return x.sample < y.sample; });
+    cs.samples.reserve(all.size());
+    cs.siblings.reserve(all.size());
+    cs.sibling_rms_rad.reserve(all.size());
+    for (const Found& f : all) {
+      cs.samples.push_back(f.sample);
+      cs.siblings.push_back(f.sibling);
+      cs.sibling_rms_rad.push_back(f.rms);
+    }
   }
   if (cs.samples.empty()) {
     return absl::FailedPreconditionError(absl::StrCat(
         "organize: the constrained space is empty: no sample has a mirrored sibling ", cs.timing.swing_cm,
-        " cm forward within ", p.tolerance_deg,
+        " cm forward within ", cs.tolerance_rad * kRadToDeg,
         " deg; shorten organize.step_length, raise organize.tolerance_deg or lower organize.duty_factor"));
   }
   // Back data: at least L behind the front of the space.
