@@ -125,40 +125,33 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
   cs.dual_support_slices = static_cast<int>(std::lround(cs.timing.dual_support_cm / g.box_cm));
   const int nboxes = g.BoxCount();
 
-  // Index (§7 search): RMS < epsilon implies |d| < sqrt(3) * epsilon on each
-  // angle. Samples are counting-sorted by the key (box, pitch cell) with pitch
-  // cells of width w >= sqrt(3) * epsilon (stable, so sample order within a
-  // key), and each key's run is then sorted by (yaw cell, roll) with yaw cells
-  // of the same width. A query scans the 3 x 3 adjacent (pitch, yaw) cells of
-  // its mirrored orientation in the target box and, in each, only the roll
-  // window of +-w (found by binary search). Entries carry their angles.
+  // Index (§7 search): samples are counting-sorted by (box, yaw cell) with yaw
+  // cells of width w >= sqrt(3) * epsilon (stable: sample order within a key),
+  // then each run is sorted by pitch. RMS < epsilon implies |dy| < w, so a
+  // query visits the three yaw cells around its mirrored yaw; and since
+  // RMS >= |dp| / sqrt(3), it scans each run outwards from its pitch and stops
+  // on each side once |dp| / sqrt(3) exceeds the best offset so far. Entries
+  // carry their angles for locality.
   const double eps = cs.tolerance_rad;
-  const float window = static_cast<float>(eps * std::sqrt(3.0) * (1 + 1e-6));
-  float pitch_min = std::numeric_limits<float>::infinity(), pitch_max = -pitch_min;
-  for (int64_t s = 0; s < n; ++s) {
-    pitch_min = std::min(pitch_min, ang[3 * s]);
-    pitch_max = std::max(pitch_max, ang[3 * s]);
-  }
-  double cell = window;
-  int pitch_cells = static_cast<int>(std::floor((pitch_max - pitch_min) / cell)) + 1;
-  constexpr int64_t kMaxKeys = int64_t{1} << 20;  // keeps the histograms cache-resident
-  while (static_cast<int64_t>(pitch_cells) * nboxes > kMaxKeys && pitch_cells > 1) {
-    cell *= 1.5;  // coarser cells stay correct: the scan covers more than the window
-    pitch_cells = static_cast<int>(std::floor((pitch_max - pitch_min) / cell)) + 1;
-  }
-  const double inv_cell = 1.0 / cell, inv_box = 1.0 / g.box_cm;
-  float yaw_abs = 0;
-  for (int64_t s = 0; s < n; ++s) yaw_abs = std::max(yaw_abs, std::fabs(ang[3 * s + 1]));
-  const float yaw_min = -yaw_abs;  // yaw cells cover the mirrored range too
-  const float inv_ycell = static_cast<float>(1.0 / window);
-  auto yaw_cell = [&](float yaw) { return static_cast<int>((yaw - yaw_min) * inv_ycell); };
+  const double inv_box = 1.0 / g.box_cm;
   auto coord = [&](int axis, double v, int count) {
     return std::clamp(static_cast<int>(std::floor((v - g.min_cm[axis]) * inv_box)), 0, count - 1);
   };
-  auto pitch_cell = [&](float pitch) {
-    return std::clamp(static_cast<int>((pitch - pitch_min) * inv_cell), 0, pitch_cells - 1);
+  float yaw_abs = 0;
+  for (int64_t s = 0; s < n; ++s) yaw_abs = std::max(yaw_abs, std::fabs(ang[3 * s + 1]));
+  double ycell = eps * std::sqrt(3.0) * (1 + 1e-6);
+  int yaw_cells = static_cast<int>(std::floor(2 * yaw_abs / ycell)) + 1;
+  constexpr int64_t kMaxKeys = int64_t{1} << 22;  // keeps the histograms small
+  while (static_cast<int64_t>(yaw_cells) * nboxes > kMaxKeys && yaw_cells > 1) {
+    ycell *= 1.5;  // coarser cells stay correct: the scan covers more than the window
+    yaw_cells = static_cast<int>(std::floor(2 * yaw_abs / ycell)) + 1;
+  }
+  const double inv_ycell = 1.0 / ycell;
+  // Yaw cells cover [-yaw_abs, yaw_abs], the mirrored range included.
+  auto yaw_cell = [&](double yaw) {
+    return std::clamp(static_cast<int>((yaw + yaw_abs) * inv_ycell), 0, yaw_cells - 1);
   };
-  const int64_t nkeys = static_cast<int64_t>(nboxes) * pitch_cells;
+  const int64_t nkeys = static_cast<int64_t>(nboxes) * yaw_cells;
   std::vector<uint32_t> key(n);
   std::atomic<bool> cancelled{false};
   // Parallel counting sort: per-thread histograms over contiguous sample
@@ -176,7 +169,7 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
     for (int64_t s = s0; s < s1; ++s) {
       const int box = g.Index(coord(0, pos[3 * s] + g.shift_x_cm, g.nx), coord(1, pos[3 * s + 1], g.ny),
                               coord(2, pos[3 * s + 2], g.nz));
-      const uint32_t k = static_cast<uint32_t>(static_cast<int64_t>(box) * pitch_cells + pitch_cell(ang[3 * s]));
+      const uint32_t k = static_cast<uint32_t>(static_cast<int64_t>(box) * yaw_cells + yaw_cell(ang[3 * s + 1]));
       key[s] = k;
       ++hist[t][k];
     }
@@ -208,12 +201,10 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
   });
   hist.clear();
   std::vector<uint32_t>().swap(key);
-  ParallelFor(threads, nkeys, 256, p.control, &cancelled, [&](int64_t k0, int64_t k1) {
+  ParallelFor(threads, nkeys, 16, p.control, &cancelled, [&](int64_t k0, int64_t k1) {
     for (int64_t k = k0; k < k1; ++k) {
-      std::sort(sorted.begin() + key_start[k], sorted.begin() + key_start[k + 1], [&](const Entry& x, const Entry& y) {
-        const int cx = yaw_cell(x.yaw), cy = yaw_cell(y.yaw);
-        if (cx != cy) return cx < cy;
-        return x.roll < y.roll || (x.roll == y.roll && x.sample < y.sample);
+      std::sort(sorted.begin() + key_start[k], sorted.begin() + key_start[k + 1], [](const Entry& x, const Entry& y) {
+        return x.pitch < y.pitch || (x.pitch == y.pitch && x.sample < y.sample);
       });
     }
   });
@@ -222,8 +213,8 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
   // Visual summary: smallest RMS orientation change from neutral per box.
   cs.box_min_rms_rad.assign(nboxes, std::numeric_limits<float>::quiet_NaN());
   for (int b = 0; b < nboxes; ++b) {
-    const uint32_t i0 = key_start[static_cast<int64_t>(b) * pitch_cells];
-    const uint32_t i1 = key_start[static_cast<int64_t>(b + 1) * pitch_cells];
+    const uint32_t i0 = key_start[static_cast<int64_t>(b) * yaw_cells];
+    const uint32_t i1 = key_start[static_cast<int64_t>(b + 1) * yaw_cells];
     float best = std::numeric_limits<float>::infinity();
     for (uint32_t i = i0; i < i1; ++i) {
       const Entry& e = sorted[i];
@@ -247,7 +238,7 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
   ParallelFor(threads, nboxes, 16, p.control, &cancelled, [&](int64_t b0, int64_t b1) {
     int64_t done_here = 0;
     for (int64_t bs = b0; bs < b1; ++bs) {
-      const uint32_t i0 = key_start[bs * pitch_cells], i1 = key_start[(bs + 1) * pitch_cells];
+      const uint32_t i0 = key_start[bs * yaw_cells], i1 = key_start[(bs + 1) * yaw_cells];
       done_here += i1 - i0;
       if (i0 == i1) continue;
       const int ix = static_cast<int>(bs % g.nx), iy = static_cast<int>((bs / g.nx) % g.ny);
@@ -263,27 +254,41 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
         (void)ix;
         const int64_t b = g.Index(ixm, iy, iz);
         const float* a = &q.pitch;
-        const int pc = pitch_cell(a[0]);
         double best = eps;
         uint32_t best_s = kNoSample;
-        for (int pi = std::max(0, pc - 1); pi <= std::min(pitch_cells - 1, pc + 1); ++pi) {
-          const int64_t k = b * pitch_cells + pi;
-          const Entry* lo = sorted.data() + key_start[k];
-          const Entry* hi = sorted.data() + key_start[k + 1];
-          if (lo == hi) continue;
-          const int yc = yaw_cell(-a[1]);
-          const float r_lo = -a[2] - window, r_hi = -a[2] + window;
-          for (int yi = yc - 1; yi <= yc + 1; ++yi) {
-            const Entry* it = std::lower_bound(lo, hi, std::pair<int, float>{yi, r_lo},
-                                               [&](const Entry& e, const std::pair<int, float>& bound) {
-                                                 const int c = yaw_cell(e.yaw);
-                                                 return c < bound.first || (c == bound.first && e.roll < bound.second);
-                                               });
-            for (; it != hi && yaw_cell(it->yaw) == yi && it->roll <= r_hi; ++it) {
-              const double d = MirroredRmsOffset(a, &it->pitch);
-              if (d < best || (d == best && best_s != kNoSample && it->sample < best_s)) {
-                best = d;
-                best_s = it->sample;
+        auto consider = [&](const Entry& e) {
+          const double d = MirroredRmsOffset(a, &e.pitch);
+          if (d < best || (d == best && best_s != kNoSample && e.sample < best_s)) {
+            best = d;
+            best_s = e.sample;
+          }
+        };
+        constexpr double kInvSqrt3 = 0.57735026918962576;
+        const int yc = yaw_cell(-a[1]);
+        for (int yi = std::max(0, yc - 1); yi <= std::min(yaw_cells - 1, yc + 1); ++yi) {
+          const Entry* lo = sorted.data() + key_start[b * yaw_cells + yi];
+          const Entry* hi = sorted.data() + key_start[b * yaw_cells + yi + 1];
+          const Entry* mid = std::lower_bound(lo, hi, a[0], [](const Entry& e, float v) { return e.pitch < v; });
+          // Outward scan; a side stops once |dp| / sqrt(3) > best (nothing as close beyond).
+          const Entry* up = mid;
+          const Entry* down = mid;
+          bool up_open = up != hi, down_open = down != lo;
+          while (up_open || down_open) {
+            if (up_open) {
+              if ((up->pitch - a[0]) * kInvSqrt3 > best) {
+                up_open = false;
+              } else {
+                consider(*up);
+                up_open = ++up != hi;
+              }
+            }
+            if (down_open) {
+              const Entry& e = *(down - 1);
+              if ((a[0] - e.pitch) * kInvSqrt3 > best) {
+                down_open = false;
+              } else {
+                consider(e);
+                down_open = --down != lo;
               }
             }
           }

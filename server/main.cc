@@ -1,6 +1,7 @@
 // gaga-server: the GAGA service binary.
 //
-//   gaga-server run SPEC.json [--out DIR]   run one job in-process, print the result JSON
+//   gaga-server run SPEC.json [--out DIR] [--summary]
+//                                           run one job in-process, print the result JSON
 //   gaga-server stand-model FILE --lateral AXIS [--sprawl DEG]
 //                                           derive a limb's world_from_root (§3)
 //
@@ -38,7 +39,42 @@ int PrintStatus(const absl::Status& s, int code) {
   return code;
 }
 
-int Run(const std::string& spec_path, const std::string& out_dir, int threads) {
+// A short human-readable summary of a result.
+void PrintSummary(const gaga::v1::JobResult& r, const std::string& out_dir) {
+  const auto& e = r.explore();
+  std::printf("%s %s limbs\n", r.model().c_str(), r.limb().c_str());
+  std::printf("  explore   %llu samples, hip height %.1f cm, %.3f s\n",
+              static_cast<unsigned long long>(e.sample_count()), e.hip_height_cm(), e.seconds());
+  if (r.has_organize()) {
+    const auto& o = r.organize();
+    std::printf("  organize  %llu constrained, %llu back, max slice %llu; step %.1f cm, stride %.1f cm, box %.1f cm, %.3f s\n",
+                static_cast<unsigned long long>(o.constrained_count()), static_cast<unsigned long long>(o.back_count()),
+                static_cast<unsigned long long>(o.max_slice_count()), o.step_length_cm(), o.stride_cm(), o.box_cm(),
+                o.seconds());
+  }
+  if (r.has_gait()) {
+    const auto& g = r.gait();
+    const auto& t = g.error_terms();
+    const auto& ob = g.observables();
+    std::printf("  gait      fitness %.6g (%u-bit candidates, best at iteration %u, %.3f s)\n", g.fitness(),
+                g.candidate_bits(), g.best_iteration(), g.find_path_seconds());
+    std::printf("  errors    pitch %.2f yaw %.2f roll %.2f vertical %.2f lateral %.2f fdof %.2f (total %.2f)\n", t.pitch(),
+                t.yaw(), t.roll(), t.vertical(), t.lateral(), t.fdof(), t.total());
+    std::printf("  body      pitch %.1f deg, yaw %.1f deg, roll %.1f deg, lateral %.1f cm, vertical %.1f cm\n",
+                ob.pitch_deg(), ob.yaw_deg(), ob.roll_deg(), ob.lateral_cm(), ob.vertical_cm());
+    for (const auto& x : ob.fdof_excursions())
+      std::printf("  excursion %-34s %6.1f %s\n", x.fdof().c_str(), x.excursion(), x.unit().c_str());
+    const auto& tw = g.trackway();
+    std::printf("  trackway  stride %.1f cm, pace %.1f cm, gauge %.1f cm, pace angle %.1f deg\n", tw.stride_cm(),
+                tw.pace_cm(), tw.gauge_cm(), tw.pace_angle_deg());
+  }
+  double total = 0;
+  for (const auto& st : r.stages()) total += st.seconds();
+  std::printf("  total     %.3f s\n", total);
+  if (!out_dir.empty()) std::printf("  exports   %s/ (result.json and %d files)\n", out_dir.c_str(), r.exports_size());
+}
+
+int Run(const std::string& spec_path, const std::string& out_dir, int threads, bool summary) {
   std::stringstream ss;
   if (spec_path == "-") {
     ss << std::cin.rdbuf();
@@ -57,7 +93,11 @@ int Run(const std::string& spec_path, const std::string& out_dir, int threads) {
   absl::StatusOr<gaga::JobOutput> output = gaga::RunJob(*job, {threads, {}});
   if (!output.ok()) return PrintStatus(output.status(), kExitFailed);
   const std::string json = ToJson(output->result);
-  std::cout << json;
+  if (summary) {
+    PrintSummary(output->result, out_dir);
+  } else {
+    std::cout << json;
+  }
   if (!out_dir.empty()) {
     std::error_code ec;
     std::filesystem::create_directories(out_dir, ec);
@@ -126,10 +166,12 @@ int main(int argc, char** argv) {
   std::string spec_path, out_dir, model_file, axis;
   int threads = 0;
   double sprawl = 0;
+  bool summary = false;
   CLI::App* run = app.add_subcommand("run", "Run one job in-process and print its result as JSON");
   run->add_option("spec", spec_path, "Job spec JSON file ('-' for stdin)")->required();
   run->add_option("--out", out_dir, "Write result.json and the exports into this directory");
   run->add_option("--threads", threads, "Worker threads (0 = all cores)")->check(CLI::Range(0, 1024));
+  run->add_flag("--summary", summary, "Print a short summary instead of the result JSON");
   CLI::App* stand = app.add_subcommand("stand-model", "Derive world_from_root so each limb stands (§3)");
   stand->add_option("file", model_file, "Model file")->required();
   stand->add_option("--lateral", axis, "Root-frame lateral axis (x, y or z)")->required();
@@ -141,7 +183,7 @@ int main(int argc, char** argv) {
     return app.exit(e) == 0 ? 0 : kExitUsage;
   }
   spdlog::set_level(spdlog::level::warn);
-  if (*run) return Run(spec_path, out_dir, threads);
+  if (*run) return Run(spec_path, out_dir, threads, summary);
   if (*stand) return StandModel(model_file, axis, sprawl);
   return kExitUsage;
 }
