@@ -247,9 +247,13 @@ absl::StatusOr<GaitAnimation> AnimateBipedGait(const Limb& right, const LimbSpac
   a.R_B_right_root = neutral->X_WR0.R;
   a.left_print = PL0;
 
-  auto in_right_stance = [&](double t) { return t <= beta; };
-  auto in_left_stance = [&](double t) { return t >= 0.5 || t <= beta - 0.5; };
-  auto left_print_at = [&](double t) { return t >= 0.5 ? PL0 : PLm; };
+  // Event times are compared with a tolerance: beta - 0.5 is not exact in
+  // binary, and a frame that falls on an event must be classified the same way
+  // for both limbs (the left replays the right half a cycle later).
+  constexpr double kEventTol = 1e-9;
+  auto in_right_stance = [&](double t) { return t <= beta + kEventTol; };
+  auto in_left_stance = [&](double t) { return t >= 0.5 - kEventTol || t <= beta - 0.5 + kEventTol; };
+  auto left_print_at = [&](double t) { return t >= 0.5 - kEventTol ? PL0 : PLm; };
 
   // The mid-swing key: position IK of the right foot to step height, midway
   // between its prints, from the root the left stance limb gives.
@@ -318,7 +322,8 @@ absl::StatusOr<GaitAnimation> AnimateBipedGait(const Limb& right, const LimbSpac
     Transform body;
     if (rs && ls) {
       a.max_dual_support_mismatch_cm = std::max(a.max_dual_support_mismatch_cm, Norm(body_r.p - body_l.p));
-      body = t <= ds ? Blend(ds1_start, ds1_end, t / ds) : Blend(ds2_start, ds2_end, (t - 0.5) / ds);
+      body = t <= ds + kEventTol ? Blend(ds1_start, ds1_end, std::min(1.0, t / ds))
+                                 : Blend(ds2_start, ds2_end, std::clamp((t - 0.5) / ds, 0.0, 1.0));
     } else {
       body = rs ? body_r : body_l;
     }

@@ -59,8 +59,9 @@ int ApplyCrossover(std::span<uint64_t> pop, int bits, double p, Rng& rng) {
   if (bits < 2 || p <= 0) return 0;
   const uint64_t n = pop.size();
   int count = 0;
+  const uint64_t threshold = Rng::Threshold(p);
   for (size_t i = 0; i < n; ++i) {
-    if (!rng.Chance(p)) continue;
+    if (!rng.ChanceBelow(threshold)) continue;
     const size_t j = rng.Below(n);
     const int cut = 1 + static_cast<int>(rng.Below(static_cast<uint64_t>(bits - 1)));
     const uint64_t low = (uint64_t{1} << cut) - 1;
@@ -83,7 +84,10 @@ int64_t Mutation::NextGap(Rng& rng) const {
   if (q_ <= 0.0) return stream_;
   const double u = 1.0 - rng.Uniform();  // (0, 1]
   const double g = std::floor(std::log(u) / log1mq_);
-  return g >= static_cast<double>(stream_) ? stream_ : static_cast<int64_t>(g);
+  // Long gaps carry over into later calls (Apply keeps the remainder); cap
+  // only against overflow.
+  constexpr double kCap = 4.0e18;
+  return g >= kCap ? static_cast<int64_t>(kCap) : static_cast<int64_t>(g);
 }
 
 int64_t Mutation::Apply(std::span<uint64_t> pop, int bits, Rng& rng) {
@@ -103,10 +107,11 @@ int64_t ApplyTournament(std::span<const uint64_t> pop, std::span<const double> f
                         std::span<uint64_t> next, int64_t* contested) {
   const uint64_t n = pop.size();
   int64_t fitter_picks = 0, pairs = 0;
+  const uint64_t threshold = Rng::Threshold(p_fitter);
   for (size_t i = 0; i < n; ++i) {
     const size_t j = rng.Below(n);
     const bool i_fitter = fit[i] >= fit[j];
-    const bool pick_fitter = rng.Chance(p_fitter);
+    const bool pick_fitter = rng.ChanceBelow(threshold);
     next[i] = (i_fitter == pick_fitter) ? pop[i] : pop[j];
     if (fit[i] != fit[j]) {
       ++pairs;
@@ -141,15 +146,15 @@ absl::StatusOr<BipedProblem> BipedProblem::Build(const LimbSpace& space, const C
   const double L = cs.timing.step_length_cm;
   p.fdof_scale_ = L * w.fdof;
   p.bits_rd_ = IndexBits(cs.back.size());
+  p.back_mod_magic_ = ~uint64_t{0} / cs.back.size() + 1;
   p.bits_rlu_ = IndexBits(static_cast<uint64_t>(cs.MaxSliceCount()));
   if (p.bits() < 1 || p.bits() > 64) {
     return absl::FailedPreconditionError("find path: the constrained space has a single candidate or needs > 64 bits");
   }
   const size_t m = cs.samples.size();
-  p.err_.resize(m);
+  p.record_ = 1 + p.fdofs_;
+  p.records_.resize(m * p.record_);
   p.terms_.resize(5 * m);
-  p.fdof_values_.resize(m * p.fdofs_);
-  p.slice_of_.resize(m);
   // Per-sample body terms of §8: L (wp |p| + wy |y| + wr |r|) + wv |y_pos - H| + wl |x - x_s|.
   for (size_t i = 0; i < m; ++i) {
     const size_t s = cs.samples[i];
@@ -161,37 +166,53 @@ absl::StatusOr<BipedProblem> BipedProblem::Build(const LimbSpace& space, const C
     t[2] = static_cast<float>(L * w.roll * std::fabs(a[2]));
     t[3] = static_cast<float>(w.vertical * std::fabs(x[1] - target_height_cm));
     t[4] = static_cast<float>(w.lateral * std::fabs(x[0] + cs.grid.shift_x_cm - sagittal_x_cm));
-    p.err_[i] = t[0] + t[1] + t[2] + t[3] + t[4];
-    for (int f = 0; f < p.fdofs_; ++f) {
-      p.fdof_values_[i * p.fdofs_ + f] = static_cast<float>(space.grid.Value(f, static_cast<int64_t>(s)));
-    }
-    p.slice_of_[i] = static_cast<uint16_t>(cs.grid.Coord(2, x[2]));
+    float* rec = &p.records_[i * p.record_];
+    rec[0] = t[0] + t[1] + t[2] + t[3] + t[4];
+    for (int f = 0; f < p.fdofs_; ++f) rec[1 + f] = static_cast<float>(space.grid.Value(f, static_cast<int64_t>(s)));
+  }
+  p.back_.resize(cs.back.size());
+  for (size_t i = 0; i < cs.back.size(); ++i) {
+    BackEntry& e = p.back_[i];
+    e.rd = cs.back[i];
+    const int z = cs.grid.Coord(2, space.positions_cm[3 * static_cast<size_t>(cs.samples[e.rd]) + 2]) + p.dual_slices_;
+    e.rlu_start = z < p.nz_ ? cs.slice_start[z] : 0;
+    e.rlu_count = z < p.nz_ ? cs.slice_start[z + 1] - cs.slice_start[z] : 0;
+    e.pad = 0;
+    e.rlu_magic = e.rlu_count ? ~uint64_t{0} / e.rlu_count + 1 : 0;
   }
   return p;
 }
 
+namespace {
+// a mod d for a, d < 2^32 without a division (Lemire, Kaser, Kurz 2019), with
+// magic = ~0 / d + 1.
+inline uint64_t FastMod(uint64_t a, uint64_t magic, uint64_t d) {
+  return static_cast<uint64_t>((static_cast<Uint128>(magic * a) * d) >> 64);
+}
+}  // namespace
+
 BipedProblem::Pair BipedProblem::Decode(uint64_t c) const {
-  const ConstrainedSpace& cs = *cs_;
   const uint64_t rlu_mask = bits_rlu_ >= 64 ? ~uint64_t{0} : (uint64_t{1} << bits_rlu_) - 1;
-  const uint64_t rd_index = (c >> bits_rlu_) % cs.back.size();
+  const uint64_t rd_raw = c >> bits_rlu_, rlu_raw = c & rlu_mask;
+  const uint64_t n_back = back_.size();
+  const uint64_t rd_index = bits_rd_ <= 32 ? FastMod(rd_raw, back_mod_magic_, n_back) : rd_raw % n_back;
+  const BackEntry& e = back_[rd_index];
   Pair pair;
-  pair.rd = cs.back[rd_index];
-  const int z = slice_of_[pair.rd] + dual_slices_;
-  if (z >= nz_) return pair;
-  const uint32_t start = cs.slice_start[z], count = cs.slice_start[z + 1] - start;
-  if (count == 0) return pair;
-  pair.rlu = cs.slice_items[start + (c & rlu_mask) % count];
+  pair.rd = e.rd;
+  if (e.rlu_count == 0) return pair;
+  const uint64_t k = bits_rlu_ <= 32 ? FastMod(rlu_raw, e.rlu_magic, e.rlu_count) : rlu_raw % e.rlu_count;
+  pair.rlu = cs_->slice_items[e.rlu_start + k];
   return pair;
 }
 
 double BipedProblem::Fitness(uint64_t c) const {
   const Pair pair = Decode(c);
   if (pair.rlu == kNoSample) return 0.0;
-  const float* a = &fdof_values_[static_cast<size_t>(pair.rd) * fdofs_];
-  const float* b = &fdof_values_[static_cast<size_t>(pair.rlu) * fdofs_];
+  const float* a = &records_[static_cast<size_t>(pair.rd) * record_];
+  const float* b = &records_[static_cast<size_t>(pair.rlu) * record_];
   float df = 0;
-  for (int f = 0; f < fdofs_; ++f) df += std::fabs(a[f] - b[f]);
-  const double e = static_cast<double>(err_[pair.rd]) + err_[pair.rlu] + fdof_scale_ * df;
+  for (int f = 1; f <= fdofs_; ++f) df += std::fabs(a[f] - b[f]);
+  const double e = static_cast<double>(a[0]) + b[0] + fdof_scale_ * df;
   return 1.0 / (1.0 + e);
 }
 
@@ -207,8 +228,8 @@ ErrorTerms BipedProblem::Terms(Pair pair) const {
   t.lateral = a[4] + b[4];
   float df = 0;
   for (int f = 0; f < fdofs_; ++f) {
-    df += std::fabs(fdof_values_[static_cast<size_t>(pair.rd) * fdofs_ + f] -
-                    fdof_values_[static_cast<size_t>(pair.rlu) * fdofs_ + f]);
+    df += std::fabs(records_[static_cast<size_t>(pair.rd) * record_ + 1 + f] -
+                    records_[static_cast<size_t>(pair.rlu) * record_ + 1 + f]);
   }
   t.fdof = fdof_scale_ * df;
   return t;

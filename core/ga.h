@@ -28,6 +28,14 @@ class Rng {
   double Uniform() { return static_cast<double>(Next() >> 11) * 0x1.0p-53; }
   // True with probability p (p clamped to [0, 1]).
   bool Chance(double p) { return Uniform() < p; }
+  // The threshold for ChanceBelow: true with probability p in [0, 1].
+  static uint64_t Threshold(double p) {
+    if (!(p > 0)) return 0;
+    if (p >= 1) return ~uint64_t{0};
+    return static_cast<uint64_t>(std::ldexp(p, 64));
+  }
+  // True with probability threshold / 2^64 (integer compare, no conversion).
+  bool ChanceBelow(uint64_t threshold) { return threshold == ~uint64_t{0} || Next() < threshold; }
 
  private:
   uint64_t s_[4];
@@ -148,15 +156,25 @@ class BipedProblem {
 
  private:
   int bits_rd_ = 0, bits_rlu_ = 0;
+  uint64_t back_mod_magic_ = 0;          // Lemire fastmod constant for |back| (bits_rd <= 32)
   int fdofs_ = 0;
   int dual_slices_ = 0;
   int nz_ = 0;
   double fdof_scale_ = 0;                // L * w_f
   const ConstrainedSpace* cs_ = nullptr;
-  std::vector<float> err_;               // (m) body error terms of each constrained sample
+  // Per RD candidate: its sample and its RLU slice, with the fastmod constant
+  // for the slice size (count 0: the RLU slice is empty).
+  struct BackEntry {
+    uint32_t rd;          // index into cs.samples
+    uint32_t rlu_start;   // into cs.slice_items
+    uint32_t rlu_count;
+    uint32_t pad;
+    uint64_t rlu_magic;   // ~0 / rlu_count + 1
+  };
+  std::vector<BackEntry> back_;          // (n_back)
+  int record_ = 0;                       // floats per record: 1 + n_fdof
+  std::vector<float> records_;           // (m x record_) body error term, then normalised FDOF values
   std::vector<float> terms_;             // (m x 5) pitch, yaw, roll, vertical, lateral terms
-  std::vector<float> fdof_values_;       // (m x n_fdof) normalised FDOF values
-  std::vector<uint16_t> slice_of_;       // (m) forward slice of each constrained sample
 };
 
 // Number of bits that index a list of n items: ceil(log2 n), 0 for n <= 1.

@@ -17,7 +17,7 @@ absl::StatusOr<GaResult> RunGa(const P& problem, const GaParams& params, const S
   std::vector<uint64_t> pop(n), next(n);
   std::vector<double> fit(n);
   GaResult result;
-  const int stride = std::max(1, (params.iterations + 999) / 1000);
+  const int stride = std::max(1, (params.iterations + 997) / 998);  // floor(G / stride) <= 998
   result.trace.iteration.reserve(1001);
   result.trace.best.reserve(1001);
   result.trace.mean.reserve(1001);
@@ -47,6 +47,7 @@ absl::StatusOr<GaResult> RunGa(const P& problem, const GaParams& params, const S
       result.best_fitness = fit[best_i];
       result.best_iteration = it;
     }
+    // The first, every stride-th and the last iteration: at most 1000 points.
     if (it % stride == 0 || it == params.iterations || it == 1) {
       result.trace.iteration.push_back(it);
       result.trace.best.push_back(result.best_fitness);

@@ -4,7 +4,6 @@
 #include <bit>
 #include <cmath>
 #include <cstdint>
-#include <cstdio>
 #include <numeric>
 #include <random>
 #include <string>
@@ -226,7 +225,7 @@ TEST(Mutation, FlipsAreBernoulliOverAllBitsAndPositions) {
   for (int b = kBits; b < 64; ++b) EXPECT_EQ(per_bit[b], 0) << "bit " << b << " lies outside the candidate";
 }
 
-// FINDING: core/ga.cc, Mutation::NextGap caps the geometric gap at stream_
+// Regression (found by this suite, fixed): core/ga.cc, Mutation::NextGap caps the geometric gap at stream_
 // (the population's bit count): `g >= stream_ ? stream_ : g`. Apply already
 // carries a gap longer than the stream across calls (pending_ = pos - stream_),
 // so the cap only truncates the distribution: whenever (1 - q)^stream is not
@@ -365,12 +364,12 @@ const TinySpace& Tiny() {
     out->limb = TinyHindlimb();
     auto neutral = ComputeNeutralPlacement(out->limb);
     EXPECT_TRUE(neutral.ok()) << neutral.status();
-    auto grid = BuildFdofGrid(out->limb, {5.0, 5.0});
+    auto grid = BuildFdofGrid(out->limb, {7.0, 7.0});
     EXPECT_TRUE(grid.ok()) << grid.status();
     EXPECT_TRUE(ExploreLimb(out->limb, *neutral, *grid, {}, &out->space).ok());
     OrganizeParams p;
     p.duty_factor = 0.6;
-    p.tolerance_deg = 5.0;
+    p.tolerance_deg = 7.0;  // the sampling resolution, as the pipeline's default
     p.step_length_cm = 0.4 * out->space.hip_height_cm;
     p.box_count = 16;
     const absl::Status st = OrganizeSpace(out->space, p, &out->cs);
@@ -445,19 +444,21 @@ TEST(RunGa, FindsTheBruteForceOptimumOfARealBipedProblem) {
   const TinySpace& t = Tiny();
   auto problem = BipedProblem::Build(t.space, t.cs, {}, t.space.hip_height_cm);
   ASSERT_TRUE(problem.ok()) << problem.status();
-  ASSERT_GE(problem->bits(), 10);
+  ASSERT_GE(problem->bits(), 14);  // large enough that luck does not solve it
   ASSERT_LE(problem->bits(), 20);
   const double best = BruteForceMax(*problem);
   ASSERT_GT(best, 0);
-  GaParams p;
-  p.population = 1000;
-  p.iterations = 300;
-  p.seed = 2;
-  absl::StatusOr<GaResult> r = RunGa(*problem, p);
-  ASSERT_TRUE(r.ok()) << r.status();
-  EXPECT_EQ(r->best_fitness, best) << "bits " << problem->bits();
-  std::printf("bits %d back %zu\n", problem->bits(), t.cs.back.size());
-  EXPECT_EQ(problem->Fitness(r->best), r->best_fitness);
+  // 2^18 candidates; 300 x 1000 evaluations. Several seeds, each must succeed.
+  for (uint64_t seed : {1, 2, 3}) {
+    GaParams p;
+    p.population = 1000;
+    p.iterations = 300;
+    p.seed = seed;
+    absl::StatusOr<GaResult> r = RunGa(*problem, p);
+    ASSERT_TRUE(r.ok()) << r.status();
+    EXPECT_EQ(r->best_fitness, best) << "seed " << seed << ", bits " << problem->bits();
+    EXPECT_EQ(problem->Fitness(r->best), r->best_fitness);
+  }
 }
 
 // ---- Reproducibility and the convergence trace
@@ -542,7 +543,7 @@ TEST(RunGa, TheTraceIsConsistentAndNonDecreasing) {
   }
 }
 
-// FINDING: ConvergenceTrace promises "at most 1000 points", but RunGa
+// Regression (found by this suite, fixed): ConvergenceTrace promises "at most 1000 points", but RunGa
 // (core/ga_impl.h) records every `stride`-th iteration with stride =
 // ceil(iterations / 1000) AND iteration 1 AND the last iteration. When
 // iterations is a multiple of the stride above 1000 (2000, 10000 = the
