@@ -2,6 +2,7 @@
 function(gaga_core_test name)
   add_executable(${name} ${name}.cc)
   target_link_libraries(${name} PRIVATE gaga_core GTest::gtest_main gaga_warnings)
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS core)
 endfunction()
 

@@ -9,6 +9,8 @@
 
 #include <gtest/gtest.h>
 
+#include "tests/core/reference_math.h"
+
 #include "core/kinematics.h"
 #include "core/pipeline.h"
 
@@ -35,36 +37,7 @@ constexpr double kIkTolCm = 1e-4;
 constexpr double kObservableTol = 1e-9;
 
 // ---- Independent reference: 4x4 homogeneous matrices and the natural spline.
-using Mat4 = std::array<std::array<double, 4>, 4>;
-
-Mat4 Mul(const Mat4& a, const Mat4& b) {
-  Mat4 c{};
-  for (int i = 0; i < 4; ++i)
-    for (int j = 0; j < 4; ++j)
-      for (int k = 0; k < 4; ++k) c[i][j] += a[i][k] * b[k][j];
-  return c;
-}
-Mat4 Eye() {
-  Mat4 m{};
-  for (int i = 0; i < 4; ++i) m[i][i] = 1;
-  return m;
-}
-Mat4 Trans(const std::array<double, 3>& t) {
-  Mat4 m = Eye();
-  for (int i = 0; i < 3; ++i) m[i][3] = t[i];
-  return m;
-}
-Mat4 RotAxis(int axis, double deg) {
-  const double a = deg * std::numbers::pi / 180, c = std::cos(a), s = std::sin(a);
-  Mat4 m = Eye();
-  const int i = (axis + 1) % 3, j = (axis + 2) % 3;
-  m[i][i] = c;
-  m[i][j] = -s;
-  m[j][i] = s;
-  m[j][j] = c;
-  return m;
-}
-Mat4 Rot(const std::array<double, 3>& r) { return Mul(RotAxis(2, r[2]), Mul(RotAxis(1, r[1]), RotAxis(0, r[0]))); }
+using namespace refmath;  // tests/core/reference_math.h
 Mat4 FromTransform(const Transform& X) {
   Mat4 m = Eye();
   for (int i = 0; i < 3; ++i) {
