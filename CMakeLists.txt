@@ -35,6 +35,7 @@ if(NOT GAGA_CORE_ONLY)
   find_package(spdlog REQUIRED)
   find_package(CLI11 CONFIG REQUIRED)
   add_subdirectory(proto)
+  add_subdirectory(storage)
   add_subdirectory(server)
 endif()
 

@@ -10,6 +10,7 @@ add_library(gaga_core
   animate.cc
   pipeline.cc
   export.cc
+  stage_keys.cc
 )
 target_include_directories(gaga_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(gaga_core

@@ -18,17 +18,26 @@ absl::Status RunExploreStage(const Limb& limb, const SamplingParams& sampling, i
   return absl::OkStatus();
 }
 
-absl::Status RunOrganizeStage(const Limb& limb, const LimbSpace& space, const OrganizeSpec& spec, int threads,
-                              const StageControl& control, ConstrainedSpace* out) {
+absl::StatusOr<OrganizeParams> ResolveOrganizeParams(const Limb& limb, const SamplingParams& sampling,
+                                                     const OrganizeSpec& spec) {
+  absl::StatusOr<NeutralPlacement> neutral = ComputeNeutralPlacement(limb);
+  if (!neutral.ok()) return neutral.status();
   OrganizeParams p;
   p.duty_factor = spec.duty_factor;
-  p.tolerance_deg = spec.tolerance_deg.value_or(space.sampling.angular_resolution_deg);
-  p.step_length_cm = StepLengthCm(spec, limb, space.hip_height_cm);
+  p.tolerance_deg = spec.tolerance_deg.value_or(sampling.angular_resolution_deg);
+  p.step_length_cm = StepLengthCm(spec, limb, neutral->hip_height_cm);
   p.step_width_cm = spec.step_width_cm.value_or(-1.0);
   p.box_count = spec.box_count;
-  p.threads = threads;
-  p.control = control;
-  return OrganizeSpace(space, p, out);
+  return p;
+}
+
+absl::Status RunOrganizeStage(const Limb& limb, const LimbSpace& space, const OrganizeSpec& spec, int threads,
+                              const StageControl& control, ConstrainedSpace* out) {
+  absl::StatusOr<OrganizeParams> p = ResolveOrganizeParams(limb, space.sampling, spec);
+  if (!p.ok()) return p.status();
+  p->threads = threads;
+  p->control = control;
+  return OrganizeSpace(space, *p, out);
 }
 
 absl::StatusOr<PathResult> RunFindPathStage(const LimbSpace& space, const ConstrainedSpace& cs,

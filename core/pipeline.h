@@ -57,6 +57,11 @@ double StepLengthCm(const OrganizeSpec& spec, const Limb& limb, double hip_heigh
 absl::Status RunExploreStage(const Limb& limb, const SamplingParams& sampling, int threads,
                              const StageControl& control, LimbSpace* out);
 
+// The Organize Space parameters a spec resolves to for a limb explored with
+// `sampling` (step length in cm from the hip height, tolerance default).
+absl::StatusOr<OrganizeParams> ResolveOrganizeParams(const Limb& limb, const SamplingParams& sampling,
+                                                     const OrganizeSpec& spec);
+
 // Stage 2: organizes and constrains an explored space.
 absl::Status RunOrganizeStage(const Limb& limb, const LimbSpace& space, const OrganizeSpec& spec, int threads,
                               const StageControl& control, ConstrainedSpace* out);

@@ -25,8 +25,8 @@ add_library(gaga_translate
   ${EMBEDDED})
 target_include_directories(gaga_translate PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(gaga_translate
-  PUBLIC gaga_core gaga_proto absl::status absl::statusor
-  PRIVATE gaga_warnings)
+  PUBLIC gaga_core gaga_proto gaga_storage absl::status absl::statusor
+  PRIVATE spdlog::spdlog gaga_warnings)
 
 add_executable(gaga-server main.cc)
 target_link_libraries(gaga-server PRIVATE gaga_translate CLI11::CLI11 spdlog::spdlog gaga_warnings)

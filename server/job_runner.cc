@@ -6,6 +6,10 @@
 #include "absl/strings/str_cat.h"
 #include "core/export.h"
 #include "core/pipeline.h"
+#include "core/stage_keys.h"
+#include "spdlog/spdlog.h"
+#include "storage/space_codec.h"
+#include "storage/stage_cache.h"
 
 namespace gaga {
 namespace {
@@ -138,20 +142,66 @@ absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& optio
   r.set_limb(std::string(LimbKindName(job.limb)));
   Stopwatch clock;
 
+  // Explore Space, through the cache when there is one.
   LimbSpace space;
-  if (absl::Status s = RunExploreStage(limb, job.sampling, threads, options.control, &space); !s.ok()) return s;
+  const std::string explore_key = Sha256Hex(CanonicalExploreInputs(limb, job.sampling));
+  bool explore_cached = false;
+  if (options.cache) {
+    absl::StatusOr<std::optional<std::string>> blob = options.cache->Get("explore", explore_key);
+    if (!blob.ok()) return blob.status();
+    if (*blob) {
+      if (absl::Status s = DecodeLimbSpace(**blob, &space); s.ok()) {
+        explore_cached = true;
+      } else {
+        spdlog::warn("cache: explore entry {} undecodable ({}); recomputing", explore_key.substr(0, 12), std::string(s.message()));
+        (void)options.cache->Erase(explore_key);
+      }
+    }
+  }
+  if (!explore_cached) {
+    if (absl::Status s = RunExploreStage(limb, job.sampling, threads, options.control, &space); !s.ok()) return s;
+    if (options.cache) {
+      if (absl::Status s = options.cache->Put("explore", explore_key, "", EncodeLimbSpace(space)); !s.ok()) return s;
+    }
+  }
   const double t_explore = clock.Lap();
   FillExplore(limb, space, t_explore, threads, r.mutable_explore());
-  AddStage(&r, "explore", t_explore, false);
+  AddStage(&r, "explore", t_explore, explore_cached);
   if (job.explore_only) return out;
 
+  // Organize Space, keyed by its resolved parameters and the explore key.
   ConstrainedSpace cs;
-  if (absl::Status s = RunOrganizeStage(limb, space, job.biped.organize, threads, options.control, &cs); !s.ok()) {
-    return s;
+  absl::StatusOr<OrganizeParams> organize = ResolveOrganizeParams(limb, job.sampling, job.biped.organize);
+  if (!organize.ok()) return organize.status();
+  const std::string organize_key = Sha256Hex(CanonicalOrganizeInputs(*organize, explore_key));
+  bool organize_cached = false;
+  if (options.cache) {
+    absl::StatusOr<std::optional<std::string>> blob = options.cache->Get("organize", organize_key);
+    if (!blob.ok()) return blob.status();
+    if (*blob) {
+      if (absl::Status s = DecodeConstrainedSpace(**blob, &cs); s.ok() && cs.explored_count == space.size()) {
+        organize_cached = true;
+      } else {
+        spdlog::warn("cache: organize entry {} undecodable; recomputing", organize_key.substr(0, 12));
+        (void)options.cache->Erase(organize_key);
+      }
+    }
+  }
+  if (!organize_cached) {
+    OrganizeParams p = *organize;
+    p.threads = threads;
+    p.control = options.control;
+    if (absl::Status s = OrganizeSpace(space, p, &cs); !s.ok()) return s;
+    if (options.cache) {
+      if (absl::Status s = options.cache->Put("organize", organize_key, explore_key, EncodeConstrainedSpace(cs));
+          !s.ok()) {
+        return s;
+      }
+    }
   }
   const double t_organize = clock.Lap();
   FillOrganize(space, cs, t_organize, r.mutable_organize());
-  AddStage(&r, "organize", t_organize, false);
+  AddStage(&r, "organize", t_organize, organize_cached);
 
   absl::StatusOr<PathResult> path = RunFindPathStage(space, cs, job.biped.find_path, options.control);
   if (!path.ok()) return path.status();

@@ -16,9 +16,14 @@
 
 namespace gaga {
 
+class StageCache;
+
 struct RunOptions {
   int threads = 0;  // 0 = hardware concurrency
   StageControl control;
+  // Optional stage cache for Explore and Organize Space (not owned). Outputs are
+  // looked up by their keys and stored after a miss.
+  StageCache* cache = nullptr;
 };
 
 struct JobOutput {

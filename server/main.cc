@@ -17,6 +17,7 @@
 #include "server/job_spec.h"
 #include "server/model_io.h"
 #include "spdlog/spdlog.h"
+#include "storage/stage_cache.h"
 
 namespace {
 
@@ -43,14 +44,19 @@ int PrintStatus(const absl::Status& s, int code) {
 void PrintSummary(const gaga::v1::JobResult& r, const std::string& out_dir) {
   const auto& e = r.explore();
   std::printf("%s %s limbs\n", r.model().c_str(), r.limb().c_str());
-  std::printf("  explore   %llu samples, hip height %.1f cm, %.3f s\n",
-              static_cast<unsigned long long>(e.sample_count()), e.hip_height_cm(), e.seconds());
+  auto cached = [&](const char* stage) {
+    for (const auto& st : r.stages())
+      if (st.stage() == stage && st.cached()) return " (cached)";
+    return "";
+  };
+  std::printf("  explore   %llu samples, hip height %.1f cm, %.3f s%s\n",
+              static_cast<unsigned long long>(e.sample_count()), e.hip_height_cm(), e.seconds(), cached("explore"));
   if (r.has_organize()) {
     const auto& o = r.organize();
-    std::printf("  organize  %llu constrained, %llu back, max slice %llu; step %.1f cm, stride %.1f cm, box %.1f cm, %.3f s\n",
+    std::printf("  organize  %llu constrained, %llu back, max slice %llu; step %.1f cm, stride %.1f cm, box %.1f cm, %.3f s%s\n",
                 static_cast<unsigned long long>(o.constrained_count()), static_cast<unsigned long long>(o.back_count()),
                 static_cast<unsigned long long>(o.max_slice_count()), o.step_length_cm(), o.stride_cm(), o.box_cm(),
-                o.seconds());
+                o.seconds(), cached("organize"));
   }
   if (r.has_gait()) {
     const auto& g = r.gait();
@@ -74,7 +80,7 @@ void PrintSummary(const gaga::v1::JobResult& r, const std::string& out_dir) {
   if (!out_dir.empty()) std::printf("  exports   %s/ (result.json and %d files)\n", out_dir.c_str(), r.exports_size());
 }
 
-int Run(const std::string& spec_path, const std::string& out_dir, int threads, bool summary) {
+int Run(const std::string& spec_path, const std::string& out_dir, int threads, bool summary, const std::string& db) {
   std::stringstream ss;
   if (spec_path == "-") {
     ss << std::cin.rdbuf();
@@ -90,7 +96,13 @@ int Run(const std::string& spec_path, const std::string& out_dir, int threads, b
   if (!spec.ok()) return PrintStatus(spec.status(), kExitUsage);
   absl::StatusOr<gaga::ResolvedJob> job = gaga::ResolveJobSpec(*spec, /*allow_model_paths=*/true);
   if (!job.ok()) return PrintStatus(job.status(), kExitUsage);
-  absl::StatusOr<gaga::JobOutput> output = gaga::RunJob(*job, {threads, {}});
+  std::unique_ptr<gaga::StageCache> cache;
+  if (!db.empty()) {
+    absl::StatusOr<std::unique_ptr<gaga::StageCache>> opened = gaga::StageCache::Open(db);
+    if (!opened.ok()) return PrintStatus(opened.status(), kExitFailed);
+    cache = *std::move(opened);
+  }
+  absl::StatusOr<gaga::JobOutput> output = gaga::RunJob(*job, {threads, {}, cache.get()});
   if (!output.ok()) return PrintStatus(output.status(), kExitFailed);
   const std::string json = ToJson(output->result);
   if (summary) {
@@ -167,11 +179,13 @@ int main(int argc, char** argv) {
   int threads = 0;
   double sprawl = 0;
   bool summary = false;
+  std::string db_path;
   CLI::App* run = app.add_subcommand("run", "Run one job in-process and print its result as JSON");
   run->add_option("spec", spec_path, "Job spec JSON file ('-' for stdin)")->required();
   run->add_option("--out", out_dir, "Write result.json and the exports into this directory");
   run->add_option("--threads", threads, "Worker threads (0 = all cores)")->check(CLI::Range(0, 1024));
   run->add_flag("--summary", summary, "Print a short summary instead of the result JSON");
+  run->add_option("--db", db_path, "SQLite file for the stage cache (explored and constrained spaces)");
   CLI::App* stand = app.add_subcommand("stand-model", "Derive world_from_root so each limb stands (§3)");
   stand->add_option("file", model_file, "Model file")->required();
   stand->add_option("--lateral", axis, "Root-frame lateral axis (x, y or z)")->required();
@@ -183,7 +197,7 @@ int main(int argc, char** argv) {
     return app.exit(e) == 0 ? 0 : kExitUsage;
   }
   spdlog::set_level(spdlog::level::warn);
-  if (*run) return Run(spec_path, out_dir, threads, summary);
+  if (*run) return Run(spec_path, out_dir, threads, summary, db_path);
   if (*stand) return StandModel(model_file, axis, sprawl);
   return kExitUsage;
 }

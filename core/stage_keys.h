@@ -1,0 +1,31 @@
+// Canonical encodings of each pipeline stage's inputs (§13), the material a
+// cache key is hashed from. protobuf's SerializeAsString is not canonical, so
+// the encoding is our own: a version tag, then every input as tagged
+// little-endian fields in a fixed order (doubles by their IEEE bits, with -0
+// folded into +0). Pure functions; thread-safe.
+#ifndef GAGA_CORE_STAGE_KEYS_H_
+#define GAGA_CORE_STAGE_KEYS_H_
+
+#include <string>
+
+#include "core/explore.h"
+#include "core/model.h"
+#include "core/organize.h"
+
+namespace gaga {
+
+// Bumped whenever a stage's output for the same inputs may change, so that a
+// new engine never serves a stale cached space.
+inline constexpr char kEngineVersion[] = "gaga-engine-2026.12-1";
+
+// Explore Space: the limb chain (every joint, base and keyframe, the root's
+// world orientation) and the sampling parameters.
+std::string CanonicalExploreInputs(const Limb& limb, const SamplingParams& sampling);
+
+// Organize Space: the resolved parameters (step length in cm, tolerance in
+// degrees, step width, duty factor, box count) and the explore key it consumes.
+std::string CanonicalOrganizeInputs(const OrganizeParams& params, const std::string& explore_key);
+
+}  // namespace gaga
+
+#endif  // GAGA_CORE_STAGE_KEYS_H_

@@ -1,0 +1,8 @@
+# storage/: SQLite. The stage cache and (later) job records.
+find_package(SQLite3 REQUIRED)
+find_package(OpenSSL REQUIRED)
+add_library(gaga_storage stage_cache.cc space_codec.cc)
+target_include_directories(gaga_storage PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(gaga_storage
+  PUBLIC gaga_core absl::status absl::statusor
+  PRIVATE SQLite::SQLite3 OpenSSL::Crypto spdlog::spdlog gaga_warnings)

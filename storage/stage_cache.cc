@@ -1,0 +1,268 @@
+#include "storage/stage_cache.h"
+
+#include <openssl/evp.h>
+#include <sqlite3.h>
+
+#include "absl/strings/str_cat.h"
+#include "spdlog/spdlog.h"
+
+namespace gaga {
+
+std::string Sha256Hex(std::string_view data) {
+  unsigned char digest[EVP_MAX_MD_SIZE];
+  unsigned int len = 0;
+  EVP_Digest(data.data(), data.size(), digest, &len, EVP_sha256(), nullptr);
+  static const char* kHex = "0123456789abcdef";
+  std::string out;
+  out.reserve(2 * len);
+  for (unsigned int i = 0; i < len; ++i) {
+    out.push_back(kHex[digest[i] >> 4]);
+    out.push_back(kHex[digest[i] & 15]);
+  }
+  return out;
+}
+
+namespace {
+
+// A prepared statement, finalized on scope exit.
+class Stmt {
+ public:
+  Stmt(sqlite3* db, const char* sql) { rc_ = sqlite3_prepare_v2(db, sql, -1, &s_, nullptr); }
+  ~Stmt() { sqlite3_finalize(s_); }
+  bool ok() const { return rc_ == SQLITE_OK; }
+  sqlite3_stmt* get() { return s_; }
+  void Text(int i, const std::string& v) { sqlite3_bind_text(s_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT); }
+  void Blob(int i, std::string_view v) {
+    sqlite3_bind_blob64(s_, i, v.data(), v.size(), SQLITE_STATIC);
+  }
+  void Int(int i, int64_t v) { sqlite3_bind_int64(s_, i, v); }
+  int Step() { return sqlite3_step(s_); }
+
+ private:
+  sqlite3_stmt* s_ = nullptr;
+  int rc_;
+};
+
+absl::Status SqlError(sqlite3* db, const char* what) {
+  return absl::InternalError(absl::StrCat("cache: ", what, ": ", sqlite3_errmsg(db)));
+}
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<StageCache>> StageCache::Open(const std::string& path, const CacheOptions& options) {
+  sqlite3* db = nullptr;
+  if (sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX, nullptr) !=
+      SQLITE_OK) {
+    const std::string msg = db ? sqlite3_errmsg(db) : "out of memory";
+    sqlite3_close(db);
+    return absl::UnavailableError(absl::StrCat("cache: cannot open database '", path, "': ", msg));
+  }
+  std::unique_ptr<StageCache> cache(new StageCache(db, options));
+  sqlite3_busy_timeout(db, options.busy_timeout_ms);
+  // page_size takes effect only before the first table is created.
+  const std::string pragmas = absl::StrCat(
+      "PRAGMA page_size=16384; PRAGMA journal_mode=WAL; PRAGMA synchronous=NORMAL; PRAGMA mmap_size=",
+      options.mmap_bytes, "; PRAGMA secure_delete=OFF; PRAGMA foreign_keys=ON;");
+  if (absl::Status s = cache->Exec(pragmas.c_str()); !s.ok()) return s;
+  if (absl::Status s = cache->Exec(
+          "CREATE TABLE IF NOT EXISTS stage_blobs ("
+          "  key TEXT PRIMARY KEY,"
+          "  stage TEXT NOT NULL,"
+          "  parent TEXT REFERENCES stage_blobs(key) ON DELETE CASCADE,"
+          "  bytes INTEGER NOT NULL,"
+          "  sha256 TEXT NOT NULL,"
+          "  last_used INTEGER NOT NULL);"
+          // The blob lives in its own table so that touching last_used does
+          // not rewrite a 100 MB record.
+          "CREATE TABLE IF NOT EXISTS stage_data ("
+          "  key TEXT PRIMARY KEY REFERENCES stage_blobs(key) ON DELETE CASCADE,"
+          "  data BLOB NOT NULL);"
+          "CREATE INDEX IF NOT EXISTS stage_blobs_lru ON stage_blobs(last_used);"
+          "CREATE INDEX IF NOT EXISTS stage_blobs_parent ON stage_blobs(parent);"
+          "CREATE TABLE IF NOT EXISTS stage_counters ("
+          "  stage TEXT PRIMARY KEY, hits INTEGER NOT NULL DEFAULT 0, misses INTEGER NOT NULL DEFAULT 0);");
+      !s.ok()) {
+    return s;
+  }
+  return cache;
+}
+
+StageCache::~StageCache() { sqlite3_close(db_); }
+
+absl::Status StageCache::Exec(const char* sql) {
+  char* err = nullptr;
+  if (sqlite3_exec(db_, sql, nullptr, nullptr, &err) != SQLITE_OK) {
+    const std::string msg = err ? err : "unknown error";
+    sqlite3_free(err);
+    return absl::InternalError(absl::StrCat("cache: ", msg));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status StageCache::CountLocked(const std::string& stage, bool hit) {
+  Stmt st(db_, hit ? "INSERT INTO stage_counters(stage, hits) VALUES(?1, 1) "
+                     "ON CONFLICT(stage) DO UPDATE SET hits = hits + 1"
+                   : "INSERT INTO stage_counters(stage, misses) VALUES(?1, 1) "
+                     "ON CONFLICT(stage) DO UPDATE SET misses = misses + 1");
+  if (!st.ok()) return SqlError(db_, "count");
+  st.Text(1, stage);
+  if (st.Step() != SQLITE_DONE) return SqlError(db_, "count");
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::optional<std::string>> StageCache::Get(const std::string& stage, const std::string& key) {
+  std::lock_guard lock(mu_);
+  std::optional<std::string> blob;
+  std::string stored_sha;
+  {
+    // Metadata first, then the blob through incremental I/O straight into
+    // the result buffer (no intermediate copy of a 100 MB value).
+    Stmt st(db_, "SELECT b.sha256, b.bytes, d.rowid FROM stage_blobs b JOIN stage_data d ON d.key = b.key "
+                 "WHERE b.key = ?1 AND b.stage = ?2");
+    if (!st.ok()) return SqlError(db_, "get");
+    st.Text(1, key);
+    st.Text(2, stage);
+    if (st.Step() == SQLITE_ROW) {
+      stored_sha.assign(reinterpret_cast<const char*>(sqlite3_column_text(st.get(), 0)));
+      const int64_t n = sqlite3_column_int64(st.get(), 1);
+      const int64_t rowid = sqlite3_column_int64(st.get(), 2);
+      sqlite3_blob* handle = nullptr;
+      if (sqlite3_blob_open(db_, "main", "stage_data", "data", rowid, 0, &handle) != SQLITE_OK) {
+        sqlite3_blob_close(handle);
+        return SqlError(db_, "get blob");
+      }
+      std::string data(static_cast<size_t>(std::max<int64_t>(0, sqlite3_blob_bytes(handle))), '\0');
+      const int rc = sqlite3_blob_read(handle, data.data(), static_cast<int>(data.size()), 0);
+      sqlite3_blob_close(handle);
+      if (rc != SQLITE_OK) return SqlError(db_, "read blob");
+      if (static_cast<int64_t>(data.size()) != n) stored_sha.clear();  // length mismatch: treat as corrupt
+      blob = std::move(data);
+    }
+  }
+  if (blob && Sha256Hex(*blob) != stored_sha) {
+    spdlog::warn("cache: {} entry {} failed its checksum; dropped and recomputed", stage, key.substr(0, 12));
+    Stmt del(db_, "DELETE FROM stage_blobs WHERE key = ?1");
+    del.Text(1, key);
+    del.Step();
+    blob.reset();
+  }
+  if (blob) {
+    Stmt touch(db_, "UPDATE stage_blobs SET last_used = (SELECT COALESCE(MAX(last_used), 0) + 1 FROM stage_blobs) "
+                    "WHERE key = ?1");
+    touch.Text(1, key);
+    touch.Step();
+  }
+  if (absl::Status s = CountLocked(stage, blob.has_value()); !s.ok()) return s;
+  return blob;
+}
+
+absl::Status StageCache::Put(const std::string& stage, const std::string& key, const std::string& parent_key,
+                             std::string_view blob) {
+  std::lock_guard lock(mu_);
+  if (absl::Status s = Exec("BEGIN IMMEDIATE"); !s.ok()) return s;
+  {
+    // Replacing an entry removes its old blob and its dependents first.
+    Stmt del(db_, "DELETE FROM stage_blobs WHERE key = ?1");
+    del.Text(1, key);
+    if (del.Step() != SQLITE_DONE) {
+      (void)Exec("ROLLBACK");
+      return SqlError(db_, "put");
+    }
+  }
+  Stmt st(db_, "INSERT INTO stage_blobs(key, stage, parent, bytes, sha256, last_used) "
+               "VALUES(?1, ?2, ?3, ?4, ?5, (SELECT COALESCE(MAX(last_used), 0) + 1 FROM stage_blobs))");
+  if (!st.ok()) {
+    (void)Exec("ROLLBACK");
+    return SqlError(db_, "put");
+  }
+  st.Text(1, key);
+  st.Text(2, stage);
+  if (parent_key.empty()) {
+    sqlite3_bind_null(st.get(), 3);
+  } else {
+    st.Text(3, parent_key);
+  }
+  st.Int(4, static_cast<int64_t>(blob.size()));
+  st.Text(5, Sha256Hex(blob));
+  if (st.Step() != SQLITE_DONE) {
+    const absl::Status err = SqlError(db_, "put (is the parent entry present?)");
+    (void)Exec("ROLLBACK");
+    return err;
+  }
+  Stmt data(db_, "INSERT INTO stage_data(key, data) VALUES(?1, ?2)");
+  data.Text(1, key);
+  data.Blob(2, blob);
+  if (data.Step() != SQLITE_DONE) {
+    const absl::Status err = SqlError(db_, "put blob");
+    (void)Exec("ROLLBACK");
+    return err;
+  }
+  if (absl::Status s = EvictLocked(key); !s.ok()) {
+    (void)Exec("ROLLBACK");
+    return s;
+  }
+  if (absl::Status s = Exec("COMMIT"); !s.ok()) return s;
+  // Move a large blob out of the WAL into the main file now, so that reads do
+  // not walk the WAL index page by page (best effort; readers may hold it).
+  if (blob.size() > (size_t{8} << 20)) (void)Exec("PRAGMA wal_checkpoint(PASSIVE)");
+  return absl::OkStatus();
+}
+
+absl::Status StageCache::EvictLocked(const std::string& keep_key) {
+  while (true) {
+    int64_t total = 0;
+    {
+      Stmt st(db_, "SELECT COALESCE(SUM(bytes), 0) FROM stage_blobs");
+      if (!st.ok() || st.Step() != SQLITE_ROW) return SqlError(db_, "evict");
+      total = sqlite3_column_int64(st.get(), 0);
+    }
+    if (total <= options_.max_bytes) return absl::OkStatus();
+    // The least recently used entry that is neither the new one nor its ancestor.
+    Stmt victim(db_, "SELECT key FROM stage_blobs WHERE key != ?1 AND key NOT IN "
+                     "(SELECT parent FROM stage_blobs WHERE key = ?1 AND parent IS NOT NULL) "
+                     "ORDER BY last_used LIMIT 1");
+    victim.Text(1, keep_key);
+    if (!victim.ok() || victim.Step() != SQLITE_ROW) return absl::OkStatus();  // nothing else to evict
+    const std::string key(reinterpret_cast<const char*>(sqlite3_column_text(victim.get(), 0)));
+    Stmt del(db_, "DELETE FROM stage_blobs WHERE key = ?1");
+    del.Text(1, key);
+    if (del.Step() != SQLITE_DONE) return SqlError(db_, "evict");
+  }
+}
+
+absl::StatusOr<bool> StageCache::Erase(const std::string& key) {
+  std::lock_guard lock(mu_);
+  Stmt del(db_, "DELETE FROM stage_blobs WHERE key = ?1");
+  del.Text(1, key);
+  if (del.Step() != SQLITE_DONE) return SqlError(db_, "erase");
+  return sqlite3_changes(db_) > 0;
+}
+
+absl::Status StageCache::Clear() {
+  std::lock_guard lock(mu_);
+  return Exec("DELETE FROM stage_blobs");
+}
+
+absl::StatusOr<std::map<std::string, StageCounters>> StageCache::Stats() {
+  std::lock_guard lock(mu_);
+  std::map<std::string, StageCounters> out;
+  {
+    Stmt st(db_, "SELECT stage, COUNT(*), COALESCE(SUM(bytes), 0) FROM stage_blobs GROUP BY stage");
+    if (!st.ok()) return SqlError(db_, "stats");
+    while (st.Step() == SQLITE_ROW) {
+      StageCounters& c = out[reinterpret_cast<const char*>(sqlite3_column_text(st.get(), 0))];
+      c.entries = sqlite3_column_int64(st.get(), 1);
+      c.bytes = sqlite3_column_int64(st.get(), 2);
+    }
+  }
+  Stmt st(db_, "SELECT stage, hits, misses FROM stage_counters");
+  if (!st.ok()) return SqlError(db_, "stats");
+  while (st.Step() == SQLITE_ROW) {
+    StageCounters& c = out[reinterpret_cast<const char*>(sqlite3_column_text(st.get(), 0))];
+    c.hits = sqlite3_column_int64(st.get(), 1);
+    c.misses = sqlite3_column_int64(st.get(), 2);
+  }
+  return out;
+}
+
+}  // namespace gaga

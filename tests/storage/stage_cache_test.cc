@@ -1,0 +1,231 @@
+// The SQLite stage cache against a real database file: round trips, checksum
+// failures, LRU eviction, dependent entries, key canonicality, and reuse of
+// cached spaces by whole jobs.
+#include "storage/stage_cache.h"
+
+#include <sqlite3.h>
+
+#include <filesystem>
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "core/pipeline.h"
+#include "core/stage_keys.h"
+#include "server/job_runner.h"
+#include "server/job_spec.h"
+#include "server/model_io.h"
+#include "storage/space_codec.h"
+
+namespace gaga {
+namespace {
+
+class TempDb {
+ public:
+  TempDb() {
+    dir_ = std::filesystem::temp_directory_path() /
+           ("gaga_cache_test_" + std::to_string(::getpid()) + "_" + std::to_string(counter_++));
+    std::filesystem::create_directories(dir_);
+  }
+  ~TempDb() { std::filesystem::remove_all(dir_); }
+  std::string path() const { return (dir_ / "cache.db").string(); }
+
+ private:
+  static inline int counter_ = 0;
+  std::filesystem::path dir_;
+};
+
+std::string Blob(size_t n, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::string s(n, '\0');
+  for (char& c : s) c = static_cast<char>(rng());
+  return s;
+}
+
+int64_t PragmaInt(sqlite3* db, const char* sql) {
+  sqlite3_stmt* st = nullptr;
+  sqlite3_prepare_v2(db, sql, -1, &st, nullptr);
+  int64_t v = -1;
+  if (sqlite3_step(st) == SQLITE_ROW) v = sqlite3_column_int64(st, 0);
+  sqlite3_finalize(st);
+  return v;
+}
+
+TEST(StageCache, RoundTripCountsHitsAndMissesAndUsesLargeBlobSettings) {
+  TempDb tmp;
+  auto cache = StageCache::Open(tmp.path());
+  ASSERT_TRUE(cache.ok()) << cache.status();
+  EXPECT_EQ(PragmaInt((*cache)->db(), "PRAGMA page_size"), 16384);
+  sqlite3_stmt* st = nullptr;
+  sqlite3_prepare_v2((*cache)->db(), "PRAGMA journal_mode", -1, &st, nullptr);
+  ASSERT_EQ(sqlite3_step(st), SQLITE_ROW);
+  EXPECT_STREQ(reinterpret_cast<const char*>(sqlite3_column_text(st, 0)), "wal");
+  sqlite3_finalize(st);
+
+  const std::string a = Blob(1 << 20, 1);
+  EXPECT_FALSE((*(*cache)->Get("explore", "k1")).has_value());
+  ASSERT_TRUE((*cache)->Put("explore", "k1", "", a).ok());
+  auto got = (*cache)->Get("explore", "k1");
+  ASSERT_TRUE(got.ok() && got->has_value());
+  EXPECT_EQ(**got, a);
+  // The stage is part of the lookup.
+  EXPECT_FALSE((*(*cache)->Get("organize", "k1")).has_value());
+  auto stats = *(*cache)->Stats();
+  EXPECT_EQ(stats["explore"].entries, 1);
+  EXPECT_EQ(stats["explore"].bytes, 1 << 20);
+  EXPECT_EQ(stats["explore"].hits, 1);
+  EXPECT_EQ(stats["explore"].misses, 1);
+  EXPECT_EQ(stats["organize"].misses, 1);
+  // Entries and counters survive reopening the file.
+  cache->reset();
+  auto reopened = StageCache::Open(tmp.path());
+  ASSERT_TRUE(reopened.ok());
+  EXPECT_EQ(*(*(*reopened)->Get("explore", "k1")), a);
+  EXPECT_EQ((*(*reopened)->Stats())["explore"].hits, 2);
+}
+
+TEST(StageCache, ACorruptedBlobIsDetectedDroppedAndReportedAsAMiss) {
+  TempDb tmp;
+  auto cache = *StageCache::Open(tmp.path());
+  ASSERT_TRUE(cache->Put("explore", "k", "", Blob(50000, 2)).ok());
+  ASSERT_TRUE(cache->Put("organize", "child", "k", Blob(1000, 3)).ok());
+  // Flip bytes in the stored blob behind the cache's back.
+  ASSERT_EQ(sqlite3_exec(cache->db(), "UPDATE stage_data SET data = zeroblob(50000) WHERE key = 'k'", nullptr, nullptr,
+                         nullptr),
+            SQLITE_OK);
+  auto got = cache->Get("explore", "k");
+  ASSERT_TRUE(got.ok());
+  EXPECT_FALSE(got->has_value());
+  // Dropped, with its dependent.
+  EXPECT_EQ(PragmaInt(cache->db(), "SELECT COUNT(*) FROM stage_blobs"), 0);
+  EXPECT_FALSE((*cache->Get("organize", "child")).has_value());
+}
+
+TEST(StageCache, LeastRecentlyUsedEntriesAreEvictedUnderTheCap) {
+  TempDb tmp;
+  CacheOptions opts;
+  opts.max_bytes = 250000;
+  auto cache = *StageCache::Open(tmp.path(), opts);
+  ASSERT_TRUE(cache->Put("explore", "a", "", Blob(100000, 1)).ok());
+  ASSERT_TRUE(cache->Put("explore", "b", "", Blob(100000, 2)).ok());
+  ASSERT_TRUE((*cache->Get("explore", "a")).has_value());  // a is now more recent than b
+  ASSERT_TRUE(cache->Put("explore", "c", "", Blob(100000, 3)).ok());
+  EXPECT_TRUE((*cache->Get("explore", "a")).has_value());
+  EXPECT_FALSE((*cache->Get("explore", "b")).has_value());
+  EXPECT_TRUE((*cache->Get("explore", "c")).has_value());
+  EXPECT_LE((*cache->Stats())["explore"].bytes, opts.max_bytes);
+}
+
+TEST(StageCache, AnEntryWhoseParentIsEvictedIsNeverServed) {
+  TempDb tmp;
+  CacheOptions opts;
+  opts.max_bytes = 250000;
+  auto cache = *StageCache::Open(tmp.path(), opts);
+  ASSERT_TRUE(cache->Put("explore", "e1", "", Blob(100000, 1)).ok());
+  ASSERT_TRUE(cache->Put("organize", "o1", "e1", Blob(10000, 2)).ok());
+  ASSERT_TRUE((*cache->Get("organize", "o1")).has_value());  // o1 recent, e1 old
+  ASSERT_TRUE(cache->Put("explore", "e2", "", Blob(100000, 3)).ok());
+  ASSERT_TRUE(cache->Put("explore", "e3", "", Blob(100000, 4)).ok());  // evicts e1 (LRU)
+  EXPECT_FALSE((*cache->Get("explore", "e1")).has_value());
+  EXPECT_FALSE((*cache->Get("organize", "o1")).has_value());
+  // A put naming a missing parent is refused rather than stored orphaned.
+  EXPECT_FALSE(cache->Put("organize", "o2", "nope", Blob(10, 5)).ok());
+}
+
+TEST(SpaceCodec, ExploredAndConstrainedSpacesRoundTripAndTruncationIsDataLoss) {
+  const Model m = *LoadModel("apatosaurus");
+  LimbSpace space;
+  ASSERT_TRUE(RunExploreStage(m.hind, {8.0, 5.0}, 2, {}, &space).ok());
+  ConstrainedSpace cs;
+  ASSERT_TRUE(RunOrganizeStage(m.hind, space, {}, 2, {}, &cs).ok());
+  const std::string a = EncodeLimbSpace(space), b = EncodeConstrainedSpace(cs);
+  LimbSpace space2;
+  ConstrainedSpace cs2;
+  ASSERT_TRUE(DecodeLimbSpace(a, &space2).ok());
+  ASSERT_TRUE(DecodeConstrainedSpace(b, &cs2).ok());
+  EXPECT_EQ(space2.positions_cm, space.positions_cm);
+  EXPECT_EQ(space2.angles_rad, space.angles_rad);
+  EXPECT_EQ(space2.grid.values, space.grid.values);
+  EXPECT_EQ(space2.hip_height_cm, space.hip_height_cm);
+  EXPECT_EQ(cs2.samples, cs.samples);
+  EXPECT_EQ(cs2.siblings, cs.siblings);
+  EXPECT_EQ(cs2.back, cs.back);
+  EXPECT_EQ(cs2.slice_items, cs.slice_items);
+  EXPECT_EQ(cs2.grid.nz, cs.grid.nz);
+  EXPECT_EQ(EncodeConstrainedSpace(cs2), b);
+  EXPECT_EQ(DecodeLimbSpace(a.substr(0, a.size() - 7), &space2).code(), absl::StatusCode::kDataLoss);
+  EXPECT_EQ(DecodeConstrainedSpace(b.substr(0, 100), &cs2).code(), absl::StatusCode::kDataLoss);
+  EXPECT_EQ(DecodeConstrainedSpace(a, &cs2).code(), absl::StatusCode::kDataLoss);  // wrong kind of blob
+}
+
+TEST(StageKeys, KeysChangeExactlyWhenTheStageInputsDo) {
+  const Model m = *LoadModel("dog");
+  const SamplingParams s5{5.0, 5.0};
+  const std::string base = CanonicalExploreInputs(m.hind, s5);
+  EXPECT_EQ(base, CanonicalExploreInputs(m.hind, s5));
+  EXPECT_NE(base, CanonicalExploreInputs(m.hind, {4.0, 5.0}));
+  EXPECT_NE(base, CanonicalExploreInputs(m.hind, {5.0, 5.0, SamplingRule::kDissertation}));
+  EXPECT_NE(base, CanonicalExploreInputs(m.fore.value(), s5));
+  Limb changed = m.hind;
+  changed.joints[1].fdofs[0].max.r_deg[0] += 1e-9;  // any keyframe bit
+  EXPECT_NE(base, CanonicalExploreInputs(changed, s5));
+  Limb negzero = m.hind;
+  negzero.joints[0].base.r_deg[0] = -0.0;  // -0 and +0 are the same input
+  EXPECT_EQ(base, CanonicalExploreInputs(negzero, s5));
+  OrganizeParams p;
+  p.step_length_cm = 50;
+  const std::string ok = CanonicalOrganizeInputs(p, "E");
+  EXPECT_NE(ok, CanonicalOrganizeInputs(p, "F"));
+  OrganizeParams q = p;
+  q.threads = 7;  // not an input of the result
+  EXPECT_EQ(ok, CanonicalOrganizeInputs(q, "E"));
+  q.box_count = 51;
+  EXPECT_NE(ok, CanonicalOrganizeInputs(q, "E"));
+}
+
+v1::JobResult RunSpec(const std::string& json, StageCache* cache) {
+  auto spec = ParseJobSpecJson(json);
+  EXPECT_TRUE(spec.ok()) << spec.status();
+  auto job = ResolveJobSpec(*spec, false);
+  EXPECT_TRUE(job.ok()) << job.status();
+  auto out = RunJob(*job, {2, {}, cache});
+  EXPECT_TRUE(out.ok()) << out.status();
+  return out.ok() ? out->result : v1::JobResult{};
+}
+
+bool Cached(const v1::JobResult& r, const std::string& stage) {
+  for (const auto& s : r.stages())
+    if (s.stage() == stage) return s.cached();
+  return false;
+}
+
+TEST(StageCache, GaOnlyChangesReuseBothSpacesAndOrganizeChangesReuseTheExploredOne) {
+  TempDb tmp;
+  auto cache = *StageCache::Open(tmp.path());
+  const std::string base = R"({"model": "apatosaurus", "explore": {"angular_resolution_deg": 6},
+                              "ga": {"population": 100, "iterations": 50, "seed": 1}})";
+  const v1::JobResult cold = RunSpec(base, cache.get());
+  EXPECT_FALSE(Cached(cold, "explore"));
+  EXPECT_FALSE(Cached(cold, "organize"));
+  const v1::JobResult seed2 = RunSpec(R"({"model": "apatosaurus", "explore": {"angular_resolution_deg": 6},
+                              "ga": {"population": 100, "iterations": 50, "seed": 2}})",
+                                      cache.get());
+  EXPECT_TRUE(Cached(seed2, "explore"));
+  EXPECT_TRUE(Cached(seed2, "organize"));
+  EXPECT_EQ(seed2.organize().constrained_count(), cold.organize().constrained_count());
+  // The same spec again gives the same gait from the cached spaces.
+  const v1::JobResult warm = RunSpec(base, cache.get());
+  EXPECT_EQ(warm.gait().fitness(), cold.gait().fitness());
+  const v1::JobResult boxes = RunSpec(R"({"model": "apatosaurus", "explore": {"angular_resolution_deg": 6},
+                              "organize": {"box_count": 40}, "ga": {"population": 100, "iterations": 50}})",
+                                      cache.get());
+  EXPECT_TRUE(Cached(boxes, "explore"));
+  EXPECT_FALSE(Cached(boxes, "organize"));
+  auto stats = *cache->Stats();
+  EXPECT_EQ(stats["explore"].entries, 1);
+  EXPECT_EQ(stats["organize"].entries, 2);
+  EXPECT_EQ(stats["explore"].hits, 3);
+}
+
+}  // namespace
+}  // namespace gaga
