@@ -133,10 +133,14 @@ int StandModel(const std::string& file, const std::string& axis, double sprawl_d
     return kExitUsage;
   }
   // The animal's right is the side of the root-frame lateral axis on which the
-  // first joint (hip or scapula) sits; -axis when it sits on the midline.
+  // right foot stands at neutral (a print on its own side of the trackway);
+  // when the foot is within 5 cm of the midline, the side of the first joint
+  // (hip or scapula); -axis when that too is on the midline.
   auto print = [&](const char* name, const gaga::Limb& limb) {
     gaga::Vec3 rightward{};
-    const double side = limb.joints.front().base.t_cm[axes.at(axis)];
+    const std::vector<double> zeros(limb.FdofCount(), 0.0);
+    const double foot = gaga::ChainTransform(limb, zeros).p[axes.at(axis)];
+    const double side = std::fabs(foot) > 5.0 ? foot : limb.joints.front().base.t_cm[axes.at(axis)];
     rightward[axes.at(axis)] = side > 0 ? 1.0 : -1.0;
     absl::StatusOr<std::array<double, 3>> r = gaga::SolveStandingOrientation(limb, rightward);
     if (!r.ok()) {
@@ -148,8 +152,8 @@ int StandModel(const std::string& file, const std::string& axis, double sprawl_d
       // foot moves outward (to -x for a right limb) by sprawl_deg.
       const gaga::Mat3 R0 = gaga::RotationFromEuler({(*r)[0] * gaga::kDegToRad, (*r)[1] * gaga::kDegToRad,
                                                       (*r)[2] * gaga::kDegToRad});
-      const std::vector<double> zeros(limb.FdofCount(), 0.0);
-      const gaga::Vec3 d = gaga::ChainTransform(limb, zeros).p;
+      const std::vector<double> zero_values(limb.FdofCount(), 0.0);
+      const gaga::Vec3 d = gaga::ChainTransform(limb, zero_values).p;
       gaga::Mat3 best = R0;
       double best_x = 1e300;
       for (double sign : {1.0, -1.0}) {

@@ -69,8 +69,10 @@ TEST(Models, EveryNeutralPoseStands) {
         EXPECT_LT(X.p.y, n->hip_height_cm * 1.15);
         EXPECT_GT(X.p.y, -kBelowTolCm);
       }
-      // The right limb's first joint (hip or scapula) is not left of the root (-x is right).
-      EXPECT_LE(joints.front().p.x, 0.0);
+      // The right foot stands on the right (-x) of the sagittal plane, or,
+      // when it is within 5 cm of the midline, the right hip or scapula does.
+      const double foot_x = joints.back().p.x;
+      EXPECT_LE(std::fabs(foot_x) > 5.0 ? foot_x : joints.front().p.x, 0.0);
     }
   }
 }
