@@ -37,6 +37,7 @@ if(NOT GAGA_CORE_ONLY)
   add_subdirectory(proto)
   add_subdirectory(storage)
   add_subdirectory(server)
+  add_subdirectory(client)
 endif()
 
 if(GAGA_BUILD_TESTS)

@@ -141,6 +141,15 @@ absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& optio
   r.set_model(job.model.name);
   r.set_limb(std::string(LimbKindName(job.limb)));
   Stopwatch clock;
+  // A copy of the control per stage whose progress names the stage.
+  auto stage_control = [&](const char* stage) {
+    StageControl c = options.control;
+    if (options.on_stage) {
+      options.on_stage(stage, 0.0);
+      c.on_progress = [cb = options.on_stage, stage](double f) { cb(stage, f); };
+    }
+    return c;
+  };
 
   // Explore Space, through the cache when there is one.
   LimbSpace space;
@@ -159,10 +168,14 @@ absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& optio
     }
   }
   if (!explore_cached) {
-    if (absl::Status s = RunExploreStage(limb, job.sampling, threads, options.control, &space); !s.ok()) return s;
+    if (absl::Status s = RunExploreStage(limb, job.sampling, threads, stage_control("explore"), &space); !s.ok()) {
+      return s;
+    }
+    if (options.control.IsCancelled()) return absl::CancelledError("explore: cancelled");
     if (options.cache) {
       if (absl::Status s = options.cache->Put("explore", explore_key, "", EncodeLimbSpace(space)); !s.ok()) return s;
     }
+    if (options.control.IsCancelled()) return absl::CancelledError("explore: cancelled");
   }
   const double t_explore = clock.Lap();
   FillExplore(limb, space, t_explore, threads, r.mutable_explore());
@@ -190,7 +203,7 @@ absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& optio
   if (!organize_cached) {
     OrganizeParams p = *organize;
     p.threads = threads;
-    p.control = options.control;
+    p.control = stage_control("organize");
     if (absl::Status s = OrganizeSpace(space, p, &cs); !s.ok()) return s;
     if (options.cache) {
       if (absl::Status s = options.cache->Put("organize", organize_key, explore_key, EncodeConstrainedSpace(cs));
@@ -203,11 +216,13 @@ absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& optio
   FillOrganize(space, cs, t_organize, r.mutable_organize());
   AddStage(&r, "organize", t_organize, organize_cached);
 
-  absl::StatusOr<PathResult> path = RunFindPathStage(space, cs, job.biped.find_path, options.control);
+  absl::StatusOr<PathResult> path = RunFindPathStage(space, cs, job.biped.find_path, stage_control("find_path"));
   if (!path.ok()) return path.status();
   const double t_path = clock.Lap();
   AddStage(&r, "find_path", t_path, false);
 
+  if (options.on_stage) options.on_stage("animate", 0.0);
+  if (options.control.IsCancelled()) return absl::CancelledError("animate: cancelled");
   absl::StatusOr<AnimationResult> anim = RunAnimateStage(limb, space, cs, *path, job.biped.animate);
   if (!anim.ok()) return anim.status();
   const Trackway tw = ComputeTrackway(anim->animation);

@@ -5,6 +5,7 @@
 #ifndef GAGA_SERVER_JOB_RUNNER_H_
 #define GAGA_SERVER_JOB_RUNNER_H_
 
+#include <functional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -24,6 +25,9 @@ struct RunOptions {
   // Optional stage cache for Explore and Organize Space (not owned). Outputs are
   // looked up by their keys and stored after a miss.
   StageCache* cache = nullptr;
+  // Optional: called with the current stage name ("explore", "organize",
+  // "find_path", "animate") and that stage's fraction done; thread-safe and cheap.
+  std::function<void(const char* stage, double fraction)> on_stage;
 };
 
 struct JobOutput {

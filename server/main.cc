@@ -11,7 +11,16 @@
 #include <iostream>
 #include <sstream>
 
+#include <csignal>
+#include <pthread.h>
+
 #include "CLI/CLI.hpp"
+#include "grpcpp/ext/proto_server_reflection_plugin.h"
+#include "grpcpp/grpcpp.h"
+#include "grpcpp/health_check_service_interface.h"
+#include "server/grpc_service.h"
+#include "server/job_manager.h"
+#include "storage/job_store.h"
 #include "google/protobuf/util/json_util.h"
 #include "server/job_runner.h"
 #include "server/job_spec.h"
@@ -174,6 +183,65 @@ int StandModel(const std::string& file, const std::string& axis, double sprawl_d
   return 0;
 }
 
+struct ServeFlags {
+  std::string grpc_listen = "127.0.0.1:50051";
+  std::string db = "gaga.db";
+  int workers = 0;
+  int threads_per_job = 0;
+  int max_queue = 256;
+  int64_t cache_max_mb = 8192;
+};
+
+// gaga-server serve: the gRPC service over the SQLite store and stage cache
+// until SIGTERM or SIGINT, then a graceful shutdown (health NOT_SERVING, no new
+// jobs, running jobs interrupted and left queued for the next start).
+int Serve(const ServeFlags& f) {
+  // Block the shutdown signals in every thread; one thread waits for them.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  gaga::CacheOptions cache_options;
+  cache_options.max_bytes = f.cache_max_mb << 20;
+  auto cache = gaga::StageCache::Open(f.db, cache_options);
+  if (!cache.ok()) return PrintStatus(cache.status(), kExitFailed);
+  auto store = gaga::JobStore::Open(f.db);
+  if (!store.ok()) return PrintStatus(store.status(), kExitFailed);
+  gaga::JobManagerOptions jm;
+  jm.workers = f.workers;
+  jm.threads_per_job = f.threads_per_job > 0 ? f.threads_per_job : 1;
+  jm.max_queue = f.max_queue;
+  auto jobs = gaga::JobManager::Create(store->get(), cache->get(), jm);
+  if (!jobs.ok()) return PrintStatus(jobs.status(), kExitFailed);
+
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  gaga::JobServiceImpl service(jobs->get());
+  grpc::ServerBuilder builder;
+  int port = 0;
+  builder.AddListeningPort(f.grpc_listen, grpc::InsecureServerCredentials(), &port);
+  builder.RegisterService(&service);
+  builder.SetMaxReceiveMessageSize(4 << 20);
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  if (!server || port == 0) {
+    std::cerr << "error: --grpc-listen: cannot listen on '" << f.grpc_listen << "'\n";
+    return kExitUsage;
+  }
+  (*jobs)->Start();
+  spdlog::info("gaga-server: gRPC on {} (port {}), database {}", f.grpc_listen, port, f.db);
+  std::printf("listening grpc %d\n", port);
+  std::fflush(stdout);
+  int sig = 0;
+  sigwait(&signals, &sig);
+  spdlog::info("gaga-server: signal {}; shutting down", sig);
+  server->GetHealthCheckService()->SetServingStatus(false);
+  (*jobs)->Shutdown();
+  server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -195,6 +263,19 @@ int main(int argc, char** argv) {
   stand->add_option("--lateral", axis, "Root-frame lateral axis (x, y or z)")->required();
   stand->add_option("--sprawl", sprawl, "Tilt the standing limb outward about the forward axis, degrees")
       ->check(CLI::Range(0.0, 85.0));
+  ServeFlags serve_flags;
+  CLI::App* serve = app.add_subcommand("serve", "Run the gRPC service");
+  serve->add_option("--grpc-listen", serve_flags.grpc_listen, "gRPC address (host:port)")->capture_default_str();
+  serve->add_option("--db", serve_flags.db, "SQLite file for jobs and the stage cache")->capture_default_str();
+  serve->add_option("--workers", serve_flags.workers, "Concurrent jobs (0 = cores)")->check(CLI::Range(0, 256));
+  serve->add_option("--threads-per-job", serve_flags.threads_per_job, "Threads inside one job (default 1)")
+      ->check(CLI::Range(0, 256));
+  serve->add_option("--max-queue", serve_flags.max_queue, "Pending jobs before RESOURCE_EXHAUSTED")
+      ->check(CLI::Range(1, 1000000))
+      ->capture_default_str();
+  serve->add_option("--cache-max-mb", serve_flags.cache_max_mb, "Stage cache size cap, MiB")
+      ->check(CLI::Range(int64_t{1}, int64_t{1} << 30))
+      ->capture_default_str();
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -203,5 +284,9 @@ int main(int argc, char** argv) {
   spdlog::set_level(spdlog::level::warn);
   if (*run) return Run(spec_path, out_dir, threads, summary, db_path);
   if (*stand) return StandModel(model_file, axis, sprawl);
+  if (*serve) {
+    spdlog::set_level(spdlog::level::info);
+    return Serve(serve_flags);
+  }
   return kExitUsage;
 }

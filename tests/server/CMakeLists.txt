@@ -8,3 +8,9 @@ endfunction()
 
 gaga_server_test(model_io_test)
 gaga_server_test(job_spec_test)
+
+add_executable(service_test service_test.cc)
+target_link_libraries(service_test PRIVATE gaga_service GTest::gtest_main gaga_warnings)
+target_compile_definitions(service_test PRIVATE GAGA_CLIENT_BIN="$<TARGET_FILE:gaga>")
+add_dependencies(service_test gaga)
+gtest_discover_tests(service_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service)

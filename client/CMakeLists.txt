@@ -1,0 +1,3 @@
+# client/: the gaga CLI. Links the compiled proto and gRPC only.
+add_executable(gaga main.cc)
+target_link_libraries(gaga PRIVATE gaga_proto gRPC::grpc++ CLI11::CLI11 gaga_warnings)

@@ -1,0 +1,64 @@
+#include "server/grpc_service.h"
+
+#include "server/job_spec.h"
+
+namespace gaga {
+
+grpc::Status ToGrpcStatus(const absl::Status& s) {
+  if (s.ok()) return grpc::Status::OK;
+  v1::BadRequest details;
+  for (const v1::FieldViolation& v : ViolationsFromStatus(s)) *details.add_field_violations() = v;
+  return grpc::Status(static_cast<grpc::StatusCode>(s.code()), std::string(s.message()),
+                      details.field_violations_size() ? details.SerializeAsString() : "");
+}
+
+namespace {
+template <typename T>
+grpc::Status Reply(absl::StatusOr<T> r, T* out) {
+  if (!r.ok()) return ToGrpcStatus(r.status());
+  *out = *std::move(r);
+  return grpc::Status::OK;
+}
+}  // namespace
+
+grpc::Status JobServiceImpl::SubmitJob(grpc::ServerContext*, const v1::SubmitJobRequest* req, v1::Job* resp) {
+  return Reply(jobs_->Submit(*req), resp);
+}
+grpc::Status JobServiceImpl::GetJob(grpc::ServerContext*, const v1::GetJobRequest* req, v1::Job* resp) {
+  return Reply(jobs_->Get(req->id()), resp);
+}
+grpc::Status JobServiceImpl::ListJobs(grpc::ServerContext*, const v1::ListJobsRequest* req,
+                                      v1::ListJobsResponse* resp) {
+  return Reply(jobs_->List(*req), resp);
+}
+grpc::Status JobServiceImpl::CancelJob(grpc::ServerContext*, const v1::CancelJobRequest* req, v1::Job* resp) {
+  return Reply(jobs_->Cancel(req->id()), resp);
+}
+grpc::Status JobServiceImpl::DeleteJob(grpc::ServerContext*, const v1::DeleteJobRequest* req,
+                                       v1::DeleteJobResponse*) {
+  return ToGrpcStatus(jobs_->Delete(req->id()));
+}
+grpc::Status JobServiceImpl::GetJobResult(grpc::ServerContext*, const v1::GetJobResultRequest* req,
+                                          v1::JobResult* resp) {
+  return Reply(jobs_->Result(req->id()), resp);
+}
+grpc::Status JobServiceImpl::GetExport(grpc::ServerContext*, const v1::GetExportRequest* req, v1::Export* resp) {
+  return Reply(jobs_->GetExport(req->id(), req->name()), resp);
+}
+
+grpc::Status JobServiceImpl::WatchJob(grpc::ServerContext* ctx, const v1::WatchJobRequest* req,
+                                      grpc::ServerWriter<v1::Job>* writer) {
+  uint64_t version = 0;
+  while (!ctx->IsCancelled()) {
+    absl::StatusOr<std::pair<v1::Job, uint64_t>> next = jobs_->WaitForChange(req->id(), version, 500);
+    if (!next.ok()) return ToGrpcStatus(next.status());
+    if (next->second == version) continue;  // timeout, nothing new
+    version = next->second;
+    if (!writer->Write(next->first)) break;
+    const v1::JobState s = next->first.state();
+    if (s == v1::SUCCEEDED || s == v1::FAILED || s == v1::CANCELLED) break;
+  }
+  return grpc::Status::OK;
+}
+
+}  // namespace gaga

@@ -1,0 +1,34 @@
+// The gRPC JobService: thin handlers that translate between the proto and the
+// JobManager, mapping absl::Status codes 1:1 onto gRPC codes. Field violations
+// travel as a serialized gaga.v1.BadRequest in the status details.
+#ifndef GAGA_SERVER_GRPC_SERVICE_H_
+#define GAGA_SERVER_GRPC_SERVICE_H_
+
+#include "gaga/v1/service.grpc.pb.h"
+#include "server/job_manager.h"
+
+namespace gaga {
+
+// absl::Status -> grpc::Status with the same code, message and details.
+grpc::Status ToGrpcStatus(const absl::Status& status);
+
+class JobServiceImpl final : public v1::JobService::Service {
+ public:
+  explicit JobServiceImpl(JobManager* jobs) : jobs_(jobs) {}
+
+  grpc::Status SubmitJob(grpc::ServerContext*, const v1::SubmitJobRequest* req, v1::Job* resp) override;
+  grpc::Status GetJob(grpc::ServerContext*, const v1::GetJobRequest* req, v1::Job* resp) override;
+  grpc::Status ListJobs(grpc::ServerContext*, const v1::ListJobsRequest* req, v1::ListJobsResponse* resp) override;
+  grpc::Status CancelJob(grpc::ServerContext*, const v1::CancelJobRequest* req, v1::Job* resp) override;
+  grpc::Status DeleteJob(grpc::ServerContext*, const v1::DeleteJobRequest* req, v1::DeleteJobResponse* resp) override;
+  grpc::Status WatchJob(grpc::ServerContext*, const v1::WatchJobRequest* req, grpc::ServerWriter<v1::Job>* w) override;
+  grpc::Status GetJobResult(grpc::ServerContext*, const v1::GetJobResultRequest* req, v1::JobResult* resp) override;
+  grpc::Status GetExport(grpc::ServerContext*, const v1::GetExportRequest* req, v1::Export* resp) override;
+
+ private:
+  JobManager* jobs_;
+};
+
+}  // namespace gaga
+
+#endif  // GAGA_SERVER_GRPC_SERVICE_H_

@@ -1,0 +1,378 @@
+#include "server/job_manager.h"
+
+#include <chrono>
+#include <random>
+
+#include "absl/strings/str_cat.h"
+#include "server/job_runner.h"
+#include "server/job_spec.h"
+#include "spdlog/spdlog.h"
+
+namespace gaga {
+namespace {
+
+int64_t NowMs() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+double SteadySeconds() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+std::string NewJobId() {
+  static std::mutex mu;
+  static std::mt19937_64 rng{std::random_device{}()};
+  std::lock_guard lock(mu);
+  static const char* kHex = "0123456789abcdef";
+  std::string id;
+  for (uint64_t v = rng(), i = 0; i < 16; ++i, v >>= 4) id.push_back(kHex[v & 15]);
+  return id;
+}
+
+// Where each stage sits in the job's overall fraction.
+struct StageSpan {
+  const char* stage;
+  double begin, weight;
+};
+constexpr StageSpan kSpans[] = {
+    {"explore", 0.0, 0.15}, {"organize", 0.15, 0.25}, {"find_path", 0.40, 0.55}, {"animate", 0.95, 0.05}};
+
+absl::StatusOr<v1::Job> ParseJob(const JobRow& row) {
+  v1::Job job;
+  if (!job.ParseFromString(row.job)) return absl::DataLossError(absl::StrCat("jobs: record ", row.id, " is unreadable"));
+  return job;
+}
+
+v1::FieldViolation Violation(const std::string& field, const std::string& description) {
+  v1::FieldViolation v;
+  v.set_field(field);
+  v.set_description(description);
+  return v;
+}
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Create(JobStore* store, StageCache* cache,
+                                                               const JobManagerOptions& options) {
+  std::unique_ptr<JobManager> m(new JobManager(store, cache, options));
+  if (m->options_.workers <= 0) m->options_.workers = std::max(1u, std::thread::hardware_concurrency());
+  // Recovery: jobs a crash left pending or running run again.
+  absl::StatusOr<std::vector<JobRow>> rows = store->WithStates({v1::PENDING, v1::RUNNING});
+  if (!rows.ok()) return rows.status();
+  for (const JobRow& row : *rows) {
+    absl::StatusOr<v1::Job> job = ParseJob(row);
+    if (!job.ok()) return job.status();
+    job->set_state(v1::PENDING);
+    job->clear_progress();
+    job->clear_stages();
+    job->set_start_time_ms(0);
+    if (absl::Status s = m->Persist(*job); !s.ok()) return s;
+    auto a = std::make_shared<Active>();
+    a->job = *job;
+    m->active_[row.id] = a;
+    m->queue_[{-row.priority, row.seq}] = row.id;
+    spdlog::info("[job {}] recovered after restart; queued again", row.id);
+  }
+  return m;
+}
+
+JobManager::~JobManager() { Shutdown(); }
+
+void JobManager::Start() {
+  std::lock_guard lock(mu_);
+  for (int i = 0; i < options_.workers; ++i) workers_.emplace_back([this] { WorkerLoop(); });
+}
+
+void JobManager::Shutdown() {
+  {
+    std::lock_guard lock(mu_);
+    if (stopping_ && workers_.empty()) return;
+    stopping_ = true;
+    for (auto& [id, a] : active_) a->cancel = true;
+  }
+  work_cv_.notify_all();
+  change_cv_.notify_all();
+  for (std::thread& t : workers_) t.join();
+  workers_.clear();
+}
+
+absl::Status JobManager::Persist(const v1::Job& job) {
+  return store_->Update(job.id(), job.state(), job.SerializeAsString());
+}
+
+void JobManager::Touch(Active* a) {
+  ++a->version;
+  change_cv_.notify_all();
+}
+
+absl::StatusOr<v1::Job> JobManager::Submit(const v1::SubmitJobRequest& request) {
+  std::vector<v1::FieldViolation> violations;
+  if (request.request_id().size() > 128) violations.push_back(Violation("request_id", "must be at most 128 characters"));
+  if (request.priority() < -10 || request.priority() > 10) {
+    violations.push_back(Violation("priority", "must be in [-10, 10]"));
+  }
+  if (!violations.empty()) return InvalidArgumentWithViolations(violations);
+  if (!request.request_id().empty()) {
+    absl::StatusOr<std::optional<JobRow>> existing = store_->FindByRequestId(request.request_id());
+    if (!existing.ok()) return existing.status();
+    if (*existing) return Get((*existing)->id);
+  }
+  absl::StatusOr<ResolvedJob> resolved = ResolveJobSpec(request.spec(), /*allow_model_paths=*/false);
+  if (!resolved.ok()) return resolved.status();
+
+  std::lock_guard lock(mu_);
+  if (stopping_) return absl::UnavailableError("server is shutting down; not admitting jobs");
+  if (static_cast<int>(queue_.size()) >= options_.max_queue) {
+    return absl::ResourceExhaustedError(
+        absl::StrCat("the job queue is full (", options_.max_queue, " pending jobs); retry later"));
+  }
+  v1::Job job;
+  job.set_id(NewJobId());
+  job.set_name("jobs/" + job.id());
+  job.set_state(v1::PENDING);
+  *job.mutable_spec() = request.spec();
+  job.set_request_id(request.request_id());
+  job.set_priority(request.priority());
+  job.set_model(request.spec().model());
+  job.set_create_time_ms(NowMs());
+  JobRow row{job.id(), 0, job.request_id(), job.state(), job.model(), job.priority(), job.SerializeAsString()};
+  if (absl::Status s = store_->Insert(&row); !s.ok()) {
+    if (s.code() == absl::StatusCode::kAlreadyExists) {  // a concurrent submit with the same request_id won
+      absl::StatusOr<std::optional<JobRow>> existing = store_->FindByRequestId(request.request_id());
+      if (existing.ok() && *existing) {
+        absl::StatusOr<v1::Job> j = ParseJob(**existing);
+        if (j.ok()) return j;
+      }
+    }
+    return s;
+  }
+  auto a = std::make_shared<Active>();
+  a->job = job;
+  active_[job.id()] = a;
+  queue_[{-job.priority(), row.seq}] = job.id();
+  spdlog::info("[job {}] submitted: model {}", job.id(), job.model());
+  work_cv_.notify_one();
+  return job;
+}
+
+void JobManager::WorkerLoop() {
+  while (true) {
+    std::string id;
+    {
+      std::unique_lock lock(mu_);
+      work_cv_.wait(lock, [&] { return stopping_ || !queue_.empty(); });
+      if (stopping_) return;
+      id = queue_.begin()->second;
+      queue_.erase(queue_.begin());
+    }
+    RunOne(id);
+  }
+}
+
+void JobManager::RunOne(const std::string& id) {
+  std::shared_ptr<Active> a;
+  v1::JobSpec spec;
+  {
+    std::lock_guard lock(mu_);
+    auto it = active_.find(id);
+    if (it == active_.end()) return;
+    a = it->second;
+    a->job.set_state(v1::RUNNING);
+    a->job.set_start_time_ms(NowMs());
+    a->job.mutable_progress()->set_stage("explore");
+    a->started = SteadySeconds();
+    spec = a->job.spec();
+    Touch(a.get());
+    (void)Persist(a->job);
+  }
+  spdlog::info("[job {}] running", id);
+  absl::StatusOr<ResolvedJob> resolved = ResolveJobSpec(spec, false);
+  absl::StatusOr<JobOutput> out = absl::UnknownError("not run");
+  if (!resolved.ok()) {
+    out = resolved.status();
+  } else {
+    RunOptions opts;
+    opts.threads = options_.threads_per_job;
+    opts.control.cancelled = &a->cancel;
+    opts.cache = cache_;
+    opts.on_stage = [this, a, id](const char* stage, double f) {
+      std::lock_guard lock(mu_);
+      double begin = 0, weight = 0;
+      for (const StageSpan& s : kSpans) {
+        if (std::string_view(s.stage) == stage) begin = s.begin, weight = s.weight;
+      }
+      const double fraction = begin + weight * std::clamp(f, 0.0, 1.0);
+      v1::Progress* p = a->job.mutable_progress();
+      if (p->stage() == stage && fraction - p->fraction() < 0.005) return;  // rate limit
+      if (p->stage() != stage) spdlog::info("[job {}] stage {}", id, stage);
+      p->set_stage(stage);
+      p->set_fraction(fraction);
+      const double elapsed = SteadySeconds() - a->started;
+      p->set_eta_seconds(fraction > 0.01 ? elapsed / fraction * (1 - fraction) : 0.0);
+      Touch(a.get());
+    };
+    out = RunJob(*resolved, opts);
+  }
+  std::lock_guard lock(mu_);
+  v1::Job& job = a->job;
+  if (out.ok()) {
+    job.set_state(v1::SUCCEEDED);
+    job.mutable_stages()->CopyFrom(out->result.stages());
+    job.mutable_progress()->set_fraction(1.0);
+    job.mutable_progress()->set_eta_seconds(0);
+  } else if (out.status().code() == absl::StatusCode::kCancelled && stopping_) {
+    // Interrupted by shutdown: leave it PENDING so the next start runs it.
+    job.set_state(v1::PENDING);
+    job.clear_progress();
+    job.set_start_time_ms(0);
+    (void)Persist(job);
+    spdlog::info("[job {}] interrupted by shutdown; requeued for the next start", id);
+    active_.erase(id);
+    change_cv_.notify_all();
+    return;
+  } else if (out.status().code() == absl::StatusCode::kCancelled) {
+    job.set_state(v1::CANCELLED);
+  } else {
+    job.set_state(v1::FAILED);
+    v1::JobError* e = job.mutable_error();
+    e->set_code(absl::StatusCodeToString(out.status().code()));
+    e->set_message(std::string(out.status().message()));
+    for (const v1::FieldViolation& v : ViolationsFromStatus(out.status())) *e->add_field_violations() = v;
+  }
+  job.set_end_time_ms(NowMs());
+  absl::Status persisted = out.ok() ? store_->Finish(id, job.state(), job.SerializeAsString(),
+                                                     out->result.SerializeAsString(), out->exports)
+                                    : Persist(job);
+  if (!persisted.ok()) spdlog::error("[job {}] could not record the outcome: {}", id, persisted.ToString());
+  spdlog::info("[job {}] {}", id, v1::JobState_Name(job.state()));
+  active_.erase(id);
+  Touch(a.get());
+}
+
+absl::StatusOr<v1::Job> JobManager::Get(const std::string& id) {
+  {
+    std::lock_guard lock(mu_);
+    auto it = active_.find(id);
+    if (it != active_.end()) return it->second->job;
+  }
+  absl::StatusOr<std::optional<JobRow>> row = store_->Get(id);
+  if (!row.ok()) return row.status();
+  if (!*row) return absl::NotFoundError(absl::StrCat("job '", id, "' not found"));
+  return ParseJob(**row);
+}
+
+absl::StatusOr<v1::ListJobsResponse> JobManager::List(const v1::ListJobsRequest& request) {
+  std::vector<v1::FieldViolation> violations;
+  const int size = request.page_size() == 0 ? 50 : request.page_size();
+  if (size < 1 || size > 1000) violations.push_back(Violation("page_size", "must be in [1, 1000]"));
+  int64_t before = 0;
+  if (!request.page_token().empty()) {
+    char* end = nullptr;
+    before = std::strtoll(request.page_token().c_str(), &end, 10);
+    if (*end != '\0' || before <= 0) violations.push_back(Violation("page_token", "is not a token from this server"));
+  }
+  if (!violations.empty()) return InvalidArgumentWithViolations(violations);
+  absl::StatusOr<std::vector<JobRow>> rows = store_->List(before, size + 1, request.state(), request.model());
+  if (!rows.ok()) return rows.status();
+  v1::ListJobsResponse resp;
+  std::lock_guard lock(mu_);
+  for (int i = 0; i < static_cast<int>(rows->size()) && i < size; ++i) {
+    const JobRow& row = (*rows)[i];
+    auto it = active_.find(row.id);
+    if (it != active_.end()) {
+      *resp.add_jobs() = it->second->job;
+    } else {
+      absl::StatusOr<v1::Job> job = ParseJob(row);
+      if (!job.ok()) return job.status();
+      *resp.add_jobs() = *job;
+    }
+  }
+  if (static_cast<int>(rows->size()) > size) resp.set_next_page_token(std::to_string((*rows)[size - 1].seq));
+  return resp;
+}
+
+absl::StatusOr<v1::Job> JobManager::Cancel(const std::string& id) {
+  std::lock_guard lock(mu_);
+  auto it = active_.find(id);
+  if (it == active_.end()) {
+    absl::StatusOr<std::optional<JobRow>> row = store_->Get(id);
+    if (!row.ok()) return row.status();
+    if (!*row) return absl::NotFoundError(absl::StrCat("job '", id, "' not found"));
+    return absl::FailedPreconditionError(absl::StrCat("job '", id, "' has already ended"));
+  }
+  std::shared_ptr<Active> a = it->second;
+  a->cancel = true;
+  if (a->job.state() == v1::PENDING) {
+    for (auto q = queue_.begin(); q != queue_.end(); ++q) {
+      if (q->second == id) {
+        queue_.erase(q);
+        break;
+      }
+    }
+    a->job.set_state(v1::CANCELLED);
+    a->job.set_end_time_ms(NowMs());
+    if (absl::Status s = Persist(a->job); !s.ok()) return s;
+    active_.erase(it);
+    Touch(a.get());
+    spdlog::info("[job {}] cancelled while pending", id);
+  }
+  return a->job;
+}
+
+absl::Status JobManager::Delete(const std::string& id) {
+  {
+    std::lock_guard lock(mu_);
+    if (active_.contains(id)) {
+      return absl::FailedPreconditionError(absl::StrCat("job '", id, "' has not ended; cancel it first"));
+    }
+  }
+  absl::StatusOr<bool> deleted = store_->Delete(id);
+  if (!deleted.ok()) return deleted.status();
+  if (!*deleted) return absl::NotFoundError(absl::StrCat("job '", id, "' not found"));
+  return absl::OkStatus();
+}
+
+absl::StatusOr<v1::JobResult> JobManager::Result(const std::string& id) {
+  absl::StatusOr<v1::Job> job = Get(id);
+  if (!job.ok()) return job.status();
+  if (job->state() != v1::SUCCEEDED) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("job '", id, "' is ", v1::JobState_Name(job->state()), "; results exist only for SUCCEEDED jobs"));
+  }
+  absl::StatusOr<std::optional<std::string>> bytes = store_->Result(id);
+  if (!bytes.ok()) return bytes.status();
+  v1::JobResult result;
+  if (!*bytes || !result.ParseFromString(**bytes)) return absl::DataLossError("the stored result is unreadable");
+  return result;
+}
+
+absl::StatusOr<v1::Export> JobManager::GetExport(const std::string& id, const std::string& name) {
+  if (absl::StatusOr<v1::JobResult> r = Result(id); !r.ok()) return r.status();
+  absl::StatusOr<std::optional<std::string>> data = store_->ExportData(id, name);
+  if (!data.ok()) return data.status();
+  if (!*data) return absl::NotFoundError(absl::StrCat("job '", id, "' has no export '", name, "'"));
+  v1::Export e;
+  e.set_name(name);
+  const std::string ext = name.substr(name.rfind('.') + 1);
+  e.set_content_type(ext == "svg" ? "image/svg+xml" : ext == "csv" ? "text/csv" : "text/plain");
+  e.set_data(**data);
+  return e;
+}
+
+absl::StatusOr<std::pair<v1::Job, uint64_t>> JobManager::WaitForChange(const std::string& id, uint64_t seen_version,
+                                                                        int timeout_ms) {
+  std::unique_lock lock(mu_);
+  auto it = active_.find(id);
+  if (it != active_.end()) {
+    std::shared_ptr<Active> a = it->second;
+    change_cv_.wait_for(lock, std::chrono::milliseconds(timeout_ms),
+                        [&] { return a->version != seen_version || stopping_ || !active_.contains(id); });
+    return std::make_pair(a->job, a->version);
+  }
+  lock.unlock();
+  absl::StatusOr<v1::Job> job = Get(id);
+  if (!job.ok()) return job.status();
+  return std::make_pair(*job, ~uint64_t{0});
+}
+
+}  // namespace gaga

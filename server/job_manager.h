@@ -1,0 +1,95 @@
+// Jobs: admission, a bounded priority queue, a worker pool, cancellation,
+// progress, and durability through storage/JobStore. Transport-agnostic: the
+// gRPC and REST handlers call it.
+//
+//   - Submit validates the spec (INVALID_ARGUMENT with field violations),
+//     honours request_id idempotency, refuses when the queue is full
+//     (RESOURCE_EXHAUSTED), and writes the PENDING record to SQLite before it
+//     returns.
+//   - Workers run jobs off the gRPC/HTTP threads, through the stage cache.
+//   - Cancel sets the job's flag; every stage polls it (explore per block,
+//     organize per chunk, the GA every iteration), so it lands within ~200 ms.
+//   - On start, jobs left PENDING or RUNNING by a crash are queued again.
+//   - Shutdown stops admission, interrupts running jobs and leaves them PENDING
+//     in the store, so the next start runs them.
+//
+// Thread safety: every public method is thread-safe.
+#ifndef GAGA_SERVER_JOB_MANAGER_H_
+#define GAGA_SERVER_JOB_MANAGER_H_
+
+#include <atomic>
+#include <condition_variable>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "gaga/v1/service.pb.h"
+#include "storage/job_store.h"
+#include "storage/stage_cache.h"
+
+namespace gaga {
+
+struct JobManagerOptions {
+  int workers = 0;           // concurrent jobs; 0 = hardware concurrency
+  int threads_per_job = 1;   // worker threads inside one job's stages
+  int max_queue = 256;       // pending jobs admitted before RESOURCE_EXHAUSTED
+};
+
+class JobManager {
+ public:
+  // Opens the job records and recovers unfinished jobs. `store` and `cache`
+  // are not owned and must outlive the manager. Call Start() to run workers.
+  static absl::StatusOr<std::unique_ptr<JobManager>> Create(JobStore* store, StageCache* cache,
+                                                            const JobManagerOptions& options);
+  ~JobManager();  // calls Shutdown()
+
+  void Start();
+  // Stops admitting jobs, interrupts running ones (left PENDING for the next
+  // start) and joins the workers. Idempotent.
+  void Shutdown();
+
+  absl::StatusOr<v1::Job> Submit(const v1::SubmitJobRequest& request);
+  absl::StatusOr<v1::Job> Get(const std::string& id);
+  absl::StatusOr<v1::ListJobsResponse> List(const v1::ListJobsRequest& request);
+  absl::StatusOr<v1::Job> Cancel(const std::string& id);
+  absl::Status Delete(const std::string& id);
+  absl::StatusOr<v1::JobResult> Result(const std::string& id);
+  absl::StatusOr<v1::Export> GetExport(const std::string& id, const std::string& name);
+  // Blocks until the job differs from `seen_version` (or ends, or timeout),
+  // then returns it with its version. NOT_FOUND for an unknown job.
+  absl::StatusOr<std::pair<v1::Job, uint64_t>> WaitForChange(const std::string& id, uint64_t seen_version,
+                                                             int timeout_ms);
+
+ private:
+  struct Active {
+    v1::Job job;
+    std::atomic<bool> cancel{false};
+    uint64_t version = 1;
+    double started = 0;  // steady seconds
+  };
+  JobManager(JobStore* store, StageCache* cache, JobManagerOptions options)
+      : store_(store), cache_(cache), options_(options) {}
+  void WorkerLoop();
+  void RunOne(const std::string& id);
+  absl::Status Persist(const v1::Job& job);
+  void Touch(Active* a);  // requires mu_
+
+  JobStore* store_;
+  StageCache* cache_;
+  JobManagerOptions options_;
+  std::mutex mu_;
+  std::condition_variable work_cv_, change_cv_;
+  bool stopping_ = false;
+  // Pending queue ordered by (-priority, seq).
+  std::map<std::pair<int, int64_t>, std::string> queue_;
+  std::map<std::string, std::shared_ptr<Active>> active_;  // pending and running jobs
+  std::vector<std::thread> workers_;
+};
+
+}  // namespace gaga
+
+#endif  // GAGA_SERVER_JOB_MANAGER_H_
