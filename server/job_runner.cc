@@ -127,6 +127,7 @@ void FillGait(const Limb& limb, const PathResult& path, const AnimationResult& a
   g->set_frames(static_cast<uint32_t>(a.frames));
   g->set_max_stance_slip_cm(a.max_stance_slip_cm);
   g->set_max_dual_support_mismatch_cm(a.max_dual_support_mismatch_cm);
+  g->set_mid_swing_ik_error_cm(a.mid_swing_ik_error_cm);
 }
 
 }  // namespace
