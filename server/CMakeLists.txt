@@ -29,12 +29,13 @@ target_link_libraries(gaga_translate
   PRIVATE spdlog::spdlog gaga_warnings)
 
 # Jobs and the gRPC service.
-add_library(gaga_service job_manager.cc grpc_service.cc)
+add_library(gaga_service job_manager.cc grpc_service.cc http_service.cc)
 target_include_directories(gaga_service PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(gaga_service
   PUBLIC gaga_translate gaga_storage gaga_proto gRPC::grpc++
   PRIVATE spdlog::spdlog gaga_warnings)
 
 add_executable(gaga-server main.cc)
+target_compile_definitions(gaga-server PRIVATE GAGA_WEB_DIR="${PROJECT_SOURCE_DIR}/web")
 target_link_libraries(gaga-server PRIVATE gaga_service gaga_translate gRPC::grpc++_reflection CLI11::CLI11
                       spdlog::spdlog gaga_warnings)

@@ -19,6 +19,7 @@
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
 #include "server/grpc_service.h"
+#include "server/http_service.h"
 #include "server/job_manager.h"
 #include "storage/job_store.h"
 #include "google/protobuf/util/json_util.h"
@@ -185,6 +186,8 @@ int StandModel(const std::string& file, const std::string& axis, double sprawl_d
 
 struct ServeFlags {
   std::string grpc_listen = "127.0.0.1:50051";
+  std::string http_listen = "127.0.0.1:8080";
+  std::string web_dir = GAGA_WEB_DIR;
   std::string db = "gaga.db";
   int workers = 0;
   int threads_per_job = 0;
@@ -229,15 +232,22 @@ int Serve(const ServeFlags& f) {
     std::cerr << "error: --grpc-listen: cannot listen on '" << f.grpc_listen << "'\n";
     return kExitUsage;
   }
+  gaga::HttpOptions http_options;
+  http_options.web_dir = f.web_dir;
+  gaga::HttpServer http(jobs->get(), http_options);
+  if (absl::Status s = http.Start(f.http_listen, 2); !s.ok()) return PrintStatus(s, kExitUsage);
   (*jobs)->Start();
-  spdlog::info("gaga-server: gRPC on {} (port {}), database {}", f.grpc_listen, port, f.db);
-  std::printf("listening grpc %d\n", port);
+  spdlog::info("gaga-server: gRPC on {} (port {}), HTTP on {} (port {}), database {}", f.grpc_listen, port,
+               f.http_listen, http.port(), f.db);
+  std::printf("listening grpc %d http %d\n", port, http.port());
   std::fflush(stdout);
   int sig = 0;
   sigwait(&signals, &sig);
   spdlog::info("gaga-server: signal {}; shutting down", sig);
   server->GetHealthCheckService()->SetServingStatus(false);
+  http.SetDraining(true);
   (*jobs)->Shutdown();
+  http.Stop();
   server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
   return 0;
 }
@@ -267,6 +277,9 @@ int main(int argc, char** argv) {
   CLI::App* serve = app.add_subcommand("serve", "Run the gRPC service");
   serve->add_option("--grpc-listen", serve_flags.grpc_listen, "gRPC address (host:port)")->capture_default_str();
   serve->add_option("--db", serve_flags.db, "SQLite file for jobs and the stage cache")->capture_default_str();
+  serve->add_option("--http-listen", serve_flags.http_listen, "REST and dashboard address (host:port)")
+      ->capture_default_str();
+  serve->add_option("--web-dir", serve_flags.web_dir, "Dashboard files served at /")->capture_default_str();
   serve->add_option("--workers", serve_flags.workers, "Concurrent jobs (0 = cores)")->check(CLI::Range(0, 256));
   serve->add_option("--threads-per-job", serve_flags.threads_per_job, "Threads inside one job (default 1)")
       ->check(CLI::Range(0, 256));

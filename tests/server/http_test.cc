@@ -1,0 +1,200 @@
+// REST against a real gaga-server process on loopback ports (a real SQLite
+// file, a real HTTP client): the job flow, precise errors for bad input, the
+// static page, and a SIGKILL during a job followed by a restart that finishes it.
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <utility>  // before Asio: boost 1.74 awaitable.hpp uses std::exchange
+
+#include <boost/asio.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <regex>
+#include <thread>
+
+#include <gtest/gtest.h>
+
+namespace {
+
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace net = boost::asio;
+
+struct Reply {
+  int status = 0;
+  std::string body;
+  std::string content_type;
+};
+
+Reply Call(int port, http::verb verb, const std::string& target, const std::string& body = "") {
+  net::io_context ioc;
+  beast::tcp_stream stream(ioc);
+  stream.connect(net::ip::tcp::endpoint(net::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)));
+  http::request<http::string_body> req{verb, target, 11};
+  req.set(http::field::host, "127.0.0.1");
+  req.set(http::field::content_type, "application/json");
+  req.body() = body;
+  req.prepare_payload();
+  beast::error_code ec;
+  http::write(stream, req, ec);  // an oversized body may be cut off by the server's early reply
+  beast::flat_buffer buf;
+  http::response<http::string_body> res;
+  http::read(stream, buf, res, ec);
+  Reply r{static_cast<int>(res.result_int()), res.body(), std::string(res[http::field::content_type])};
+  stream.socket().shutdown(net::ip::tcp::socket::shutdown_both, ec);
+  return r;
+}
+
+std::string Field(const std::string& json, const std::string& key) {
+  std::smatch m;
+  std::regex re("\"" + key + "\":\\s*\"([^\"]*)\"");
+  return std::regex_search(json, m, re) ? std::string(m[1]) : "";
+}
+
+// A gaga-server child process on ports it picks itself.
+class ServerProcess {
+ public:
+  explicit ServerProcess(const std::string& db) : db_(db) {}
+  ~ServerProcess() { Kill(SIGTERM); }
+  void Start() {
+    log_ = db_ + ".log";
+    pid_ = fork();
+    if (pid_ == 0) {
+      std::freopen(log_.c_str(), "w", stdout);
+      std::freopen((log_ + ".err").c_str(), "w", stderr);
+      execl(GAGA_SERVER_BIN, GAGA_SERVER_BIN, "serve", "--grpc-listen", "127.0.0.1:0", "--http-listen",
+            "127.0.0.1:0", "--db", db_.c_str(), "--threads-per-job", "2", nullptr);
+      _exit(127);
+    }
+    for (int i = 0; i < 200 && http_port_ == 0; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(25));
+      std::ifstream in(log_);
+      std::string word;
+      while (in >> word) {
+        if (word == "http") in >> http_port_;
+      }
+    }
+    ASSERT_GT(http_port_, 0) << "server did not start";
+  }
+  void Kill(int sig) {
+    if (pid_ <= 0) return;
+    kill(pid_, sig);
+    int status = 0;
+    waitpid(pid_, &status, 0);
+    pid_ = -1;
+    http_port_ = 0;
+  }
+  int port() const { return http_port_; }
+
+ private:
+  std::string db_, log_;
+  pid_t pid_ = -1;
+  int http_port_ = 0;
+};
+
+class HttpTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = std::filesystem::temp_directory_path() /
+           ("gaga_http_test_" + std::to_string(::getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    std::filesystem::remove_all(dir_);
+    std::filesystem::create_directories(dir_);
+  }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
+  std::string Db() const { return (dir_ / "gaga.db").string(); }
+
+  std::string WaitState(int port, const std::string& id, const std::string& until, double timeout_s) {
+    const auto t0 = std::chrono::steady_clock::now();
+    std::string state;
+    while (std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() < timeout_s) {
+      state = Field(Call(port, http::verb::get, "/v1/jobs/" + id).body, "state");
+      if (state == until || state == "FAILED" || state == "CANCELLED" || state == "SUCCEEDED") break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    return state;
+  }
+  std::filesystem::path dir_;
+};
+
+constexpr char kSmallJob[] = R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 8},
+                                 "ga": {"population": 200, "iterations": 300}})";
+
+TEST_F(HttpTest, JobFlowOverRest) {
+  ServerProcess server(Db());
+  server.Start();
+  const Reply submitted = Call(server.port(), http::verb::post, "/v1/jobs?request_id=r1", kSmallJob);
+  ASSERT_EQ(submitted.status, 200) << submitted.body;
+  const std::string id = Field(submitted.body, "id");
+  ASSERT_EQ(id.size(), 16u);
+  // Idempotent.
+  EXPECT_EQ(Field(Call(server.port(), http::verb::post, "/v1/jobs?request_id=r1", kSmallJob).body, "id"), id);
+  EXPECT_EQ(WaitState(server.port(), id, "SUCCEEDED", 60), "SUCCEEDED");
+  const Reply result = Call(server.port(), http::verb::get, "/v1/jobs/" + id + "/result");
+  EXPECT_EQ(result.status, 200);
+  EXPECT_NE(result.body.find("\"fitness\""), std::string::npos);
+  const Reply svg = Call(server.port(), http::verb::get, "/v1/jobs/" + id + "/exports/trackway.svg");
+  EXPECT_EQ(svg.status, 200);
+  EXPECT_EQ(svg.content_type, "image/svg+xml");
+  const Reply list = Call(server.port(), http::verb::get, "/v1/jobs?page_size=1&state=SUCCEEDED");
+  EXPECT_EQ(Field(list.body, "id"), id);
+  EXPECT_EQ(Call(server.port(), http::verb::get, "/healthz").status, 200);
+  const Reply page = Call(server.port(), http::verb::get, "/");
+  EXPECT_EQ(page.status, 200);
+  EXPECT_NE(page.content_type.find("text/html"), std::string::npos);
+  // Cancelling a finished job is an illegal transition; deleting it works once.
+  EXPECT_EQ(Call(server.port(), http::verb::post, "/v1/jobs/" + id + ":cancel").status, 409);
+  EXPECT_EQ(Call(server.port(), http::verb::delete_, "/v1/jobs/" + id).status, 200);
+  EXPECT_EQ(Call(server.port(), http::verb::get, "/v1/jobs/" + id).status, 404);
+}
+
+TEST_F(HttpTest, BadInputGetsPreciseErrorsAndLeavesTheServerWorking) {
+  ServerProcess server(Db());
+  server.Start();
+  const int p = server.port();
+  const Reply malformed = Call(p, http::verb::post, "/v1/jobs", R"({"model": "dog",)");
+  EXPECT_EQ(malformed.status, 400);
+  EXPECT_NE(malformed.body.find("\"status\": \"INVALID_ARGUMENT\""), std::string::npos) << malformed.body;
+  const Reply unknown_model = Call(p, http::verb::post, "/v1/jobs", R"({"model": "stegosaurus"})");
+  EXPECT_EQ(unknown_model.status, 404);
+  const Reply range = Call(p, http::verb::post, "/v1/jobs", R"({"model": "dog", "ga": {"population": 1}})");
+  EXPECT_EQ(range.status, 400);
+  EXPECT_NE(range.body.find("\"field\": \"ga.population\""), std::string::npos) << range.body;
+  const Reply type = Call(p, http::verb::post, "/v1/jobs", R"({"model": "dog", "ga": {"population": "many"}})");
+  EXPECT_EQ(type.status, 400);
+  EXPECT_NE(type.body.find("ga.population"), std::string::npos) << type.body;
+  const Reply unknown_field = Call(p, http::verb::post, "/v1/jobs", R"({"model": "dog", "colour": "red"})");
+  EXPECT_EQ(unknown_field.status, 400);
+  EXPECT_NE(unknown_field.body.find("\"field\": \"colour\""), std::string::npos) << unknown_field.body;
+  const Reply big = Call(p, http::verb::post, "/v1/jobs", std::string(2 << 20, ' '));
+  EXPECT_EQ(big.status, 413);
+  EXPECT_NE(big.body.find("RESOURCE_EXHAUSTED"), std::string::npos);
+  EXPECT_EQ(Call(p, http::verb::get, "/v1/jobs/nope").status, 404);
+  // Still working.
+  const Reply ok = Call(p, http::verb::post, "/v1/jobs", kSmallJob);
+  ASSERT_EQ(ok.status, 200);
+  EXPECT_EQ(WaitState(p, Field(ok.body, "id"), "SUCCEEDED", 60), "SUCCEEDED");
+}
+
+TEST_F(HttpTest, SigkillDuringAJobThenRestartCompletesIt) {
+  ServerProcess server(Db());
+  server.Start();
+  // Long enough to be caught running: the Apatosaurus forelimb at 4.5 deg.
+  const Reply r = Call(server.port(), http::verb::post, "/v1/jobs",
+                       R"({"model": "apatosaurus", "limb": "fore", "explore": {"angular_resolution_deg": 4.5},
+                           "ga": {"population": 200, "iterations": 200}})");
+  ASSERT_EQ(r.status, 200);
+  const std::string id = Field(r.body, "id");
+  EXPECT_EQ(WaitState(server.port(), id, "RUNNING", 30), "RUNNING");
+  server.Kill(SIGKILL);
+  server.Start();
+  EXPECT_EQ(WaitState(server.port(), id, "SUCCEEDED", 120), "SUCCEEDED");
+}
+
+}  // namespace
