@@ -4,6 +4,8 @@
 //   gaga get ID | list [--state S] [--model M] [--page-size N] [--page-token T]
 //   gaga cancel ID | delete ID | watch ID
 //   gaga result ID [--export NAME] [-o FILE]
+//   gaga models list | models show NAME | models validate FILE
+//   gaga cache stats
 // Every subcommand takes --server HOST:PORT and --json (machine-readable output).
 // Exit codes: 0 success, 2 usage error, 3 server or transport error, 4 the job
 // failed or was cancelled.
@@ -124,6 +126,17 @@ int main(int argc, char** argv) {
   result->add_option("id", id)->required();
   result->add_option("--export", export_name, "Export name, e.g. animation.bvh");
   result->add_option("-o,--output", out_file, "Write to this file instead of stdout");
+  auto* models = app.add_subcommand("models", "Built-in models and model-file validation");
+  models->require_subcommand(1);
+  auto* models_list = models->add_subcommand("list", "List the built-in models");
+  std::string model_name, model_file;
+  auto* models_show = models->add_subcommand("show", "Print a model");
+  models_show->add_option("name", model_name)->required();
+  auto* models_validate = models->add_subcommand("validate", "Validate a model file (.textproto or .json)");
+  models_validate->add_option("file", model_file)->required();
+  auto* cache = app.add_subcommand("cache", "The server's stage cache");
+  cache->require_subcommand(1);
+  auto* cache_stats = cache->add_subcommand("stats", "Entries, bytes, hits and misses per stage");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -131,6 +144,68 @@ int main(int argc, char** argv) {
   }
   auto channel = grpc::CreateChannel(server, grpc::InsecureChannelCredentials());
   auto stub = gaga::v1::JobService::NewStub(channel);
+  if (*models_list || *models_show || *models_validate) {
+    auto ms = gaga::v1::ModelService::NewStub(channel);
+    grpc::ClientContext ctx;
+    if (*models_list) {
+      gaga::v1::ListModelsResponse r;
+      if (auto s = ms->ListModels(&ctx, {}, &r); !s.ok()) return Fail(s);
+      if (json) {
+        std::cout << Json(r);
+      } else {
+        for (const auto& m : r.models()) {
+          std::printf("%-14s %-10s FDOFs %s  %s\n", m.name().c_str(), m.quadruped() ? "quadruped" : "biped",
+                      m.fdof_counts_size() > 1 ? (std::to_string(m.fdof_counts(0)) + "+" + std::to_string(m.fdof_counts(1))).c_str()
+                                               : std::to_string(m.fdof_counts(0)).c_str(),
+                      m.display_name().c_str());
+        }
+      }
+      return 0;
+    }
+    if (*models_show) {
+      gaga::v1::GetModelRequest req;
+      req.set_name(model_name);
+      gaga::v1::Model m;
+      if (auto s = ms->GetModel(&ctx, req, &m); !s.ok()) return Fail(s);
+      std::cout << Json(m);
+      return 0;
+    }
+    std::ifstream in(model_file);
+    if (!in) {
+      std::cerr << "error: cannot read model file '" << model_file << "'\n";
+      return kExitUsage;
+    }
+    std::stringstream ss;
+    ss << in.rdbuf();
+    gaga::v1::ValidateModelRequest req;
+    req.set_content(ss.str());
+    if (model_file.size() > 5 && model_file.substr(model_file.size() - 5) == ".json") req.set_format("json");
+    gaga::v1::ValidateModelResponse r;
+    if (auto s = ms->ValidateModel(&ctx, req, &r); !s.ok()) return Fail(s);
+    if (json) {
+      std::cout << Json(r);
+    } else {
+      for (const auto& d : r.diagnostics())
+        std::printf("%s:%d:%d: %s: %s\n", model_file.c_str(), d.line(), d.column(), d.field().c_str(), d.reason().c_str());
+      if (r.valid()) std::printf("%s: valid (%s)\n", model_file.c_str(), r.summary().name().c_str());
+    }
+    return r.valid() ? 0 : kExitUsage;
+  }
+  if (*cache_stats) {
+    auto cs = gaga::v1::CacheService::NewStub(channel);
+    grpc::ClientContext ctx;
+    gaga::v1::CacheStats r;
+    if (auto s = cs->GetCacheStats(&ctx, {}, &r); !s.ok()) return Fail(s);
+    if (json) {
+      std::cout << Json(r);
+    } else {
+      for (const auto& st : r.stages())
+        std::printf("%-10s %6lld entries %10.1f MB  %lld hits  %lld misses\n", st.stage().c_str(),
+                    static_cast<long long>(st.entries()), static_cast<double>(st.bytes()) / 1e6,
+                    static_cast<long long>(st.hits()), static_cast<long long>(st.misses()));
+    }
+    return 0;
+  }
 
   if (*submit) {
     std::stringstream ss;

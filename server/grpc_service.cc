@@ -1,5 +1,6 @@
 #include "server/grpc_service.h"
 
+#include "server/catalog.h"
 #include "server/job_spec.h"
 
 namespace gaga {
@@ -59,6 +60,26 @@ grpc::Status JobServiceImpl::WatchJob(grpc::ServerContext* ctx, const v1::WatchJ
     if (s == v1::SUCCEEDED || s == v1::FAILED || s == v1::CANCELLED) break;
   }
   return grpc::Status::OK;
+}
+
+grpc::Status ModelServiceImpl::ListModels(grpc::ServerContext*, const v1::ListModelsRequest*,
+                                          v1::ListModelsResponse* resp) {
+  return Reply(gaga::ListModels(), resp);
+}
+grpc::Status ModelServiceImpl::GetModel(grpc::ServerContext*, const v1::GetModelRequest* req, v1::Model* resp) {
+  return Reply(gaga::GetModel(req->name()), resp);
+}
+grpc::Status ModelServiceImpl::ValidateModel(grpc::ServerContext*, const v1::ValidateModelRequest* req,
+                                             v1::ValidateModelResponse* resp) {
+  return Reply(gaga::ValidateModel(*req), resp);
+}
+grpc::Status CacheServiceImpl::GetCacheStats(grpc::ServerContext*, const v1::GetCacheStatsRequest*,
+                                             v1::CacheStats* resp) {
+  return Reply(gaga::GetCacheStats(cache_), resp);
+}
+grpc::Status CacheServiceImpl::EvictCache(grpc::ServerContext*, const v1::EvictCacheRequest*,
+                                          v1::EvictCacheResponse*) {
+  return ToGrpcStatus(gaga::EvictCache(cache_));
 }
 
 }  // namespace gaga

@@ -29,6 +29,24 @@ class JobServiceImpl final : public v1::JobService::Service {
   JobManager* jobs_;
 };
 
+class ModelServiceImpl final : public v1::ModelService::Service {
+ public:
+  grpc::Status ListModels(grpc::ServerContext*, const v1::ListModelsRequest*, v1::ListModelsResponse* resp) override;
+  grpc::Status GetModel(grpc::ServerContext*, const v1::GetModelRequest* req, v1::Model* resp) override;
+  grpc::Status ValidateModel(grpc::ServerContext*, const v1::ValidateModelRequest* req,
+                             v1::ValidateModelResponse* resp) override;
+};
+
+class CacheServiceImpl final : public v1::CacheService::Service {
+ public:
+  explicit CacheServiceImpl(StageCache* cache) : cache_(cache) {}
+  grpc::Status GetCacheStats(grpc::ServerContext*, const v1::GetCacheStatsRequest*, v1::CacheStats* resp) override;
+  grpc::Status EvictCache(grpc::ServerContext*, const v1::EvictCacheRequest*, v1::EvictCacheResponse*) override;
+
+ private:
+  StageCache* cache_;
+};
+
 }  // namespace gaga
 
 #endif  // GAGA_SERVER_GRPC_SERVICE_H_

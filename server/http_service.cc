@@ -13,6 +13,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "google/protobuf/util/json_util.h"
+#include "server/catalog.h"
 #include "server/job_spec.h"
 #include "spdlog/spdlog.h"
 
@@ -139,6 +140,23 @@ HttpResponse HandleHttp(JobManager& jobs, const HttpOptions& opts, const HttpReq
   if (path == "/healthz") {
     if (opts.draining) return {503, "application/json", "{\"status\": \"NOT_SERVING\"}"};
     return {200, "application/json", "{\"status\": \"SERVING\"}"};
+  }
+  if (path == "/v1/models" && req.method == "GET") return Json(ListModels());
+  if (path == "/v1/models:validate" && req.method == "POST") {
+    v1::ValidateModelRequest r;
+    r.set_content(req.body);
+    r.set_format(q("format"));
+    return Json(ValidateModel(r));
+  }
+  if (path.rfind("/v1/models/", 0) == 0 && req.method == "GET") return Json(GetModel(path.substr(11)));
+  if (path == "/v1/cache" && req.method == "GET") {
+    if (!opts.cache) return ErrorResponse(absl::UnavailableError("no stage cache"));
+    return Json(GetCacheStats(opts.cache));
+  }
+  if (path == "/v1/cache:evict" && req.method == "POST") {
+    if (!opts.cache) return ErrorResponse(absl::UnavailableError("no stage cache"));
+    const absl::Status s = EvictCache(opts.cache);
+    return s.ok() ? HttpResponse{200, "application/json", "{}"} : ErrorResponse(s);
   }
   if (path == "/v1/jobs") {
     if (req.method == "POST") {

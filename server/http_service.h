@@ -8,7 +8,9 @@
 // Routes: POST /v1/jobs (body: a job spec; ?request_id=&priority=),
 // GET /v1/jobs (?page_size=&page_token=&state=&model=), GET /v1/jobs/{id},
 // POST /v1/jobs/{id}:cancel, DELETE /v1/jobs/{id}, GET /v1/jobs/{id}/result,
-// GET /v1/jobs/{id}/exports/{name}, GET /healthz, and GET of files under the
+// GET /v1/jobs/{id}/exports/{name}, GET /v1/models, GET /v1/models/{name},
+// POST /v1/models:validate (body: the file; ?format=json for JSON),
+// GET /v1/cache, POST /v1/cache:evict, GET /healthz, and GET of files under the
 // web directory at / (index.html for /).
 //
 // Thread safety: HandleHttp is thread-safe; HttpServer runs its own threads.
@@ -42,6 +44,7 @@ struct HttpOptions {
   std::string web_dir;                 // static files; empty: only the API
   size_t max_body_bytes = 1 << 20;     // larger bodies get 413 RESOURCE_EXHAUSTED
   bool draining = false;               // /healthz reports 503 while true
+  StageCache* cache = nullptr;         // for /v1/cache (not owned)
 };
 
 // Routes one request (no I/O; used by the server and by tests).

@@ -222,10 +222,14 @@ int Serve(const ServeFlags& f) {
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   gaga::JobServiceImpl service(jobs->get());
+  gaga::ModelServiceImpl model_service;
+  gaga::CacheServiceImpl cache_service(cache->get());
   grpc::ServerBuilder builder;
   int port = 0;
   builder.AddListeningPort(f.grpc_listen, grpc::InsecureServerCredentials(), &port);
   builder.RegisterService(&service);
+  builder.RegisterService(&model_service);
+  builder.RegisterService(&cache_service);
   builder.SetMaxReceiveMessageSize(4 << 20);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (!server || port == 0) {
@@ -234,6 +238,7 @@ int Serve(const ServeFlags& f) {
   }
   gaga::HttpOptions http_options;
   http_options.web_dir = f.web_dir;
+  http_options.cache = cache->get();
   gaga::HttpServer http(jobs->get(), http_options);
   if (absl::Status s = http.Start(f.http_listen, 2); !s.ok()) return PrintStatus(s, kExitUsage);
   (*jobs)->Start();

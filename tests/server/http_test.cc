@@ -148,6 +148,17 @@ TEST_F(HttpTest, JobFlowOverRest) {
   const Reply page = Call(server.port(), http::verb::get, "/");
   EXPECT_EQ(page.status, 200);
   EXPECT_NE(page.content_type.find("text/html"), std::string::npos);
+  // Models and cache resources.
+  const Reply models = Call(server.port(), http::verb::get, "/v1/models");
+  EXPECT_NE(models.body.find("\"tyrannosaurus\""), std::string::npos);
+  EXPECT_EQ(Call(server.port(), http::verb::get, "/v1/models/dog").status, 200);
+  EXPECT_EQ(Call(server.port(), http::verb::get, "/v1/models/stegosaurus").status, 404);
+  const Reply bad = Call(server.port(), http::verb::post, "/v1/models:validate", "name: \"x\"\nhind {\n  colour: 1\n}\n");
+  EXPECT_EQ(bad.status, 200);
+  EXPECT_NE(bad.body.find("\"line\":3"), std::string::npos) << bad.body;
+  EXPECT_NE(bad.body.find("colour"), std::string::npos);
+  const Reply cache = Call(server.port(), http::verb::get, "/v1/cache");
+  EXPECT_NE(cache.body.find("\"stage\":\"explore\""), std::string::npos) << cache.body;
   // Cancelling a finished job is an illegal transition; deleting it works once.
   EXPECT_EQ(Call(server.port(), http::verb::post, "/v1/jobs/" + id + ":cancel").status, 409);
   EXPECT_EQ(Call(server.port(), http::verb::delete_, "/v1/jobs/" + id).status, 200);
