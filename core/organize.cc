@@ -167,6 +167,7 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
     hist[t].assign(nkeys, 0);
     const int64_t s0 = t * per, s1 = std::min(n, s0 + per);
     for (int64_t s = s0; s < s1; ++s) {
+      if ((s & 0xffff) == 0 && p.control.IsCancelled()) return;
       const int box = g.Index(coord(0, pos[3 * s] + g.shift_x_cm, g.nx), coord(1, pos[3 * s + 1], g.ny),
                               coord(2, pos[3 * s + 2], g.nz));
       const uint32_t k = static_cast<uint32_t>(static_cast<int64_t>(box) * yaw_cells + yaw_cell(ang[3 * s + 1]));
@@ -196,11 +197,13 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
   run_threads([&](int t) {
     const int64_t s0 = t * per, s1 = std::min(n, s0 + per);
     for (int64_t s = s0; s < s1; ++s) {
+      if ((s & 0xffff) == 0 && p.control.IsCancelled()) return;
       sorted[hist[t][key[s]]++] = {ang[3 * s], ang[3 * s + 1], ang[3 * s + 2], static_cast<uint32_t>(s)};
     }
   });
   hist.clear();
   std::vector<uint32_t>().swap(key);
+  if (p.control.IsCancelled()) return absl::CancelledError("organize: cancelled");
   ParallelFor(threads, nkeys, 16, p.control, &cancelled, [&](int64_t k0, int64_t k1) {
     for (int64_t k = k0; k < k1; ++k) {
       std::sort(sorted.begin() + key_start[k], sorted.begin() + key_start[k + 1], [](const Entry& x, const Entry& y) {
@@ -299,7 +302,7 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
     const int64_t done = progress_done.fetch_add(done_here) + done_here;
     if (p.control.on_progress) p.control.on_progress(static_cast<double>(done) / static_cast<double>(n));
   });
-  if (cancelled) return absl::CancelledError("organize: cancelled");
+  if (cancelled || p.control.IsCancelled()) return absl::CancelledError("organize: cancelled");
   {
     std::vector<Found> all;
     for (auto& f : found) all.insert(all.end(), f.begin(), f.end());

@@ -220,12 +220,12 @@ TEST_F(ServiceTest, IdempotentSubmitAndPaginationWithoutLossOrDuplicates) {
 TEST_F(ServiceTest, CancelARunningJobEndsCancelledAndStaysListed) {
   Server server(Db());
   v1::Job job;
-  // A large job: the Apatosaurus forelimb at 4 deg spends seconds in Organize Space.
-  ASSERT_TRUE(server.Submit(R"({"model": "apatosaurus", "limb": "fore", "explore": {"angular_resolution_deg": 4}})",
+  // A large job: the Apatosaurus forelimb at 5 deg spends seconds in Organize Space.
+  ASSERT_TRUE(server.Submit(R"({"model": "apatosaurus", "limb": "fore", "explore": {"angular_resolution_deg": 5}})",
                             &job)
                   .ok());
   // Cancel inside a stage's computation (Organize Space), not during the
-  // one-piece write of the 624 MB explored space into the cache.
+  // one-piece write of the 250 MB explored space into the cache.
   for (int i = 0; i < 1000; ++i) {
     const v1::Job now = *server.jobs().Get(job.id());
     if (now.progress().stage() == "organize" && now.progress().fraction() > 0.16) break;
