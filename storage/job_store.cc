@@ -2,38 +2,16 @@
 
 #include <sqlite3.h>
 
+#include <algorithm>
+
+#include "storage/sqlite_util.h"
+
 #include "absl/strings/str_cat.h"
 
 namespace gaga {
 namespace {
 
-class Stmt {
- public:
-  Stmt(sqlite3* db, const char* sql) { rc_ = sqlite3_prepare_v2(db, sql, -1, &s_, nullptr); }
-  ~Stmt() { sqlite3_finalize(s_); }
-  bool ok() const { return rc_ == SQLITE_OK; }
-  void Text(int i, const std::string& v) {
-    sqlite3_bind_text(s_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT);
-  }
-  void Blob(int i, const std::string& v) {
-    sqlite3_bind_blob64(s_, i, v.data(), v.size(), SQLITE_TRANSIENT);
-  }
-  void Int(int i, int64_t v) { sqlite3_bind_int64(s_, i, v); }
-  int Step() { return sqlite3_step(s_); }
-  std::string ColText(int i) {
-    const unsigned char* t = sqlite3_column_text(s_, i);
-    return t ? reinterpret_cast<const char*>(t) : "";
-  }
-  std::string ColBlob(int i) {
-    const void* b = sqlite3_column_blob(s_, i);
-    return b ? std::string(static_cast<const char*>(b), static_cast<size_t>(sqlite3_column_bytes(s_, i))) : "";
-  }
-  int64_t ColInt(int i) { return sqlite3_column_int64(s_, i); }
-
- private:
-  sqlite3_stmt* s_ = nullptr;
-  int rc_;
-};
+using sqlite::Stmt;
 
 constexpr char kRowColumns[] = "id, seq, COALESCE(request_id, ''), state, model, priority, job";
 
@@ -52,15 +30,9 @@ JobRow ReadRow(Stmt& st) {
 }  // namespace
 
 absl::StatusOr<std::unique_ptr<JobStore>> JobStore::Open(const std::string& path) {
-  sqlite3* db = nullptr;
-  if (sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX, nullptr) !=
-      SQLITE_OK) {
-    const std::string msg = db ? sqlite3_errmsg(db) : "out of memory";
-    sqlite3_close(db);
-    return absl::UnavailableError(absl::StrCat("jobs: cannot open database '", path, "': ", msg));
-  }
-  std::unique_ptr<JobStore> store(new JobStore(db));
-  sqlite3_busy_timeout(db, 5000);
+  absl::StatusOr<sqlite3*> db = sqlite::Open(path, "jobs", 5000);
+  if (!db.ok()) return db.status();
+  std::unique_ptr<JobStore> store(new JobStore(*db));
   if (absl::Status s = store->Exec(
           "PRAGMA page_size=16384; PRAGMA journal_mode=WAL; PRAGMA synchronous=NORMAL; PRAGMA foreign_keys=ON;"
           "CREATE TABLE IF NOT EXISTS jobs ("
@@ -78,15 +50,7 @@ absl::StatusOr<std::unique_ptr<JobStore>> JobStore::Open(const std::string& path
 
 JobStore::~JobStore() { sqlite3_close(db_); }
 
-absl::Status JobStore::Exec(const char* sql) {
-  char* err = nullptr;
-  if (sqlite3_exec(db_, sql, nullptr, nullptr, &err) != SQLITE_OK) {
-    const std::string msg = err ? err : "unknown error";
-    sqlite3_free(err);
-    return absl::InternalError(absl::StrCat("jobs: ", msg));
-  }
-  return absl::OkStatus();
-}
+absl::Status JobStore::Exec(const char* sql) { return sqlite::Exec(db_, sql, "jobs"); }
 
 absl::Status JobStore::Insert(JobRow* row) {
   std::lock_guard lock(mu_);

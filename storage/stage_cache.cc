@@ -3,6 +3,8 @@
 #include <openssl/evp.h>
 #include <sqlite3.h>
 
+#include "storage/sqlite_util.h"
+
 #include "absl/strings/str_cat.h"
 #include "spdlog/spdlog.h"
 
@@ -24,24 +26,7 @@ std::string Sha256Hex(std::string_view data) {
 
 namespace {
 
-// A prepared statement, finalized on scope exit.
-class Stmt {
- public:
-  Stmt(sqlite3* db, const char* sql) { rc_ = sqlite3_prepare_v2(db, sql, -1, &s_, nullptr); }
-  ~Stmt() { sqlite3_finalize(s_); }
-  bool ok() const { return rc_ == SQLITE_OK; }
-  sqlite3_stmt* get() { return s_; }
-  void Text(int i, const std::string& v) { sqlite3_bind_text(s_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT); }
-  void Blob(int i, std::string_view v) {
-    sqlite3_bind_blob64(s_, i, v.data(), v.size(), SQLITE_STATIC);
-  }
-  void Int(int i, int64_t v) { sqlite3_bind_int64(s_, i, v); }
-  int Step() { return sqlite3_step(s_); }
-
- private:
-  sqlite3_stmt* s_ = nullptr;
-  int rc_;
-};
+using sqlite::Stmt;
 
 absl::Status SqlError(sqlite3* db, const char* what) {
   return absl::InternalError(absl::StrCat("cache: ", what, ": ", sqlite3_errmsg(db)));
@@ -50,15 +35,9 @@ absl::Status SqlError(sqlite3* db, const char* what) {
 }  // namespace
 
 absl::StatusOr<std::unique_ptr<StageCache>> StageCache::Open(const std::string& path, const CacheOptions& options) {
-  sqlite3* db = nullptr;
-  if (sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX, nullptr) !=
-      SQLITE_OK) {
-    const std::string msg = db ? sqlite3_errmsg(db) : "out of memory";
-    sqlite3_close(db);
-    return absl::UnavailableError(absl::StrCat("cache: cannot open database '", path, "': ", msg));
-  }
-  std::unique_ptr<StageCache> cache(new StageCache(db, options));
-  sqlite3_busy_timeout(db, options.busy_timeout_ms);
+  absl::StatusOr<sqlite3*> db = sqlite::Open(path, "cache", options.busy_timeout_ms);
+  if (!db.ok()) return db.status();
+  std::unique_ptr<StageCache> cache(new StageCache(*db, options));
   // page_size takes effect only before the first table is created.
   const std::string pragmas = absl::StrCat(
       "PRAGMA page_size=16384; PRAGMA journal_mode=WAL; PRAGMA synchronous=NORMAL; PRAGMA mmap_size=",
@@ -89,15 +68,7 @@ absl::StatusOr<std::unique_ptr<StageCache>> StageCache::Open(const std::string& 
 
 StageCache::~StageCache() { sqlite3_close(db_); }
 
-absl::Status StageCache::Exec(const char* sql) {
-  char* err = nullptr;
-  if (sqlite3_exec(db_, sql, nullptr, nullptr, &err) != SQLITE_OK) {
-    const std::string msg = err ? err : "unknown error";
-    sqlite3_free(err);
-    return absl::InternalError(absl::StrCat("cache: ", msg));
-  }
-  return absl::OkStatus();
-}
+absl::Status StageCache::Exec(const char* sql) { return sqlite::Exec(db_, sql, "cache"); }
 
 absl::Status StageCache::CountLocked(const std::string& stage, bool hit) {
   Stmt st(db_, hit ? "INSERT INTO stage_counters(stage, hits) VALUES(?1, 1) "
@@ -178,7 +149,7 @@ absl::Status StageCache::Put(const std::string& stage, const std::string& key, c
   st.Text(1, key);
   st.Text(2, stage);
   if (parent_key.empty()) {
-    sqlite3_bind_null(st.get(), 3);
+    st.Null(3);
   } else {
     st.Text(3, parent_key);
   }
@@ -191,7 +162,7 @@ absl::Status StageCache::Put(const std::string& stage, const std::string& key, c
   }
   Stmt data(db_, "INSERT INTO stage_data(key, data) VALUES(?1, ?2)");
   data.Text(1, key);
-  data.Blob(2, blob);
+  data.BlobNoCopy(2, blob);
   if (data.Step() != SQLITE_DONE) {
     const absl::Status err = SqlError(db_, "put blob");
     (void)Exec("ROLLBACK");

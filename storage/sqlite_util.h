@@ -1,0 +1,59 @@
+// Small RAII helpers over the SQLite C API shared by storage/ (internal).
+// Not thread-safe by themselves; callers serialize use of a connection.
+#ifndef GAGA_STORAGE_SQLITE_UTIL_H_
+#define GAGA_STORAGE_SQLITE_UTIL_H_
+
+#include <sqlite3.h>
+
+#include <cstdint>
+#include <string>
+#include <string_view>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+
+namespace gaga::sqlite {
+
+// Opens (creating) a database file; `what` prefixes error messages.
+absl::StatusOr<sqlite3*> Open(const std::string& path, const char* what, int busy_timeout_ms);
+
+// Runs one or more statements without results.
+absl::Status Exec(sqlite3* db, const char* sql, const char* what);
+
+// A prepared statement, finalized on scope exit. Bound text and blobs are
+// copied (SQLITE_TRANSIENT) unless bound with BlobNoCopy.
+class Stmt {
+ public:
+  Stmt(sqlite3* db, const char* sql) { rc_ = sqlite3_prepare_v2(db, sql, -1, &s_, nullptr); }
+  ~Stmt() { sqlite3_finalize(s_); }
+  Stmt(const Stmt&) = delete;
+  Stmt& operator=(const Stmt&) = delete;
+  bool ok() const { return rc_ == SQLITE_OK; }
+  sqlite3_stmt* get() { return s_; }
+  void Text(int i, const std::string& v) {
+    sqlite3_bind_text(s_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT);
+  }
+  void Blob(int i, std::string_view v) { sqlite3_bind_blob64(s_, i, v.data(), v.size(), SQLITE_TRANSIENT); }
+  // The caller keeps `v` alive until the statement has stepped.
+  void BlobNoCopy(int i, std::string_view v) { sqlite3_bind_blob64(s_, i, v.data(), v.size(), SQLITE_STATIC); }
+  void Int(int i, int64_t v) { sqlite3_bind_int64(s_, i, v); }
+  void Null(int i) { sqlite3_bind_null(s_, i); }
+  int Step() { return sqlite3_step(s_); }
+  std::string ColText(int i) {
+    const unsigned char* t = sqlite3_column_text(s_, i);
+    return t ? reinterpret_cast<const char*>(t) : "";
+  }
+  std::string ColBlob(int i) {
+    const void* b = sqlite3_column_blob(s_, i);
+    return b ? std::string(static_cast<const char*>(b), static_cast<size_t>(sqlite3_column_bytes(s_, i))) : "";
+  }
+  int64_t ColInt(int i) { return sqlite3_column_int64(s_, i); }
+
+ private:
+  sqlite3_stmt* s_ = nullptr;
+  int rc_;
+};
+
+}  // namespace gaga::sqlite
+
+#endif  // GAGA_STORAGE_SQLITE_UTIL_H_
