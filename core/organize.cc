@@ -244,7 +244,7 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
       const uint32_t i0 = key_start[bs * yaw_cells], i1 = key_start[(bs + 1) * yaw_cells];
       done_here += i1 - i0;
       if (i0 == i1) continue;
-      const int ix = static_cast<int>(bs % g.nx), iy = static_cast<int>((bs / g.nx) % g.ny);
+      const int iy = static_cast<int>((bs / g.nx) % g.ny);
       const int iz = static_cast<int>(bs / (static_cast<int64_t>(g.nx) * g.ny)) + cs.swing_boxes;
       if (iz < 0 || iz >= g.nz) continue;
       for (uint32_t i = i0; i < i1; ++i) {
@@ -254,7 +254,6 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
         const double xm = -(pq[0] + g.shift_x_cm);
         const int ixm = static_cast<int>(std::floor((xm - g.min_cm.x) * inv_box));
         if (ixm < 0 || ixm >= g.nx) continue;
-        (void)ix;
         const int64_t b = g.Index(ixm, iy, iz);
         const float* a = &q.pitch;
         double best = eps;
