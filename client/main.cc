@@ -23,6 +23,13 @@ namespace {
 
 constexpr int kExitUsage = 2, kExitServer = 3, kExitJobFailed = 4;
 
+// The bearer token from --token or GAGA_TOKEN, sent with every call.
+std::string g_token;
+
+void AddToken(grpc::ClientContext* ctx) {
+  if (!g_token.empty()) ctx->AddMetadata("authorization", "Bearer " + g_token);
+}
+
 std::string Json(const google::protobuf::Message& m) {
   google::protobuf::util::JsonPrintOptions o;
   o.preserve_proto_field_names = true;
@@ -61,6 +68,7 @@ int JobExit(const gaga::v1::Job& j) {
 // Follows a job to its end with a progress bar on stderr (or JSON lines).
 int Watch(gaga::v1::JobService::Stub& stub, const std::string& id, bool json) {
   grpc::ClientContext ctx;
+  AddToken(&ctx);
   gaga::v1::WatchJobRequest req;
   req.set_id(id);
   auto reader = stub.WatchJob(&ctx, req);
@@ -101,6 +109,8 @@ int main(int argc, char** argv) {
   bool json = false;
   app.add_option("--server", server, "gaga-server gRPC address")->capture_default_str();
   app.add_flag("--json", json, "Machine-readable JSON output");
+  std::string token;
+  app.add_option("--token", token, "Bearer token for state-changing calls")->envname("GAGA_TOKEN");
   std::string spec_file, id, request_id, export_name, out_file, state, model, page_token;
   int priority = 0, page_size = 0;
   bool wait = false;
@@ -142,11 +152,13 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     return app.exit(e) == 0 ? 0 : kExitUsage;
   }
+  g_token = token;
   auto channel = grpc::CreateChannel(server, grpc::InsecureChannelCredentials());
   auto stub = gaga::v1::JobService::NewStub(channel);
   if (*models_list || *models_show || *models_validate) {
     auto ms = gaga::v1::ModelService::NewStub(channel);
     grpc::ClientContext ctx;
+    AddToken(&ctx);
     if (*models_list) {
       gaga::v1::ListModelsResponse r;
       if (auto s = ms->ListModels(&ctx, {}, &r); !s.ok()) return Fail(s);
@@ -194,6 +206,7 @@ int main(int argc, char** argv) {
   if (*cache_stats) {
     auto cs = gaga::v1::CacheService::NewStub(channel);
     grpc::ClientContext ctx;
+    AddToken(&ctx);
     gaga::v1::CacheStats r;
     if (auto s = cs->GetCacheStats(&ctx, {}, &r); !s.ok()) return Fail(s);
     if (json) {
@@ -228,6 +241,7 @@ int main(int argc, char** argv) {
     req.set_request_id(request_id);
     req.set_priority(priority);
     grpc::ClientContext ctx;
+    AddToken(&ctx);
     gaga::v1::Job job;
     if (auto s = stub->SubmitJob(&ctx, req, &job); !s.ok()) return Fail(s);
     if (!wait) {
@@ -240,6 +254,7 @@ int main(int argc, char** argv) {
   if (*watch) return Watch(*stub, id, json);
   if (*get || *cancel) {
     grpc::ClientContext ctx;
+    AddToken(&ctx);
     gaga::v1::Job job;
     grpc::Status s;
     if (*get) {
@@ -257,6 +272,7 @@ int main(int argc, char** argv) {
   }
   if (*del) {
     grpc::ClientContext ctx;
+    AddToken(&ctx);
     gaga::v1::DeleteJobRequest r;
     r.set_id(id);
     gaga::v1::DeleteJobResponse resp;
@@ -278,6 +294,7 @@ int main(int argc, char** argv) {
     r.set_page_size(page_size);
     r.set_page_token(page_token);
     grpc::ClientContext ctx;
+    AddToken(&ctx);
     gaga::v1::ListJobsResponse resp;
     if (auto s = stub->ListJobs(&ctx, r, &resp); !s.ok()) return Fail(s);
     if (json) {
@@ -292,6 +309,7 @@ int main(int argc, char** argv) {
     std::string data;
     if (export_name.empty()) {
       grpc::ClientContext ctx;
+      AddToken(&ctx);
       gaga::v1::GetJobResultRequest r;
       r.set_id(id);
       gaga::v1::JobResult res;
@@ -299,6 +317,7 @@ int main(int argc, char** argv) {
       data = Json(res);
     } else {
       grpc::ClientContext ctx;
+      AddToken(&ctx);
       gaga::v1::GetExportRequest r;
       r.set_id(id);
       r.set_name(export_name);

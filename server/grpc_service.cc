@@ -13,6 +13,14 @@ grpc::Status ToGrpcStatus(const absl::Status& s) {
                       details.field_violations_size() ? details.SerializeAsString() : "");
 }
 
+absl::Status CheckBearerToken(const grpc::ServerContext* ctx, const std::string& token) {
+  if (token.empty()) return absl::OkStatus();
+  const auto& md = ctx->client_metadata();
+  auto it = md.find("authorization");
+  if (it != md.end() && std::string(it->second.data(), it->second.size()) == "Bearer " + token) return absl::OkStatus();
+  return absl::UnauthenticatedError("this call changes state and needs 'authorization: Bearer <token>'");
+}
+
 namespace {
 template <typename T>
 grpc::Status Reply(absl::StatusOr<T> r, T* out) {
@@ -22,7 +30,8 @@ grpc::Status Reply(absl::StatusOr<T> r, T* out) {
 }
 }  // namespace
 
-grpc::Status JobServiceImpl::SubmitJob(grpc::ServerContext*, const v1::SubmitJobRequest* req, v1::Job* resp) {
+grpc::Status JobServiceImpl::SubmitJob(grpc::ServerContext* ctx, const v1::SubmitJobRequest* req, v1::Job* resp) {
+  if (absl::Status s = CheckBearerToken(ctx, token_); !s.ok()) return ToGrpcStatus(s);
   return Reply(jobs_->Submit(*req), resp);
 }
 grpc::Status JobServiceImpl::GetJob(grpc::ServerContext*, const v1::GetJobRequest* req, v1::Job* resp) {
@@ -32,11 +41,13 @@ grpc::Status JobServiceImpl::ListJobs(grpc::ServerContext*, const v1::ListJobsRe
                                       v1::ListJobsResponse* resp) {
   return Reply(jobs_->List(*req), resp);
 }
-grpc::Status JobServiceImpl::CancelJob(grpc::ServerContext*, const v1::CancelJobRequest* req, v1::Job* resp) {
+grpc::Status JobServiceImpl::CancelJob(grpc::ServerContext* ctx, const v1::CancelJobRequest* req, v1::Job* resp) {
+  if (absl::Status s = CheckBearerToken(ctx, token_); !s.ok()) return ToGrpcStatus(s);
   return Reply(jobs_->Cancel(req->id()), resp);
 }
-grpc::Status JobServiceImpl::DeleteJob(grpc::ServerContext*, const v1::DeleteJobRequest* req,
+grpc::Status JobServiceImpl::DeleteJob(grpc::ServerContext* ctx, const v1::DeleteJobRequest* req,
                                        v1::DeleteJobResponse*) {
+  if (absl::Status s = CheckBearerToken(ctx, token_); !s.ok()) return ToGrpcStatus(s);
   return ToGrpcStatus(jobs_->Delete(req->id()));
 }
 grpc::Status JobServiceImpl::GetJobResult(grpc::ServerContext*, const v1::GetJobResultRequest* req,
@@ -77,8 +88,9 @@ grpc::Status CacheServiceImpl::GetCacheStats(grpc::ServerContext*, const v1::Get
                                              v1::CacheStats* resp) {
   return Reply(gaga::GetCacheStats(cache_), resp);
 }
-grpc::Status CacheServiceImpl::EvictCache(grpc::ServerContext*, const v1::EvictCacheRequest*,
+grpc::Status CacheServiceImpl::EvictCache(grpc::ServerContext* ctx, const v1::EvictCacheRequest*,
                                           v1::EvictCacheResponse*) {
+  if (absl::Status s = CheckBearerToken(ctx, token_); !s.ok()) return ToGrpcStatus(s);
   return ToGrpcStatus(gaga::EvictCache(cache_));
 }
 

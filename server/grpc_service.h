@@ -12,9 +12,14 @@ namespace gaga {
 // absl::Status -> grpc::Status with the same code, message and details.
 grpc::Status ToGrpcStatus(const absl::Status& status);
 
+// UNAUTHENTICATED unless `token` is empty or the call carries
+// "authorization: Bearer <token>" metadata.
+absl::Status CheckBearerToken(const grpc::ServerContext* ctx, const std::string& token);
+
 class JobServiceImpl final : public v1::JobService::Service {
  public:
-  explicit JobServiceImpl(JobManager* jobs) : jobs_(jobs) {}
+  // With a non-empty token, SubmitJob, CancelJob and DeleteJob require it.
+  explicit JobServiceImpl(JobManager* jobs, std::string token = "") : jobs_(jobs), token_(std::move(token)) {}
 
   grpc::Status SubmitJob(grpc::ServerContext*, const v1::SubmitJobRequest* req, v1::Job* resp) override;
   grpc::Status GetJob(grpc::ServerContext*, const v1::GetJobRequest* req, v1::Job* resp) override;
@@ -27,6 +32,7 @@ class JobServiceImpl final : public v1::JobService::Service {
 
  private:
   JobManager* jobs_;
+  std::string token_;
 };
 
 class ModelServiceImpl final : public v1::ModelService::Service {
@@ -39,12 +45,13 @@ class ModelServiceImpl final : public v1::ModelService::Service {
 
 class CacheServiceImpl final : public v1::CacheService::Service {
  public:
-  explicit CacheServiceImpl(StageCache* cache) : cache_(cache) {}
+  explicit CacheServiceImpl(StageCache* cache, std::string token = "") : cache_(cache), token_(std::move(token)) {}
   grpc::Status GetCacheStats(grpc::ServerContext*, const v1::GetCacheStatsRequest*, v1::CacheStats* resp) override;
   grpc::Status EvictCache(grpc::ServerContext*, const v1::EvictCacheRequest*, v1::EvictCacheResponse*) override;
 
  private:
   StageCache* cache_;
+  std::string token_;
 };
 
 }  // namespace gaga

@@ -137,6 +137,10 @@ HttpResponse HandleHttp(JobManager& jobs, const HttpOptions& opts, const HttpReq
     auto it = query.find(k);
     return it == query.end() ? std::string() : it->second;
   };
+  if (!opts.token.empty() && req.method != "GET" && req.method != "HEAD" &&
+      req.authorization != "Bearer " + opts.token) {
+    return ErrorResponse(absl::UnauthenticatedError("this call changes state and needs 'Authorization: Bearer <token>'"));
+  }
   if (path == "/healthz") {
     if (opts.draining) return {503, "application/json", "{\"status\": \"NOT_SERVING\"}"};
     return {200, "application/json", "{\"status\": \"SERVING\"}"};
@@ -265,7 +269,8 @@ struct HttpServer::Impl {
         HttpOptions opts = impl_->options;
         opts.draining = impl_->draining.load();
         r = HandleHttp(*impl_->jobs, opts,
-                       {std::string(req.method_string()), std::string(req.target()), req.body()});
+                       {std::string(req.method_string()), std::string(req.target()), req.body(),
+                        std::string(req[http::field::authorization])});
       }
       auto res = std::make_shared<http::response<http::string_body>>(static_cast<http::status>(r.status), 11);
       res->set(http::field::server, "gaga-server");

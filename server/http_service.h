@@ -32,6 +32,7 @@ struct HttpRequest {
   std::string method;  // "GET", "POST", "DELETE", ...
   std::string target;  // path and query, e.g. "/v1/jobs?page_size=2"
   std::string body;
+  std::string authorization;  // the Authorization header, if any
 };
 
 struct HttpResponse {
@@ -45,6 +46,7 @@ struct HttpOptions {
   size_t max_body_bytes = 1 << 20;     // larger bodies get 413 RESOURCE_EXHAUSTED
   bool draining = false;               // /healthz reports 503 while true
   StageCache* cache = nullptr;         // for /v1/cache (not owned)
+  std::string token;                   // non-empty: POST and DELETE need "Authorization: Bearer <token>"
 };
 
 // Routes one request (no I/O; used by the server and by tests).

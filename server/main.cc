@@ -193,6 +193,7 @@ struct ServeFlags {
   int threads_per_job = 0;
   int max_queue = 256;
   int64_t cache_max_mb = 8192;
+  std::string token;
 };
 
 // gaga-server serve: the gRPC service over the SQLite store and stage cache
@@ -221,9 +222,9 @@ int Serve(const ServeFlags& f) {
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
-  gaga::JobServiceImpl service(jobs->get());
+  gaga::JobServiceImpl service(jobs->get(), f.token);
   gaga::ModelServiceImpl model_service;
-  gaga::CacheServiceImpl cache_service(cache->get());
+  gaga::CacheServiceImpl cache_service(cache->get(), f.token);
   grpc::ServerBuilder builder;
   int port = 0;
   builder.AddListeningPort(f.grpc_listen, grpc::InsecureServerCredentials(), &port);
@@ -239,6 +240,7 @@ int Serve(const ServeFlags& f) {
   gaga::HttpOptions http_options;
   http_options.web_dir = f.web_dir;
   http_options.cache = cache->get();
+  http_options.token = f.token;
   gaga::HttpServer http(jobs->get(), http_options);
   if (absl::Status s = http.Start(f.http_listen, 2); !s.ok()) return PrintStatus(s, kExitUsage);
   (*jobs)->Start();
@@ -285,6 +287,9 @@ int main(int argc, char** argv) {
   serve->add_option("--http-listen", serve_flags.http_listen, "REST and dashboard address (host:port)")
       ->capture_default_str();
   serve->add_option("--web-dir", serve_flags.web_dir, "Dashboard files served at /")->capture_default_str();
+  serve->add_option("--token", serve_flags.token,
+                    "Bearer token required by every state-changing call (gRPC and REST); reads stay open")
+      ->envname("GAGA_TOKEN");
   serve->add_option("--workers", serve_flags.workers, "Concurrent jobs (0 = cores)")->check(CLI::Range(0, 256));
   serve->add_option("--threads-per-job", serve_flags.threads_per_job, "Threads inside one job (default 1)")
       ->check(CLI::Range(0, 256));

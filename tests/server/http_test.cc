@@ -32,13 +32,15 @@ struct Reply {
   std::string content_type;
 };
 
-Reply Call(int port, http::verb verb, const std::string& target, const std::string& body = "") {
+Reply Call(int port, http::verb verb, const std::string& target, const std::string& body = "",
+           const std::string& token = "") {
   net::io_context ioc;
   beast::tcp_stream stream(ioc);
   stream.connect(net::ip::tcp::endpoint(net::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)));
   http::request<http::string_body> req{verb, target, 11};
   req.set(http::field::host, "127.0.0.1");
   req.set(http::field::content_type, "application/json");
+  if (!token.empty()) req.set(http::field::authorization, "Bearer " + token);
   req.body() = body;
   req.prepare_payload();
   beast::error_code ec;
@@ -60,7 +62,7 @@ std::string Field(const std::string& json, const std::string& key) {
 // A gaga-server child process on ports it picks itself.
 class ServerProcess {
  public:
-  explicit ServerProcess(const std::string& db) : db_(db) {}
+  explicit ServerProcess(const std::string& db, std::string token = "") : db_(db), token_(std::move(token)) {}
   ~ServerProcess() { Kill(SIGTERM); }
   void Start() {
     log_ = db_ + ".log";
@@ -68,6 +70,7 @@ class ServerProcess {
     if (pid_ == 0) {
       std::freopen(log_.c_str(), "w", stdout);
       std::freopen((log_ + ".err").c_str(), "w", stderr);
+      if (!token_.empty()) setenv("GAGA_TOKEN", token_.c_str(), 1);
       execl(GAGA_SERVER_BIN, GAGA_SERVER_BIN, "serve", "--grpc-listen", "127.0.0.1:0", "--http-listen",
             "127.0.0.1:0", "--db", db_.c_str(), "--threads-per-job", "2", nullptr);
       _exit(127);
@@ -93,7 +96,7 @@ class ServerProcess {
   int port() const { return http_port_; }
 
  private:
-  std::string db_, log_;
+  std::string db_, token_, log_;
   pid_t pid_ = -1;
   int http_port_ = 0;
 };
@@ -191,6 +194,20 @@ TEST_F(HttpTest, BadInputGetsPreciseErrorsAndLeavesTheServerWorking) {
   const Reply ok = Call(p, http::verb::post, "/v1/jobs", kSmallJob);
   ASSERT_EQ(ok.status, 200);
   EXPECT_EQ(WaitState(p, Field(ok.body, "id"), "SUCCEEDED", 60), "SUCCEEDED");
+}
+
+TEST_F(HttpTest, ATokenIsRequiredForStateChangingCallsWhenConfigured) {
+  ServerProcess server(Db(), "s3cret");
+  server.Start();
+  const Reply anonymous = Call(server.port(), http::verb::post, "/v1/jobs", kSmallJob);
+  EXPECT_EQ(anonymous.status, 401);
+  EXPECT_NE(anonymous.body.find("UNAUTHENTICATED"), std::string::npos);
+  EXPECT_EQ(Call(server.port(), http::verb::post, "/v1/jobs", kSmallJob, "wrong").status, 401);
+  const Reply ok = Call(server.port(), http::verb::post, "/v1/jobs", kSmallJob, "s3cret");
+  ASSERT_EQ(ok.status, 200);
+  // Reads stay open.
+  EXPECT_EQ(Call(server.port(), http::verb::get, "/v1/jobs/" + Field(ok.body, "id")).status, 200);
+  EXPECT_EQ(Call(server.port(), http::verb::delete_, "/v1/jobs/" + Field(ok.body, "id")).status, 401);
 }
 
 TEST_F(HttpTest, SigkillDuringAJobThenRestartCompletesIt) {

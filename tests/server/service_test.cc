@@ -248,6 +248,34 @@ TEST_F(ServiceTest, CancelARunningJobEndsCancelledAndStaysListed) {
   EXPECT_EQ(server.stub().CancelJob(&ctx2, req, &cancelled).error_code(), grpc::StatusCode::FAILED_PRECONDITION);
 }
 
+TEST_F(ServiceTest, ATokenIsRequiredForMutatingRpcsWhenConfigured) {
+  auto cache = *StageCache::Open(Db());
+  auto store = *JobStore::Open(Db());
+  auto jobs = *JobManager::Create(store.get(), cache.get(), {});
+  JobServiceImpl service(jobs.get(), "s3cret");
+  grpc::ServerBuilder b;
+  int port = 0;
+  b.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+  b.RegisterService(&service);
+  auto server = b.BuildAndStart();
+  auto stub = v1::JobService::NewStub(
+      grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
+  v1::SubmitJobRequest req;
+  *req.mutable_spec() = Spec(kSmallJob);
+  v1::Job job;
+  grpc::ClientContext anonymous;
+  EXPECT_EQ(stub->SubmitJob(&anonymous, req, &job).error_code(), grpc::StatusCode::UNAUTHENTICATED);
+  grpc::ClientContext authed;
+  authed.AddMetadata("authorization", "Bearer s3cret");
+  ASSERT_TRUE(stub->SubmitJob(&authed, req, &job).ok());
+  grpc::ClientContext read;
+  v1::GetJobRequest g;
+  g.set_id(job.id());
+  EXPECT_TRUE(stub->GetJob(&read, g, &job).ok());  // reads stay open
+  jobs->Shutdown();
+  server->Shutdown();
+}
+
 TEST_F(ServiceTest, AJobQueuedWhenTheServerStopsRunsAfterRestart) {
   std::string id;
   {
