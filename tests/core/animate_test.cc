@@ -46,30 +46,6 @@ Mat4 FromTransform(const Transform& X) {
   }
   return m;
 }
-// Natural cubic spline through (-1, a), (0, b), (1, c): second derivative at 0
-// from the tridiagonal system (h = 1): 4 M1 = 6 (a - 2b + c), M0 = M2 = 0.
-double Spline3(double a, double b, double c, double v) {
-  const double M1 = 6 * (a - 2 * b + c) / 4;
-  const double x0 = v <= 0 ? -1 : 0, y0 = v <= 0 ? a : b, y1 = v <= 0 ? b : c;
-  const double Ml = v <= 0 ? 0 : M1, Mr = v <= 0 ? M1 : 0;
-  const double A = (x0 + 1 - v), B = (v - x0);
-  return A * y0 + B * y1 + ((A * A * A - A) * Ml + (B * B * B - B) * Mr) / 6;
-}
-Mat4 RefJoint(const Joint& j, const double* v) {
-  std::array<double, 3> r{}, t{};
-  if (!j.fdofs.empty()) {
-    r = j.fdofs[0].neutral.r_deg;
-    t = j.fdofs[0].neutral.t_cm;
-  }
-  for (size_t f = 0; f < j.fdofs.size(); ++f) {
-    const Fdof& d = j.fdofs[f];
-    for (int k = 0; k < 3; ++k) {
-      r[k] += Spline3(d.min.r_deg[k], d.neutral.r_deg[k], d.max.r_deg[k], v[f]) - d.neutral.r_deg[k];
-      t[k] += Spline3(d.min.t_cm[k], d.neutral.t_cm[k], d.max.t_cm[k], v[f]) - d.neutral.t_cm[k];
-    }
-  }
-  return Mul(Mul(Trans(j.base.t_cm), Rot(j.base.r_deg)), Mul(Trans(t), Rot(r)));
-}
 // World poses of every joint frame from the root's world pose.
 std::vector<Mat4> RefJointPoses(const Limb& limb, const Mat4& X_WR, const double* v) {
   std::vector<Mat4> out;
@@ -523,7 +499,7 @@ TEST(AnimateWalk, ObservablesAreRangesOverTheCycle) {
         double lo = 1e300, hi = -1e300;
         for (int f = 0; f < a.frames; ++f) {
           const double v = a.right_values[static_cast<size_t>(f) * a.fdofs + f_index];
-          const double ang = Spline3(d.min.r_deg[0], d.neutral.r_deg[0], d.max.r_deg[0], v);
+          const double ang = Spline({-1, 0, 1}, {d.min.r_deg[0], d.neutral.r_deg[0], d.max.r_deg[0]}, v);
           lo = std::min(lo, ang);
           hi = std::max(hi, ang);
         }

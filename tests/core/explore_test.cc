@@ -18,21 +18,6 @@ constexpr double kAngTolRad = 2e-6;  // float32 storage plus FastAtan2
 // ---- Independent reference (tests/core/reference_math.h).
 using namespace refmath;
 
-Mat4 RefJoint(const Joint& j, const double* v) {
-  std::array<double, 3> r{}, t{};
-  if (!j.fdofs.empty()) {
-    r = j.fdofs[0].neutral.r_deg;
-    t = j.fdofs[0].neutral.t_cm;
-  }
-  for (size_t f = 0; f < j.fdofs.size(); ++f) {
-    const Fdof& d = j.fdofs[f];
-    for (int k = 0; k < 3; ++k) {
-      r[k] += Spline({-1, 0, 1}, {d.min.r_deg[k], d.neutral.r_deg[k], d.max.r_deg[k]}, v[f]) - d.neutral.r_deg[k];
-      t[k] += Spline({-1, 0, 1}, {d.min.t_cm[k], d.neutral.t_cm[k], d.max.t_cm[k]}, v[f]) - d.neutral.t_cm[k];
-    }
-  }
-  return Mul(Mul(Trans(j.base.t_cm), Rot(j.base.r_deg)), Mul(Trans(t), Rot(r)));
-}
 Mat4 RefChain(const Limb& limb, const std::vector<double>& v) {
   Mat4 M = Eye();
   size_t off = 0;

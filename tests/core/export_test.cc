@@ -13,6 +13,8 @@
 
 #include <gtest/gtest.h>
 
+#include "tests/core/reference_math.h"
+
 #include "core/kinematics.h"
 #include "core/pipeline.h"
 
@@ -199,36 +201,8 @@ class BvhParser {
   size_t pos_ = 0;
 };
 
-using Mat4 = std::array<std::array<double, 4>, 4>;
-Mat4 Mul(const Mat4& a, const Mat4& b) {
-  Mat4 c{};
-  for (int i = 0; i < 4; ++i)
-    for (int j = 0; j < 4; ++j)
-      for (int k = 0; k < 4; ++k) c[i][j] += a[i][k] * b[k][j];
-  return c;
-}
-Mat4 Eye() {
-  Mat4 m{};
-  for (int i = 0; i < 4; ++i) m[i][i] = 1;
-  return m;
-}
-Mat4 Translate(double x, double y, double z) {
-  Mat4 m = Eye();
-  m[0][3] = x;
-  m[1][3] = y;
-  m[2][3] = z;
-  return m;
-}
-Mat4 RotAxis(int axis, double deg) {
-  const double a = deg * std::numbers::pi / 180, c = std::cos(a), s = std::sin(a);
-  Mat4 m = Eye();
-  const int i = (axis + 1) % 3, j = (axis + 2) % 3;
-  m[i][i] = c;
-  m[i][j] = -s;
-  m[j][i] = s;
-  m[j][j] = c;
-  return m;
-}
+using namespace refmath;  // tests/core/reference_math.h
+Mat4 Translate(double x, double y, double z) { return Trans({x, y, z}); }
 
 // Walks the hierarchy for one frame: local = Translate(OFFSET + position
 // channels) * (rotations in the listed channel order); records world positions.

@@ -10,6 +10,8 @@
 #include <utility>
 #include <vector>
 
+#include "core/model.h"  // the plain model structs only
+
 namespace gaga::refmath {
 
 using Mat4 = std::array<std::array<double, 4>, 4>;
@@ -89,6 +91,24 @@ inline double Spline(const std::vector<double>& x, const std::vector<double>& y,
   while (k < n - 2 && v > x[k + 1]) ++k;
   const double h = x[k + 1] - x[k], A = (x[k + 1] - v) / h, B = (v - x[k]) / h;
   return A * y[k] + B * y[k + 1] + ((A * A * A - A) * M[k] + (B * B * B - B) * M[k + 1]) * h * h / 6;
+}
+
+// A joint's transform at FDOF values v (one per FDOF), composed as §2 says:
+// Tr(base.t) R(base.r) Tr(rom.t) R(rom.r) with rom = N + sum_i (S_i(v_i) - N_i).
+inline Mat4 RefJoint(const Joint& j, const double* v) {
+  std::array<double, 3> r{}, t{};
+  if (!j.fdofs.empty()) {
+    r = j.fdofs[0].neutral.r_deg;
+    t = j.fdofs[0].neutral.t_cm;
+  }
+  for (size_t f = 0; f < j.fdofs.size(); ++f) {
+    const Fdof& d = j.fdofs[f];
+    for (int k = 0; k < 3; ++k) {
+      r[k] += Spline({-1, 0, 1}, {d.min.r_deg[k], d.neutral.r_deg[k], d.max.r_deg[k]}, v[f]) - d.neutral.r_deg[k];
+      t[k] += Spline({-1, 0, 1}, {d.min.t_cm[k], d.neutral.t_cm[k], d.max.t_cm[k]}, v[f]) - d.neutral.t_cm[k];
+    }
+  }
+  return Mul(Mul(Trans(j.base.t_cm), Rot(j.base.r_deg)), Mul(Trans(t), Rot(r)));
 }
 
 }  // namespace gaga::refmath
