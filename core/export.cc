@@ -109,6 +109,85 @@ std::string AnimationCsv(const Limb& right, const GaitAnimation& a) {
   return s;
 }
 
+SkeletonTrack BipedSkeletonTrack(const Limb& right, const GaitAnimation& a, const std::string& prefix) {
+  SkeletonTrack t;
+  t.frames = a.frames;
+  t.time = a.time;
+  const std::string pre = prefix.empty() ? "" : prefix + "_";
+  const int nj = a.joints;
+  const std::vector<std::string> joints = JointNames(right);
+  for (int side = 0; side < 2; ++side) {
+    ChainTrack c;
+    c.name = pre + (side == 0 ? "right" : "left");
+    c.kind = "limb";
+    c.point_names.push_back("root");
+    c.point_names.insert(c.point_names.end(), joints.begin(), joints.end());
+    const std::vector<double>& joints_cm = side == 0 ? a.right_joints_cm : a.left_joints_cm;
+    c.positions_cm.reserve(static_cast<size_t>(a.frames) * (nj + 1) * 3);
+    // Root position (shared by both limbs), then the joints.
+    for (int f = 0; f < a.frames; ++f) {
+      for (int k = 0; k < 3; ++k) c.positions_cm.push_back(a.root_position_cm[3 * f + k]);
+      const size_t off = static_cast<size_t>(f) * nj * 3;
+      c.positions_cm.insert(c.positions_cm.end(), joints_cm.begin() + off, joints_cm.begin() + off + nj * 3);
+    }
+    c.stance = side == 0 ? a.right_stance : a.left_stance;
+    t.chains.push_back(std::move(c));
+  }
+  const GaitEvents& e = a.events;
+  const std::string r = pre + "right", l = pre + "left";
+  t.events = {{"RD", r, e.rd}, {"RLU", r, e.rlu}, {"RLD", r, e.rld}, {"RU", r, e.ru}, {"LD", l, e.ld}, {"LU", l, e.lu}};
+  t.prints = {{r, a.right_print.p, e.rd}, {l, a.left_print.p, e.ld}};
+  return t;
+}
+
+std::string AnimationJson(const std::string& model, const std::string& kind, double cycle_seconds,
+                          const SkeletonTrack& t) {
+  auto quoted = [](const std::string& v) {
+    std::string s = "\"";
+    for (char c : v) {
+      if (c == '"' || c == '\\') s += '\\';
+      s += c;
+    }
+    return s + "\"";
+  };
+  std::string s = absl::StrFormat(
+      "{\"format\":\"gaga-animation\",\"version\":1,\"model\":%s,\"kind\":%s,"
+      "\"units\":{\"length\":\"cm\",\"time\":\"stride fraction\"},"
+      "\"axes\":{\"lateral\":\"x\",\"up\":\"y\",\"forward\":\"z\"},\"cycle_seconds\":%.6g,\"frames\":%d,\"time\":[",
+      quoted(model), quoted(kind), cycle_seconds, t.frames);
+  for (size_t f = 0; f < t.time.size(); ++f) absl::StrAppendFormat(&s, "%s%.6g", f ? "," : "", t.time[f]);
+  s += "],\"chains\":[";
+  for (size_t c = 0; c < t.chains.size(); ++c) {
+    const ChainTrack& ch = t.chains[c];
+    absl::StrAppend(&s, c ? "," : "", "{\"name\":", quoted(ch.name), ",\"kind\":", quoted(ch.kind), ",\"points\":[");
+    for (size_t k = 0; k < ch.point_names.size(); ++k) absl::StrAppend(&s, k ? "," : "", quoted(ch.point_names[k]));
+    // One array per frame of points x 3 numbers.
+    s += "],\"positions_cm\":[";
+    const size_t per_frame = ch.point_names.size() * 3;
+    for (int f = 0; f < t.frames; ++f) {
+      s += f ? ",[" : "[";
+      for (size_t k = 0; k < per_frame; ++k)
+        absl::StrAppendFormat(&s, "%s%.3f", k ? "," : "", ch.positions_cm[f * per_frame + k]);
+      s += "]";
+    }
+    s += "],\"stance\":[";
+    for (size_t f = 0; f < ch.stance.size(); ++f) absl::StrAppend(&s, f ? "," : "", ch.stance[f] ? 1 : 0);
+    s += "]}";
+  }
+  s += "],\"events\":[";
+  for (size_t k = 0; k < t.events.size(); ++k)
+    absl::StrAppendFormat(&s, "%s{\"name\":%s,\"chain\":%s,\"time\":%.6g}", k ? "," : "", quoted(t.events[k].name),
+                          quoted(t.events[k].chain), t.events[k].time);
+  s += "],\"prints\":[";
+  for (size_t k = 0; k < t.prints.size(); ++k) {
+    const TrackPrint& p = t.prints[k];
+    absl::StrAppendFormat(&s, "%s{\"chain\":%s,\"position_cm\":[%.3f,%.3f,%.3f],\"time\":%.6g}", k ? "," : "",
+                          quoted(p.chain), p.position_cm.x, p.position_cm.y, p.position_cm.z, p.time);
+  }
+  s += "]}\n";
+  return s;
+}
+
 std::string AnimationBvh(const Limb& right, const GaitAnimation& a, double cycle_seconds) {
   const Limb left = MirrorLimb(right);
   std::string s = "HIERARCHY\nROOT root\n{\n  OFFSET 0 0 0\n"

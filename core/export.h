@@ -34,6 +34,44 @@ std::string AnimationCsv(const Limb& right, const GaitAnimation& anim);
 // One cycle at cycle_seconds.
 std::string AnimationBvh(const Limb& right, const GaitAnimation& anim, double cycle_seconds = 1.0);
 
+// A viewer-neutral animation: named chains of points per frame, the key
+// events and the foot prints. Bipeds have chains "right" and "left";
+// quadrupeds "hind_right", "hind_left", "fore_right", "fore_left" and "trunk".
+struct ChainTrack {
+  std::string name;
+  std::string kind;                      // "limb" or "trunk"
+  std::vector<std::string> point_names;  // limbs: "root", then the joints root to end effector
+  std::vector<double> positions_cm;      // (frames x points x 3) world positions, cm
+  std::vector<uint8_t> stance;           // (frames) 1 while the end effector is down; empty for the trunk
+};
+struct TrackEvent {
+  std::string name;   // RD, RLU, RLD, RU (right-limb events of the chain's system)
+  std::string chain;  // the chain whose touchdown/lift-off it is
+  double time = 0;    // stride fraction in [0, 1)
+};
+struct TrackPrint {
+  std::string chain;
+  Vec3 position_cm;
+  double time = 0;  // touchdown time, stride fraction
+};
+struct SkeletonTrack {
+  int frames = 0;
+  std::vector<double> time;  // (frames) stride fraction
+  std::vector<ChainTrack> chains;
+  std::vector<TrackEvent> events;
+  std::vector<TrackPrint> prints;
+};
+// The biped's track: chains "right" and "left" (prefixed "<prefix>_" when
+// prefix is non-empty, e.g. "hind"), events RD, RLU, RLD, RU of the right limb
+// and LD, LU of the left, and the two prints of the cycle.
+SkeletonTrack BipedSkeletonTrack(const Limb& right, const GaitAnimation& anim, const std::string& prefix = "");
+
+// animation.json ("format": "gaga-animation", "version": 1): the track with
+// units (cm, stride fraction) and axes (x lateral, y up, z forward, §1).
+// `kind` is "biped" or "quad"; cycle_seconds is the duration of one stride.
+std::string AnimationJson(const std::string& model, const std::string& kind, double cycle_seconds,
+                          const SkeletonTrack& track);
+
 // Side view (z forward, y up) of the key poses RD, RLU, RLD, RU and mid-swing
 // as stick skeletons over the ground line.
 std::string KeyPosesSvg(const std::string& title, const GaitAnimation& anim);

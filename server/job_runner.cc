@@ -180,6 +180,7 @@ absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& optio
   }
   const double t_explore = clock.Lap();
   FillExplore(limb, space, t_explore, threads, r.mutable_explore());
+  r.mutable_explore()->set_cache_key(explore_key);
   AddStage(&r, "explore", t_explore, explore_cached);
   if (job.explore_only) return out;
 
@@ -215,6 +216,7 @@ absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& optio
   }
   const double t_organize = clock.Lap();
   FillOrganize(space, cs, t_organize, r.mutable_organize());
+  r.mutable_organize()->set_cache_key(organize_key);
   AddStage(&r, "organize", t_organize, organize_cached);
 
   absl::StatusOr<PathResult> path = RunFindPathStage(space, cs, job.biped.find_path, stage_control("find_path"));
@@ -237,6 +239,8 @@ absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& optio
                                          std::string(LimbKindName(job.limb)), " limbs");
   out.exports = {
       {"animation.csv", AnimationCsv(limb, anim->animation)},
+      {"animation.json", AnimationJson(job.model.name, "biped", job.cycle_seconds,
+                                       BipedSkeletonTrack(limb, anim->animation))},
       {"animation.bvh", AnimationBvh(limb, anim->animation, job.cycle_seconds)},
       {"key_poses.svg", KeyPosesSvg(absl::StrCat(title, ": key poses"), anim->animation)},
       {"trackway.svg", TrackwaySvg(absl::StrCat(title, ": trackway"), tw, job.limb == LimbKind::kFore)},

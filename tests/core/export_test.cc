@@ -328,6 +328,49 @@ TEST(AnimationCsv, OneRowPerFrameWithTheHeaderColumns) {
   }
 }
 
+// ---- Skeleton track and animation.json
+TEST(BipedSkeletonTrack, ChainsAreRootThenJointsAndStanceFeetStayOnTheirPrints) {
+  const Walk& w = TheWalk();
+  ASSERT_TRUE(w.ok);
+  const GaitAnimation& a = w.anim;
+  const SkeletonTrack t = BipedSkeletonTrack(w.limb, a, "hind");
+  ASSERT_EQ(t.chains.size(), 2u);
+  EXPECT_EQ(t.chains[0].name, "hind_right");
+  EXPECT_EQ(t.chains[1].name, "hind_left");
+  const size_t points = static_cast<size_t>(a.joints) + 1;
+  for (int side = 0; side < 2; ++side) {
+    const ChainTrack& c = t.chains[side];
+    ASSERT_EQ(c.point_names.size(), points);
+    EXPECT_EQ(c.point_names[0], "root");
+    EXPECT_EQ(c.point_names.back(), w.limb.joints.back().name);
+    ASSERT_EQ(c.positions_cm.size(), static_cast<size_t>(a.frames) * points * 3);
+    const Vec3 print = side == 0 ? a.right_print.p : a.left_print.p;
+    for (int f = 0; f < a.frames; ++f) {
+      const double* p = &c.positions_cm[static_cast<size_t>(f) * points * 3];
+      for (int k = 0; k < 3; ++k) EXPECT_DOUBLE_EQ(p[k], a.root_position_cm[3 * f + k]);
+      // The chain's end effector is the FK end effector of that side.
+      const std::vector<double>& joints = side == 0 ? a.right_joints_cm : a.left_joints_cm;
+      const size_t ee = (static_cast<size_t>(f) * a.joints + a.joints - 1) * 3;
+      for (int k = 0; k < 3; ++k) EXPECT_DOUBLE_EQ(p[(points - 1) * 3 + k], joints[ee + k]);
+      // During stance the end effector sits on this cycle's print, within the
+      // slip the animation reports (the print may repeat a stride away).
+      if (c.stance[f]) {
+        const Vec3 q{p[(points - 1) * 3], p[(points - 1) * 3 + 1], p[(points - 1) * 3 + 2]};
+        double d = 1e300;
+        for (int s = -1; s <= 1; ++s) d = std::min(d, Norm(q - (print + Vec3{0, 0, s * a.timing.stride_cm})));
+        EXPECT_LE(d, a.max_stance_slip_cm + 1e-9) << "side " << side << " frame " << f;
+      }
+    }
+  }
+  ASSERT_EQ(t.prints.size(), 2u);
+  EXPECT_EQ(t.events.front().name, "RD");
+  const std::string json = AnimationJson("walker", "biped", 1.5, t);
+  EXPECT_EQ(json.rfind("{\"format\":\"gaga-animation\",\"version\":1,\"model\":\"walker\"", 0), 0u);
+  // Balanced brackets: one array per frame per chain plus the fixed ones.
+  EXPECT_EQ(std::count(json.begin(), json.end(), '['), std::count(json.begin(), json.end(), ']'));
+  EXPECT_EQ(std::count(json.begin(), json.end(), '{'), std::count(json.begin(), json.end(), '}'));
+}
+
 // ---- Trackway
 TEST(ComputeTrackway, PrintsRepeatEveryStrideAndTheGeometryFollows) {
   const Walk& w = TheWalk();

@@ -12,6 +12,7 @@
 #include <gtest/gtest.h>
 
 #include "gaga/v1/service.grpc.pb.h"
+#include "google/protobuf/struct.pb.h"
 #include "google/protobuf/util/json_util.h"
 #include "grpcpp/grpcpp.h"
 #include "server/grpc_service.h"
@@ -144,6 +145,28 @@ TEST_F(ServiceTest, SubmitWatchResultExportAndCacheReuse) {
   v1::Export bvh;
   ASSERT_TRUE(server.stub().GetExport(&ctx2, er, &bvh).ok());
   EXPECT_EQ(bvh.data().rfind("HIERARCHY", 0), 0u);
+  // animation.json is valid JSON for the dashboard: one position array per
+  // frame per chain, each with 3 numbers per point.
+  grpc::ClientContext ctx3;
+  er.set_name("animation.json");
+  v1::Export anim;
+  ASSERT_TRUE(server.stub().GetExport(&ctx3, er, &anim).ok());
+  google::protobuf::Struct doc;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(anim.data(), &doc).ok());
+  const auto& fields = doc.fields();
+  EXPECT_EQ(fields.at("format").string_value(), "gaga-animation");
+  const int frames = static_cast<int>(fields.at("frames").number_value());
+  EXPECT_EQ(frames, static_cast<int>(result.gait().frames()));
+  const auto& chains = fields.at("chains").list_value().values();
+  ASSERT_EQ(chains.size(), 2);
+  for (const auto& c : chains) {
+    const auto& cf = c.struct_value().fields();
+    const int points = cf.at("points").list_value().values_size();
+    ASSERT_EQ(cf.at("positions_cm").list_value().values_size(), frames);
+    EXPECT_EQ(cf.at("positions_cm").list_value().values(0).list_value().values_size(), 3 * points);
+  }
+  EXPECT_EQ(result.explore().cache_key().size(), 64u);
+  EXPECT_EQ(result.organize().cache_key().size(), 64u);
 
   // Only a GA parameter differs: both spaces come from the cache, and the
   // stages that were cached took no compute (organize is read, not rerun).
