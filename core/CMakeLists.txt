@@ -2,6 +2,8 @@
 # gRPC, SQLite or protobuf.
 add_library(gaga_core
   math.cc
+  trunk.cc
+  quad.cc
   model.cc
   kinematics.cc
   explore.cc
@@ -14,6 +16,6 @@ add_library(gaga_core
 )
 target_include_directories(gaga_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(gaga_core
-  PUBLIC absl::status absl::statusor absl::strings absl::str_format Threads::Threads
+  PUBLIC absl::status absl::statusor absl::strings absl::str_format absl::flat_hash_map Threads::Threads
   PRIVATE gaga_warnings)
 target_compile_options(gaga_core PRIVATE -O3)

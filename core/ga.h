@@ -153,6 +153,9 @@ class BipedProblem {
   };
   Pair Decode(uint64_t candidate) const;
   ErrorTerms Terms(Pair pair) const;
+  // The body part of one sample's §8 error (everything but the FDOF term),
+  // for a position into cs.samples.
+  float SampleError(uint32_t position) const { return records_[static_cast<size_t>(position) * record_]; }
 
  private:
   int bits_rd_ = 0, bits_rlu_ = 0;

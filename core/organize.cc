@@ -8,6 +8,7 @@
 #include <thread>
 
 #include "absl/strings/str_cat.h"
+#include "core/parallel.h"
 
 namespace gaga {
 
@@ -42,33 +43,7 @@ double MirroredRmsOffset(const float* a, const float* b) {
   return std::sqrt((dp * dp + dy * dy + dr * dr) / 3.0);
 }
 
-namespace {
-
-template <typename Fn>
-void ParallelFor(int threads, int64_t n, int64_t chunk, const StageControl& control, std::atomic<bool>* cancelled,
-                 Fn&& fn) {
-  std::atomic<int64_t> next{0};
-  auto worker = [&]() {
-    while (true) {
-      const int64_t begin = next.fetch_add(chunk);
-      if (begin >= n || cancelled->load(std::memory_order_relaxed)) return;
-      if (control.IsCancelled()) {
-        *cancelled = true;
-        return;
-      }
-      fn(begin, std::min(n, begin + chunk));
-    }
-  };
-  if (threads <= 1) {
-    worker();
-    return;
-  }
-  std::vector<std::thread> pool;
-  for (int t = 0; t < threads; ++t) pool.emplace_back(worker);
-  for (auto& t : pool) t.join();
-}
-
-}  // namespace
+using internal::ParallelFor;
 
 absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, ConstrainedSpace* out) {
   if (!(p.duty_factor > 0.5 && p.duty_factor < 1.0)) {

@@ -1,5 +1,9 @@
 #include "core/pipeline.h"
 
+#include <algorithm>
+
+#include "absl/strings/str_cat.h"
+
 namespace gaga {
 
 double StepLengthCm(const OrganizeSpec& spec, const Limb& limb, double hip_height_cm) {
@@ -71,6 +75,64 @@ absl::StatusOr<AnimationResult> RunAnimateStage(const Limb& limb, const LimbSpac
   AnimationResult r;
   r.observables = ComputeObservables(limb, *anim);
   r.animation = *std::move(anim);
+  return r;
+}
+
+OrganizeSpec ResolveForeOrganizeSpec(const QuadSpec& spec, const OrganizeParams& hind) {
+  OrganizeSpec fore = spec.fore_organize;
+  if (!fore.step_length_cm && !fore.step_length_hip_heights) {
+    fore.step_length_cm = hind.step_length_cm / hind.duty_factor * fore.duty_factor;
+  }
+  return fore;
+}
+
+TrunkMatch ResolveTrunkMatch(const QuadSpec& spec, const ConstrainedSpace& hind_cs, const ConstrainedSpace& fore_cs) {
+  TrunkMatch m;
+  m.tolerance_rad = spec.trunk_tolerance_deg.value_or(spec.sampling.angular_resolution_deg) * kDegToRad;
+  m.box_cm = spec.trunk_box_cm.value_or(std::max(hind_cs.grid.box_cm, fore_cs.grid.box_cm));
+  return m;
+}
+
+absl::Status RunExploreTrunkStage(const Model& model, const LimbSpace& hind, const LimbSpace& fore,
+                                  const TrunkSamplingParams& params, TrunkSpace* out) {
+  if (!model.trunk) {
+    return absl::FailedPreconditionError(absl::StrCat("model: ", model.name, " has no trunk (not a quadruped)"));
+  }
+  return ExploreTrunk(*model.trunk, hind.hip_height_cm, fore.hip_height_cm, params, out);
+}
+
+absl::StatusOr<QuadPathResult> RunFindQuadPathStage(const LimbSpace& hind, const ConstrainedSpace& hind_cs,
+                                                    const LimbSpace& fore, const ConstrainedSpace& fore_cs,
+                                                    const TrunkSpace& trunk, const QuadSpec& spec,
+                                                    const StageControl& control) {
+  QuadProblemParams p;
+  p.weights = spec.find_path.weights;
+  p.hind_target_height_cm = spec.find_path.target_height_cm.value_or(hind.hip_height_cm);
+  p.fore_target_height_cm = spec.fore_target_height_cm.value_or(fore.hip_height_cm);
+  p.ipsilateral_phase = spec.ipsilateral_phase;
+  p.match = ResolveTrunkMatch(spec, hind_cs, fore_cs);
+  absl::StatusOr<QuadProblem> problem = QuadProblem::Build(hind, hind_cs, fore, fore_cs, trunk, p);
+  if (!problem.ok()) return problem.status();
+  return FindQuadPath(*problem, spec.find_path.ga, control);
+}
+
+absl::StatusOr<QuadAnimationResult> RunAnimateQuadStage(const Model& model, const LimbSpace& hind,
+                                                        const ConstrainedSpace& hind_cs, const LimbSpace& fore,
+                                                        const ConstrainedSpace& fore_cs, const TrunkSpace& trunk,
+                                                        const QuadPathResult& path, const QuadSpec& spec) {
+  if (!model.fore || !model.trunk) return absl::FailedPreconditionError("model: not a quadruped");
+  AnimateParams hp, fp;
+  hp.frames_per_cycle = fp.frames_per_cycle = spec.animate.frames_per_cycle;
+  hp.step_height_cm = spec.animate.step_height_hip_heights * hind.hip_height_cm;
+  fp.step_height_cm = spec.animate.step_height_hip_heights * fore.hip_height_cm;
+  absl::StatusOr<QuadAnimation> a = AnimateQuadGait(model.hind, hind, hind_cs, *model.fore, fore, fore_cs, *model.trunk,
+                                                    trunk, path.best, spec.ipsilateral_phase, hp, fp);
+  if (!a.ok()) return a.status();
+  QuadAnimationResult r;
+  r.hind_observables = ComputeObservables(model.hind, a->hind);
+  r.fore_observables = ComputeObservables(*model.fore, a->fore);
+  r.trunk_observables = ComputeTrunkObservables(*a);
+  r.animation = *std::move(a);
   return r;
 }
 

@@ -15,6 +15,8 @@
 #include "core/ga.h"
 #include "core/model.h"
 #include "core/organize.h"
+#include "core/quad.h"
+#include "core/trunk.h"
 
 namespace gaga {
 
@@ -83,6 +85,52 @@ struct AnimationResult {
 };
 absl::StatusOr<AnimationResult> RunAnimateStage(const Limb& limb, const LimbSpace& space, const ConstrainedSpace& cs,
                                                 const PathResult& path, const AnimateSpec& spec);
+
+// ---- The quadrupedal pipeline (§11, §13): the bipedal Explore and Organize
+// stages for each pair, then Explore Trunk Space, the trunk constraint, Find
+// Quad Path and Animate.
+struct QuadSpec {
+  SamplingParams sampling;  // both limbs
+  OrganizeSpec hind_organize;
+  // Unset fore step length: the hind stride times the fore duty factor, so
+  // both pairs cover the same stride (a steady walk); an explicit fore step
+  // length (hip-height multiple of the fore limb, or cm) overrides it.
+  OrganizeSpec fore_organize;
+  TrunkSamplingParams trunk_sampling;
+  std::optional<double> trunk_tolerance_deg;  // default: the angular resolution
+  std::optional<double> trunk_box_cm;         // default: the larger organize box
+  double ipsilateral_phase = 0.5;             // [0, 1)
+  FindPathSpec find_path;                     // GA, weights, hind target height
+  std::optional<double> fore_target_height_cm;  // default: the fore hip height
+  AnimateSpec animate;
+};
+
+// The fore Organize spec with its step length resolved (see QuadSpec), given
+// the hind pair's resolved parameters.
+OrganizeSpec ResolveForeOrganizeSpec(const QuadSpec& spec, const OrganizeParams& hind);
+
+// The trunk rule a spec resolves to for two organized spaces.
+TrunkMatch ResolveTrunkMatch(const QuadSpec& spec, const ConstrainedSpace& hind_cs, const ConstrainedSpace& fore_cs);
+
+// Explore Trunk Space for a quadruped (FAILED_PRECONDITION naming "model" when
+// it has no trunk).
+absl::Status RunExploreTrunkStage(const Model& model, const LimbSpace& hind, const LimbSpace& fore,
+                                  const TrunkSamplingParams& params, TrunkSpace* out);
+
+absl::StatusOr<QuadPathResult> RunFindQuadPathStage(const LimbSpace& hind, const ConstrainedSpace& hind_cs,
+                                                    const LimbSpace& fore, const ConstrainedSpace& fore_cs,
+                                                    const TrunkSpace& trunk, const QuadSpec& spec,
+                                                    const StageControl& control);
+
+struct QuadAnimationResult {
+  QuadAnimation animation;
+  GaitObservables hind_observables, fore_observables;
+  TrunkObservables trunk_observables;
+};
+absl::StatusOr<QuadAnimationResult> RunAnimateQuadStage(const Model& model, const LimbSpace& hind,
+                                                        const ConstrainedSpace& hind_cs, const LimbSpace& fore,
+                                                        const ConstrainedSpace& fore_cs, const TrunkSpace& trunk,
+                                                        const QuadPathResult& path, const QuadSpec& spec);
 
 }  // namespace gaga
 

@@ -1,0 +1,381 @@
+#include "core/quad.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+#include "core/ga_impl.h"
+
+namespace gaga {
+namespace {
+
+constexpr double kTimeTol = 1e-12;
+
+int BitsFor(uint64_t n) {
+  int b = 1;
+  while ((uint64_t{1} << b) < n) ++b;
+  return b;
+}
+
+uint64_t Mask(int bits) { return bits >= 64 ? ~uint64_t{0} : (uint64_t{1} << bits) - 1; }
+
+// x, y, pitch, yaw, roll of a stored sample.
+struct Pose5 {
+  double v[5];
+};
+Pose5 Pose5Of(const LimbSpace& s, uint32_t sample) {
+  const float* p = &s.positions_cm[3 * static_cast<size_t>(sample)];
+  const float* a = &s.angles_rad[3 * static_cast<size_t>(sample)];
+  return {{p[0], p[1], a[0], a[1], a[2]}};
+}
+
+// Which key poses the hind body pose at time t depends on (§11 key poses).
+struct KeyDeps {
+  bool rd = false, rlu = false;
+};
+KeyDeps DepsAt(double beta, double t) {
+  t -= std::floor(t);
+  if (t >= 0.5) t -= 0.5;
+  const double t1 = beta - 0.5;
+  KeyDeps d;
+  if (t <= t1) {
+    const double w = t / t1;
+    d.rd = w < 1 - kTimeTol;
+    d.rlu = w > kTimeTol;
+  } else {
+    const double w = (t - t1) / (0.5 - t1);
+    d.rlu = w < 1 - kTimeTol;
+    d.rd = w > kTimeTol;
+  }
+  return d;
+}
+
+}  // namespace
+
+Transform HindBodyPoseAt(const LimbSpace& hind, const ConstrainedSpace& cs, BipedProblem::Pair pair, double t) {
+  t -= std::floor(t);
+  const bool mirror = t >= 0.5;
+  if (mirror) t -= 0.5;
+  const double t1 = cs.timing.duty_factor - 0.5;
+  const uint32_t rd = cs.samples[pair.rd], rlu = cs.samples[pair.rlu], rld = cs.siblings[pair.rd];
+  const Pose5 a = Pose5Of(hind, t <= t1 ? rd : rlu);
+  const Pose5 b = Pose5Of(hind, t <= t1 ? rlu : rld);
+  const double w = t <= t1 ? t / t1 : (t - t1) / (0.5 - t1);
+  // Linear between the two key poses of the segment.
+  double v[5];
+  for (int k = 0; k < 5; ++k) v[k] = (1 - w) * a.v[k] + w * b.v[k];
+  v[0] += cs.grid.shift_x_cm;
+  if (mirror) {
+    v[0] = -v[0];
+    v[3] = -v[3];
+    v[4] = -v[4];
+  }
+  const double z = hind.positions_cm[3 * static_cast<size_t>(rd) + 2];
+  return {RotationFromEuler({v[2], v[3], v[4]}), {v[0], v[1], z}};
+}
+
+absl::StatusOr<QuadProblem> QuadProblem::Build(const LimbSpace& hind, const ConstrainedSpace& hind_cs,
+                                               const LimbSpace& fore, const ConstrainedSpace& fore_cs,
+                                               const TrunkSpace& trunk, const QuadProblemParams& params) {
+  if (!(params.ipsilateral_phase >= 0 && params.ipsilateral_phase < 1)) {
+    return absl::InvalidArgumentError("quad.ipsilateral_phase: must be in [0, 1)");
+  }
+  if (!(params.match.tolerance_rad > 0) || !(params.match.box_cm > 0)) {
+    return absl::InvalidArgumentError("quad.trunk_tolerance_deg: must be > 0");
+  }
+  if (trunk.size() < 1) return absl::InvalidArgumentError("quad.trunk_samples: the trunk space is empty");
+  absl::StatusOr<BipedProblem> h = BipedProblem::Build(hind, hind_cs, params.weights, params.hind_target_height_cm);
+  if (!h.ok()) return h.status();
+  absl::StatusOr<BipedProblem> f = BipedProblem::Build(fore, fore_cs, params.weights, params.fore_target_height_cm);
+  if (!f.ok()) return f.status();
+  QuadProblem q;
+  q.hind_ = *std::move(h);
+  q.fore_ = *std::move(f);
+  q.hind_space_ = &hind;
+  q.fore_space_ = &fore;
+  q.hind_cs_ = &hind_cs;
+  q.fore_cs_ = &fore_cs;
+  q.trunk_ = &trunk;
+  q.params_ = params;
+  q.t_fore_rd_ = params.ipsilateral_phase;
+  q.t_fore_rlu_ = params.ipsilateral_phase + fore_cs.timing.duty_factor - 0.5;
+  // Which hind key poses each list depends on (its memo key).
+  const double beta = hind_cs.timing.duty_factor;
+  const KeyDeps at_rd = DepsAt(beta, q.t_fore_rd_), at_rlu = DepsAt(beta, q.t_fore_rlu_);
+  q.rd_dep_rd_ = at_rd.rd;
+  q.rd_dep_rlu_ = at_rd.rlu;
+  q.rlu_dep_rd_ = at_rlu.rd;
+  q.rlu_dep_rlu_ = at_rlu.rlu;
+  q.bits_fore_rd_ = BitsFor(static_cast<uint64_t>(trunk.size()));
+  q.bits_fore_rlu_ = q.bits_fore_rd_;
+  if (q.bits() > 64) {
+    return absl::FailedPreconditionError(absl::StrCat("find quad path: a candidate needs ", q.bits(),
+                                                      " bits (more than 64); coarsen explore.angular_resolution_deg"));
+  }
+  q.fore_pose_.resize(fore_cs.samples.size());
+  for (size_t i = 0; i < fore_cs.samples.size(); ++i) q.fore_pose_[i] = BodyPose(fore, fore_cs, fore_cs.samples[i]);
+  q.fore_slice_.resize(fore_cs.samples.size());
+  for (size_t i = 0; i < fore_cs.samples.size(); ++i) q.fore_slice_[i] = fore_cs.SliceOf(fore, fore_cs.samples[i]);
+  q.fore_rank_.resize(fore_cs.samples.size());
+  for (size_t i = 0; i < fore_cs.samples.size(); ++i) q.fore_rank_[i] = q.fore_.SampleError(static_cast<uint32_t>(i));
+  q.fore_back_index_.Build(fore, fore_cs, fore_cs.back, params.match.box_cm, params.match.tolerance_rad, &q.fore_rank_);
+  const int nz = static_cast<int>(fore_cs.slice_start.size()) - 1;
+  q.fore_slice_index_.resize(nz);
+  for (int z = 0; z < nz; ++z) {
+    const std::vector<uint32_t> items(fore_cs.slice_items.begin() + fore_cs.slice_start[z],
+                                      fore_cs.slice_items.begin() + fore_cs.slice_start[z + 1]);
+    q.fore_slice_index_[z].Build(fore, fore_cs, items, params.match.box_cm, params.match.tolerance_rad, &q.fore_rank_);
+  }
+  return q;
+}
+
+uint64_t QuadProblem::MemoKey(BipedProblem::Pair pair, bool dep_rd, bool dep_rlu) {
+  const uint64_t rd = dep_rd ? pair.rd : 0xffffffffu, rlu = dep_rlu ? pair.rlu : 0xffffffffu;
+  return (rd << 32) | rlu;
+}
+
+namespace {
+
+// For every trunk sample, the matching indexed sample with the smallest
+// rank (its own §8 body error; ties to the lower position) for H * X_HF(s);
+// appended to `out`, then made distinct and ascending. Cells are ordered by
+// rank, so each cell is scanned only up to its first match.
+void BestMatches(const PoseIndex& index, const std::vector<Transform>& poses, const std::vector<float>& rank,
+                 const TrunkSpace& trunk, const Transform& H, const TrunkMatch& match, std::vector<uint32_t>* out) {
+  const size_t begin = out->size();
+  const double r_pre = match.box_cm + 1e-3, tol_pre = match.tolerance_rad + 1e-5;
+  const double min_trace = 1 + 2 * std::cos(tol_pre);
+  const std::vector<PoseIndex::Entry>& entries = index.entries();
+  for (const Transform& X_HF : trunk.X_HF) {
+    const Transform X = H * X_HF;
+    double q[5], Rq[9];
+    PoseIndex::QueryVector(X, q, Rq);
+    uint32_t best = kNoSample;
+    index.ForEachCell(X, r_pre, tol_pre, [&](int64_t, uint32_t b, uint32_t e) {
+      for (uint32_t k = b; k < e; ++k) {
+        const PoseIndex::Entry& en = entries[k];
+        if (best != kNoSample &&
+            (rank[en.item] > rank[best] || (rank[en.item] == rank[best] && en.item > best)))
+          break;  // the rest of this cell ranks lower still
+        if (!PoseIndex::PreMatch(en, q, Rq, r_pre, min_trace) || !TrunkPosesMatch(X, poses[en.item], match)) continue;
+        best = en.item;
+        break;
+      }
+      return true;
+    });
+    if (best != kNoSample) out->push_back(best);
+  }
+  std::sort(out->begin() + begin, out->end());
+  out->erase(std::unique(out->begin() + begin, out->end()), out->end());
+}
+
+}  // namespace
+
+QuadProblem::List QuadProblem::RdFor(BipedProblem::Pair pair) const {
+  const uint64_t key = MemoKey(pair, rd_dep_rd_, rd_dep_rlu_);
+  if (auto it = rd_memo_.find(key); it != rd_memo_.end()) return it->second;
+  const uint32_t begin = static_cast<uint32_t>(rd_items_.size());
+  BestMatches(fore_back_index_, fore_pose_, fore_rank_, *trunk_,
+              HindBodyPoseAt(*hind_space_, *hind_cs_, pair, t_fore_rd_), params_.match, &rd_items_);
+  const List list{begin, static_cast<uint32_t>(rd_items_.size() - begin)};
+  rd_memo_.emplace(key, list);
+  return list;
+}
+
+QuadProblem::List QuadProblem::RluFor(BipedProblem::Pair pair, int fore_slice) const {
+  const std::pair<uint64_t, int32_t> key{MemoKey(pair, rlu_dep_rd_, rlu_dep_rlu_), fore_slice};
+  if (auto it = rlu_memo_.find(key); it != rlu_memo_.end()) return it->second;
+  const uint32_t begin = static_cast<uint32_t>(rlu_items_.size());
+  if (fore_slice >= 0 && fore_slice < static_cast<int>(fore_slice_index_.size())) {
+    BestMatches(fore_slice_index_[fore_slice], fore_pose_, fore_rank_, *trunk_,
+                HindBodyPoseAt(*hind_space_, *hind_cs_, pair, t_fore_rlu_), params_.match, &rlu_items_);
+  }
+  const List list{begin, static_cast<uint32_t>(rlu_items_.size() - begin)};
+  rlu_memo_.emplace(key, list);
+  return list;
+}
+
+BipedProblem::Pair QuadProblem::ForePair(BipedProblem::Pair hind, uint64_t rd_index, uint64_t rlu_index) const {
+  const List rd = RdFor(hind);
+  if (rd.count == 0) return {};
+  BipedProblem::Pair f;
+  f.rd = rd_items_[rd.begin + rd_index % rd.count];
+  const List rlu = RluFor(hind, fore_slice_[f.rd] + fore_cs_->dual_support_slices);
+  f.rlu = rlu.count == 0 ? kNoSample : rlu_items_[rlu.begin + rlu_index % rlu.count];
+  return f;
+}
+
+QuadProblem::Candidate QuadProblem::Decode(uint64_t c) const {
+  Candidate out;
+  const int bh = hind_.bits();
+  out.hind = hind_.Decode(c & Mask(bh));
+  if (out.hind.rlu == kNoSample) return out;
+  out.fore = ForePair(out.hind, (c >> bh) & Mask(bits_fore_rd_), (c >> (bh + bits_fore_rd_)) & Mask(bits_fore_rlu_));
+  return out;
+}
+
+double QuadProblem::Fitness(uint64_t c) const {
+  const Candidate k = Decode(c);
+  if (k.hind.rlu == kNoSample || k.fore.rd == kNoSample || k.fore.rlu == kNoSample) return 0.0;
+  return 1.0 / (1.0 + hind_.Terms(k.hind).Total() + fore_.Terms(k.fore).Total());
+}
+
+std::vector<uint32_t> QuadProblem::ForeRdList(BipedProblem::Pair hind) const {
+  const List rd = RdFor(hind);
+  return {rd_items_.begin() + rd.begin, rd_items_.begin() + rd.begin + rd.count};
+}
+
+std::vector<uint32_t> QuadProblem::ForeRluList(BipedProblem::Pair hind, int fore_slice) const {
+  const List rlu = RluFor(hind, fore_slice);
+  return {rlu_items_.begin() + rlu.begin, rlu_items_.begin() + rlu.begin + rlu.count};
+}
+
+absl::StatusOr<QuadPathResult> FindQuadPath(const QuadProblem& problem, const GaParams& ga,
+                                            const StageControl& control) {
+  if (absl::Status s = ValidateGaParams(ga, problem.bits()); !s.ok()) return s;
+  absl::StatusOr<GaResult> r = RunGa(problem, ga, control);
+  if (!r.ok()) return r.status();
+  QuadPathResult out;
+  out.ga = *std::move(r);
+  out.best = problem.Decode(out.ga.best);
+  out.bits = problem.bits();
+  out.memoised_lists = problem.MemoisedLists();
+  if (!(out.ga.best_fitness > 0) || out.best.fore.rlu == kNoSample) {
+    return absl::FailedPreconditionError(
+        "find quad path: no candidate satisfies the trunk constraint at the ipsilateral phase; raise "
+        "quad.trunk_tolerance_deg, change quad.ipsilateral_phase, or raise ga.iterations");
+  }
+  out.hind_terms = problem.HindTerms(out.best.hind);
+  out.fore_terms = problem.ForeTerms(out.best.fore);
+  return out;
+}
+
+}  // namespace gaga
+
+namespace gaga {
+namespace {
+
+// The point at s in [0, 1] of the cubic Hermite curve from p0 to p1 with end
+// tangents t0 and t1.
+Vec3 Hermite(const Vec3& p0, const Vec3& t0, const Vec3& p1, const Vec3& t1, double s) {
+  const double s2 = s * s, s3 = s2 * s;
+  return (2 * s3 - 3 * s2 + 1) * p0 + (s3 - 2 * s2 + s) * t0 + (-2 * s3 + 3 * s2) * p1 + (s3 - s2) * t1;
+}
+
+}  // namespace
+
+absl::StatusOr<QuadAnimation> AnimateQuadGait(const Limb& hind_right, const LimbSpace& hind,
+                                              const ConstrainedSpace& hind_cs, const Limb& fore_right,
+                                              const LimbSpace& fore, const ConstrainedSpace& fore_cs,
+                                              const Trunk& trunk, const TrunkSpace& trunk_space,
+                                              const QuadProblem::Candidate& best, double p,
+                                              const AnimateParams& hind_params, const AnimateParams& fore_params) {
+  if (hind_params.frames_per_cycle != fore_params.frames_per_cycle) {
+    return absl::InvalidArgumentError("animate.frames_per_cycle: the hind and fore systems need the same frame count");
+  }
+  if (!(p >= 0 && p < 1)) return absl::InvalidArgumentError("quad.ipsilateral_phase: must be in [0, 1)");
+  absl::StatusOr<GaitAnimation> h = AnimateBipedGait(hind_right, hind, hind_cs, best.hind, hind_params);
+  if (!h.ok()) return h.status();
+  absl::StatusOr<GaitAnimation> f = AnimateBipedGait(fore_right, fore, fore_cs, best.fore, fore_params);
+  if (!f.ok()) return f.status();
+  QuadAnimation q;
+  q.hind = *std::move(h);
+  q.fore = *std::move(f);
+  const int F = q.hind.frames;
+  q.phase_frames = static_cast<int>(std::lround(p * F)) % F;
+  q.ipsilateral_phase = static_cast<double>(q.phase_frames) / F;
+  const int P = q.phase_frames;
+  const double S_f = q.fore.timing.stride_cm;
+  // World frame w shows fore frame (w - P) mod F; frames before P belong to
+  // the fore's previous loop, one fore stride back.
+  auto fore_frame = [&](int w) { return (w - P + F) % F; };
+  auto fore_shift = [&](int w) { return w < P ? -S_f : 0.0; };
+  // Place the fore system so its root is on average the neutral trunk's
+  // forward extent ahead of the hind root.
+  double mean_h = 0, mean_f = 0;
+  for (int w = 0; w < F; ++w) {
+    mean_h += q.hind.root_position_cm[3 * w + 2];
+    mean_f += q.fore.root_position_cm[3 * fore_frame(w) + 2] + fore_shift(w);
+  }
+  q.fore_offset_z_cm = (mean_h - mean_f) / F + trunk_space.p_HF0_cm.z;
+
+  SkeletonTrack hind_track = BipedSkeletonTrack(hind_right, q.hind, "hind");
+  const SkeletonTrack fore_local = BipedSkeletonTrack(fore_right, q.fore, "fore");
+  SkeletonTrack& t = q.track;
+  t.frames = F;
+  t.time = hind_track.time;
+  t.chains = std::move(hind_track.chains);
+  t.events = std::move(hind_track.events);
+  t.prints = std::move(hind_track.prints);
+  for (const ChainTrack& local : fore_local.chains) {
+    ChainTrack c = local;
+    const size_t per_frame = local.point_names.size() * 3;
+    for (int w = 0; w < F; ++w) {
+      const int g = fore_frame(w);
+      const double dz = q.fore_offset_z_cm + fore_shift(w);
+      for (size_t k = 0; k < per_frame; ++k) {
+        c.positions_cm[w * per_frame + k] = local.positions_cm[g * per_frame + k] + (k % 3 == 2 ? dz : 0.0);
+      }
+      c.stance[w] = local.stance[g];
+    }
+    t.chains.push_back(std::move(c));
+  }
+  for (const TrackEvent& e : fore_local.events) {
+    double time = e.time + q.ipsilateral_phase;
+    t.events.push_back({e.name, e.chain, time - std::floor(time)});
+  }
+  for (const TrackPrint& pr : fore_local.prints) {
+    const int w = (static_cast<int>(std::lround(pr.time * F)) + P) % F;
+    const double time = static_cast<double>(w) / F;
+    t.prints.push_back({pr.chain, pr.position_cm + Vec3{0, 0, q.fore_offset_z_cm + fore_shift(w)}, time});
+  }
+  // The trunk: a Hermite curve between the roots, leaving each along its body
+  // frame's forward axis; and the fore body frame relative to the hind one.
+  ChainTrack trunk_chain;
+  trunk_chain.name = "trunk";
+  trunk_chain.kind = "trunk";
+  const int points = std::clamp(trunk.vertebra_count, 1, 20) + 1;
+  for (int k = 0; k < points; ++k)
+    trunk_chain.point_names.push_back(k == 0 ? "hind_root" : k == points - 1 ? "fore_root" : absl::StrCat("t", k));
+  trunk_chain.positions_cm.reserve(static_cast<size_t>(F) * points * 3);
+  q.trunk_angles_rad.resize(3 * static_cast<size_t>(F));
+  q.trunk_length_cm.resize(F);
+  for (int w = 0; w < F; ++w) {
+    const Transform& X_WH = q.hind.root_pose[w];
+    Transform X_WF = q.fore.root_pose[fore_frame(w)];
+    X_WF.p.z += q.fore_offset_z_cm + fore_shift(w);
+    const double len = Norm(X_WF.p - X_WH.p);
+    const Vec3 t0 = len * (X_WH.R * Vec3{0, 0, 1}), t1 = len * (X_WF.R * Vec3{0, 0, 1});
+    for (int k = 0; k < points; ++k) {
+      const Vec3 pt = Hermite(X_WH.p, t0, X_WF.p, t1, static_cast<double>(k) / (points - 1));
+      trunk_chain.positions_cm.insert(trunk_chain.positions_cm.end(), {pt.x, pt.y, pt.z});
+    }
+    const Vec3 rel = EulerFromRotation(X_WH.R.Transposed() * X_WF.R);
+    for (int k = 0; k < 3; ++k) q.trunk_angles_rad[3 * w + k] = rel[k];
+    q.trunk_length_cm[w] = len;
+  }
+  t.chains.push_back(std::move(trunk_chain));
+  return q;
+}
+
+TrunkObservables ComputeTrunkObservables(const QuadAnimation& a) {
+  TrunkObservables o;
+  const size_t F = a.trunk_length_cm.size();
+  if (F == 0) return o;
+  double lo[4], hi[4];
+  for (int k = 0; k < 4; ++k) lo[k] = 1e300, hi[k] = -1e300;
+  for (size_t w = 0; w < F; ++w) {
+    for (int k = 0; k < 4; ++k) {
+      const double v = k < 3 ? a.trunk_angles_rad[3 * w + k] * kRadToDeg : a.trunk_length_cm[w];
+      lo[k] = std::min(lo[k], v);
+      hi[k] = std::max(hi[k], v);
+    }
+  }
+  o.dorsoventral_deg = hi[0] - lo[0];
+  o.mediolateral_deg = hi[1] - lo[1];
+  o.roll_deg = hi[2] - lo[2];
+  o.length_change_cm = hi[3] - lo[3];
+  return o;
+}
+
+}  // namespace gaga

@@ -1,0 +1,152 @@
+// Quadrupedal gaits (§11): the fore candidate lists, the Find Quad Path
+// problem, and the four-limb reconstruction with the trunk.
+//
+// The hind and fore pairs each form a bipedal system with its own trunk-pruned
+// constrained space. The hind right touchdown (RD) is at stride time 0 and the
+// fore RD at the ipsilateral phase p. A candidate is the hind RD and RLU bits
+// of the bipedal encoding, then one index into the fore RD list and one into
+// the fore RLU list of that hind pair.
+#ifndef GAGA_CORE_QUAD_H_
+#define GAGA_CORE_QUAD_H_
+
+#include <cstdint>
+#include <vector>
+
+#include "absl/container/flat_hash_map.h"
+#include "absl/status/statusor.h"
+#include "core/animate.h"
+#include "core/export.h"
+#include "core/ga.h"
+#include "core/trunk.h"
+
+namespace gaga {
+
+struct QuadProblemParams {
+  FitnessWeights weights;
+  double hind_target_height_cm = 0;  // H of §8 for the hind system
+  double fore_target_height_cm = 0;  // and for the fore system
+  double ipsilateral_phase = 0.5;    // p in [0, 1)
+  TrunkMatch match;                  // the trunk rule of the candidate lists
+};
+
+// The hind body pose at stride time t (cm, rad), from the key poses of a hind
+// RD-RLU pair: RD at 0, RLU at beta - 0.5, RLD (the RD's sibling) at 0.5,
+// linear in x, y and the three body angles in between; for t in [0.5, 1) the
+// mirror image of the pose at t - 0.5 (the left limb's half-cycle). z is the
+// RD's (§11: the forward position at p is replaced by RD's).
+Transform HindBodyPoseAt(const LimbSpace& hind, const ConstrainedSpace& hind_cs, BipedProblem::Pair pair, double t);
+
+// Find Quad Path's problem. Fitness is the §8 error of the hind pair plus that
+// of the fore pair, as 1 / (1 + e_hind + e_fore); 0 when the hind RLU slice,
+// a fore list, or the fore RLU group is empty.
+//
+// Fore lists, per hind pair (memoised on the key poses they depend on):
+//   RD list:  for every trunk sample s, among the fore back-data samples
+//             that match HindBodyPoseAt(p) * X_HF(s) under the trunk rule, the
+//             one with the smallest own §8 body error (the per-sample part of
+//             the fitness; ties to the lower position); distinct, ascending;
+//   RLU list: for the slice k + d (k the slice of the candidate's fore RD, d
+//             the fore dual-support slices, as in the bipedal rule), the same
+//             choice among the samples of that slice matching
+//             HindBodyPoseAt(p + beta_f - 0.5) * X_HF(s), for every trunk
+//             sample s; distinct, ascending.
+// Each list is computed once (PoseIndex queries, O(trunk samples) each), so
+// the hind pairs the GA visits cost O(n * m) overall and evaluation is O(1)
+// after the first visit. Fitness mutates the memo: NOT thread-safe (RunGa
+// evaluates on one thread).
+class QuadProblem {
+ public:
+  static absl::StatusOr<QuadProblem> Build(const LimbSpace& hind, const ConstrainedSpace& hind_cs,
+                                           const LimbSpace& fore, const ConstrainedSpace& fore_cs,
+                                           const TrunkSpace& trunk, const QuadProblemParams& params);
+  QuadProblem(QuadProblem&&) = default;
+  QuadProblem& operator=(QuadProblem&&) = default;
+
+  int bits() const { return hind_.bits() + bits_fore_rd_ + bits_fore_rlu_; }
+  int bits_fore_index() const { return bits_fore_rd_; }
+  double Fitness(uint64_t candidate) const;
+
+  struct Candidate {
+    BipedProblem::Pair hind;
+    BipedProblem::Pair fore;  // kNoSample members when a list or group is empty
+  };
+  Candidate Decode(uint64_t candidate) const;
+  ErrorTerms HindTerms(BipedProblem::Pair p) const { return hind_.Terms(p); }
+  ErrorTerms ForeTerms(BipedProblem::Pair p) const { return fore_.Terms(p); }
+
+  // The lists of a hind pair (positions into fore_cs.samples), for tests.
+  std::vector<uint32_t> ForeRdList(BipedProblem::Pair hind) const;
+  std::vector<uint32_t> ForeRluList(BipedProblem::Pair hind, int fore_slice) const;
+  // Distinct memoised lists so far (RD and RLU).
+  size_t MemoisedLists() const { return rd_memo_.size() + rlu_memo_.size(); }
+
+ private:
+  QuadProblem() = default;
+  struct List {
+    uint32_t begin, count;  // into rd_items_ or rlu_items_
+  };
+  static uint64_t MemoKey(BipedProblem::Pair pair, bool dep_rd, bool dep_rlu);
+  List RdFor(BipedProblem::Pair pair) const;
+  List RluFor(BipedProblem::Pair pair, int fore_slice) const;
+  BipedProblem::Pair ForePair(BipedProblem::Pair hind, uint64_t rd_index, uint64_t rlu_index) const;
+
+  BipedProblem hind_, fore_;
+  const LimbSpace* hind_space_ = nullptr;
+  const LimbSpace* fore_space_ = nullptr;
+  const ConstrainedSpace* hind_cs_ = nullptr;
+  const ConstrainedSpace* fore_cs_ = nullptr;
+  const TrunkSpace* trunk_ = nullptr;
+  QuadProblemParams params_;
+  double t_fore_rd_ = 0, t_fore_rlu_ = 0;
+  bool rd_dep_rd_ = true, rd_dep_rlu_ = true, rlu_dep_rd_ = true, rlu_dep_rlu_ = true;
+  int bits_fore_rd_ = 0, bits_fore_rlu_ = 0;
+  std::vector<int32_t> fore_slice_;  // (fore m) slice of each fore constrained sample
+  std::vector<Transform> fore_pose_;  // (fore m) BodyPose of each fore constrained sample
+  std::vector<float> fore_rank_;      // (fore m) the sample's own §8 body error  // (fore m) slice of each fore constrained sample
+  PoseIndex fore_back_index_;
+  std::vector<PoseIndex> fore_slice_index_;  // (nz) the fore samples of each slice
+  // Memo (grows during the GA; never shrinks).
+  mutable absl::flat_hash_map<uint64_t, List> rd_memo_;
+  mutable absl::flat_hash_map<std::pair<uint64_t, int32_t>, List> rlu_memo_;
+  mutable std::vector<uint32_t> rd_items_, rlu_items_;
+};
+
+// Find Quad Path result.
+struct QuadPathResult {
+  GaResult ga;
+  QuadProblem::Candidate best;
+  ErrorTerms hind_terms, fore_terms;
+  int bits = 0;
+  size_t memoised_lists = 0;
+};
+absl::StatusOr<QuadPathResult> FindQuadPath(const QuadProblem& problem, const GaParams& ga, const StageControl& control);
+
+// The four-limb cycle: the hind and fore bipedal animations (the fore one
+// shifted by p in time, so it loops at p, and moved along z so that its root
+// stays on average the trunk's neutral length ahead of the hind root), and the
+// trunk as a curve between the two roots.
+struct QuadAnimation {
+  GaitAnimation hind, fore;
+  double ipsilateral_phase = 0;  // as realised on the frame grid: round(p * F) / F
+  int phase_frames = 0;          // round(p * F)
+  double fore_offset_z_cm = 0;   // added to the fore system's z (plus -stride before p)
+  SkeletonTrack track;           // hind_right, hind_left, fore_right, fore_left, trunk
+  // Trunk bending per frame: the fore body frame relative to the hind one.
+  std::vector<double> trunk_angles_rad;  // (frames x 3) pitch (dorsoventral), yaw (mediolateral), roll
+  std::vector<double> trunk_length_cm;   // (frames) root-to-root distance
+};
+struct TrunkObservables {
+  double dorsoventral_deg = 0, mediolateral_deg = 0, roll_deg = 0;  // max - min of the relative angles
+  double length_change_cm = 0;                                       // max - min root-to-root distance
+};
+absl::StatusOr<QuadAnimation> AnimateQuadGait(const Limb& hind_right, const LimbSpace& hind,
+                                              const ConstrainedSpace& hind_cs, const Limb& fore_right,
+                                              const LimbSpace& fore, const ConstrainedSpace& fore_cs,
+                                              const Trunk& trunk, const TrunkSpace& trunk_space,
+                                              const QuadProblem::Candidate& best, double ipsilateral_phase,
+                                              const AnimateParams& hind_params, const AnimateParams& fore_params);
+TrunkObservables ComputeTrunkObservables(const QuadAnimation& anim);
+
+}  // namespace gaga
+
+#endif  // GAGA_CORE_QUAD_H_

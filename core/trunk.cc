@@ -1,0 +1,331 @@
+#include "core/trunk.h"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <numeric>
+
+#include "absl/strings/str_cat.h"
+#include "core/parallel.h"
+
+namespace gaga {
+
+using internal::ParallelFor;
+
+namespace {
+constexpr double kCellRadii = 1.0;
+}  // namespace
+
+namespace {
+
+// Evenly spaced normalised values in [-1, 1]; {0} for a count of 1.
+std::vector<double> NormalisedGrid(int n) {
+  std::vector<double> v(n, 0.0);
+  for (int i = 0; i < n && n > 1; ++i) v[i] = -1.0 + 2.0 * i / (n - 1);
+  return v;
+}
+
+}  // namespace
+
+Transform TrunkTransform(const Trunk& trunk, const Vec3& p_HF0, double u, double w) {
+  const int n = trunk.vertebra_count;
+  const double L = trunk.length_cm;
+  // The column's incline: a turn about x that takes e_z to p_HF0 / L.
+  const double incline = -std::asin(std::clamp(p_HF0.y / L, -1.0, 1.0));
+  const Transform R_inc = Transform::Rotation(RotationFromEuler({incline, 0, 0}));
+  // One vertebral joint: bend (mediolateral about y, dorsoventral about x),
+  // then one segment along the column.
+  const Transform joint = Transform::Rotation(RotationFromEuler(
+                              {w * trunk.dorsoventral_deg * kDegToRad, u * trunk.mediolateral_deg * kDegToRad, 0})) *
+                          Transform::Translation({0, 0, L / n});
+  Transform X = R_inc;
+  for (int i = 0; i < n; ++i) X = X * joint;
+  return X * R_inc.Inverse();
+}
+
+absl::Status ExploreTrunk(const Trunk& trunk, double hind_height_cm, double fore_height_cm,
+                          const TrunkSamplingParams& params, TrunkSpace* out) {
+  if (params.mediolateral_samples < 1 || params.mediolateral_samples > 201) {
+    return absl::InvalidArgumentError("quad.trunk_samples.mediolateral: must be in [1, 201]");
+  }
+  if (params.dorsoventral_samples < 1 || params.dorsoventral_samples > 201) {
+    return absl::InvalidArgumentError("quad.trunk_samples.dorsoventral: must be in [1, 201]");
+  }
+  if (trunk.vertebra_count < 1) return absl::InvalidArgumentError("trunk.vertebra_count: must be >= 1");
+  const double dh = fore_height_cm - hind_height_cm;
+  if (!(trunk.length_cm > std::fabs(dh))) {
+    return absl::InvalidArgumentError(absl::StrCat("trunk.length_cm: ", trunk.length_cm,
+                                                   " cm is not longer than the height difference of the roots (",
+                                                   std::fabs(dh), " cm)"));
+  }
+  TrunkSpace t;
+  t.ml_samples = params.mediolateral_samples;
+  t.dv_samples = params.dorsoventral_samples;
+  t.vertebra_count = trunk.vertebra_count;
+  t.length_cm = trunk.length_cm;
+  t.p_HF0_cm = {0, dh, std::sqrt(trunk.length_cm * trunk.length_cm - dh * dh)};
+  t.ml_value = NormalisedGrid(t.ml_samples);
+  t.dv_value = NormalisedGrid(t.dv_samples);
+  t.X_HF.reserve(t.size());
+  for (double u : t.ml_value) {
+    for (double w : t.dv_value) {
+      t.X_HF.push_back(TrunkTransform(trunk, t.p_HF0_cm, u, w));
+      t.max_reach_cm = std::max(t.max_reach_cm, Norm(t.X_HF.back().p));
+    }
+  }
+  *out = std::move(t);
+  return absl::OkStatus();
+}
+
+Transform SamplePose(const LimbSpace& space, uint32_t sample) {
+  const float* p = &space.positions_cm[3 * static_cast<size_t>(sample)];
+  const float* a = &space.angles_rad[3 * static_cast<size_t>(sample)];
+  return {RotationFromEuler({a[0], a[1], a[2]}), {p[0], p[1], p[2]}};
+}
+
+Transform BodyPose(const LimbSpace& space, const ConstrainedSpace& cs, uint32_t sample) {
+  Transform X = SamplePose(space, sample);
+  X.p.x += cs.grid.shift_x_cm;
+  return X;
+}
+
+bool TrunkPosesMatch(const Transform& a, const Transform& b, const TrunkMatch& match) {
+  if (std::fabs(a.p.x - b.p.x) > match.box_cm || std::fabs(a.p.y - b.p.y) > match.box_cm) return false;
+  double trace = 0;
+  for (int m = 0; m < 9; ++m) trace += a.R.m[m] * b.R.m[m];
+  return trace >= 1 + 2 * std::cos(match.tolerance_rad);
+}
+
+void PoseIndex::Build(const LimbSpace& space, const ConstrainedSpace& cs, const std::vector<uint32_t>& items,
+                      double position_radius_cm, double tolerance_rad, const std::vector<float>* rank) {
+  std::vector<Transform> poses;
+  poses.reserve(items.size());
+  for (uint32_t item : items) poses.push_back(BodyPose(space, cs, cs.samples[item]));
+  BuildFromPoses(poses, items, position_radius_cm, tolerance_rad, rank);
+}
+
+void PoseIndex::BuildFromPoses(const std::vector<Transform>& poses, const std::vector<uint32_t>& items,
+                               double position_radius_cm, double tolerance_rad, const std::vector<float>* rank) {
+  // Slack as in ForEachMatch, so widened queries still meet at most 2 cells per axis.
+  const double r = position_radius_cm + 2e-3, a = tolerance_rad + 2e-5;
+  std::vector<Entry> raw;
+  raw.reserve(items.size());
+  double lo[5], hi[5];
+  for (int k = 0; k < 5; ++k) lo[k] = 1e300, hi[k] = -1e300;
+  for (size_t k = 0; k < items.size(); ++k) {
+    const Transform& X = poses[k];
+    const uint32_t item = items[k];
+    double q[5], Rq[9];
+    QueryVector(X, q, Rq);
+    Entry e;
+    for (int k = 0; k < 5; ++k) {
+      e.v[k] = static_cast<float>(q[k]);
+      lo[k] = std::min(lo[k], q[k]);
+      hi[k] = std::max(hi[k], q[k]);
+    }
+    for (int m = 0; m < 9; ++m) e.R[m] = static_cast<float>(Rq[m]);
+    e.item = item;
+    raw.push_back(e);
+  }
+  // Cells two radii wide (a ball then crosses at most one cell boundary per
+  // axis), coarsened while the grid is too large.
+  int64_t cells = 1;
+  for (int k = 0; k < 5; ++k) cell_[k] = std::max(kCellRadii * (k < 2 ? r : a), 1e-9);
+  for (int round = 0;; ++round) {
+    cells = 1;
+    for (int k = 0; k < 5; ++k) {
+      min_[k] = raw.empty() ? 0 : lo[k];
+      n_[k] = raw.empty() ? 1 : static_cast<int64_t>(std::floor((hi[k] - lo[k]) / cell_[k])) + 1;
+      cells *= n_[k];
+    }
+    if (cells <= (int64_t{1} << 22) || round > 40) break;
+    for (int k = 0; k < 5; ++k) cell_[k] *= 1.25;
+  }
+  auto cell_of = [&](const Entry& e) {
+    int64_t c = 0;
+    for (int k = 0; k < 5; ++k) {
+      const int64_t i = std::clamp<int64_t>(static_cast<int64_t>(std::floor((e.v[k] - min_[k]) / cell_[k])), 0, n_[k] - 1);
+      c = c * n_[k] + i;
+    }
+    return c;
+  };
+  // Counting sort by cell (stable: items keep their order within a cell).
+  cell_start_.assign(cells + 1, 0);
+  std::vector<int64_t> cell_of_entry(raw.size());
+  for (size_t i = 0; i < raw.size(); ++i) {
+    cell_of_entry[i] = cell_of(raw[i]);
+    ++cell_start_[cell_of_entry[i] + 1];
+  }
+  std::partial_sum(cell_start_.begin(), cell_start_.end(), cell_start_.begin());
+  entries_.resize(raw.size());
+  std::vector<uint32_t> fill(cell_start_.begin(), cell_start_.end() - 1);
+  for (size_t i = 0; i < raw.size(); ++i) entries_[fill[cell_of_entry[i]]++] = raw[i];
+  // Order within each cell by (rank, item).
+  for (int64_t c = 0; c < cells; ++c) {
+    auto first = entries_.begin() + cell_start_[c], last = entries_.begin() + cell_start_[c + 1];
+    if (last - first < 2) continue;
+    std::sort(first, last, [rank](const Entry& a, const Entry& b) {
+      if (rank && (*rank)[a.item] != (*rank)[b.item]) return (*rank)[a.item] < (*rank)[b.item];
+      return a.item < b.item;
+    });
+  }
+}
+
+absl::Status PruneConstrainedSpace(const LimbSpace& space, const ConstrainedSpace& in, const std::vector<uint8_t>& keep,
+                                   const char* what, ConstrainedSpace* out) {
+  ConstrainedSpace cs;
+  cs.grid = in.grid;
+  cs.timing = in.timing;
+  cs.tolerance_rad = in.tolerance_rad;
+  cs.swing_boxes = in.swing_boxes;
+  cs.dual_support_slices = in.dual_support_slices;
+  cs.explored_count = in.explored_count;
+  cs.box_min_rms_rad = in.box_min_rms_rad;
+  constexpr uint32_t kGone = ~uint32_t{0};
+  std::vector<uint32_t> remap(in.samples.size(), kGone);
+  for (size_t i = 0; i < in.samples.size(); ++i) {
+    if (!keep[i]) continue;
+    remap[i] = static_cast<uint32_t>(cs.samples.size());
+    cs.samples.push_back(in.samples[i]);
+    cs.siblings.push_back(in.siblings[i]);
+    cs.sibling_rms_rad.push_back(in.sibling_rms_rad[i]);
+  }
+  if (cs.samples.empty()) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        what, ": the trunk constraint removed every constrained sample; raise quad.trunk_tolerance_deg"));
+  }
+  for (uint32_t b : in.back)
+    if (remap[b] != kGone) cs.back.push_back(remap[b]);
+  if (cs.back.empty()) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        what, ": the trunk constraint removed every RD candidate (back data); raise quad.trunk_tolerance_deg"));
+  }
+  // Slices keep their grouping and order.
+  const int nz = static_cast<int>(in.slice_start.size()) - 1;
+  cs.slice_start.assign(nz + 1, 0);
+  for (int z = 0; z < nz; ++z) {
+    for (uint32_t k = in.slice_start[z]; k < in.slice_start[z + 1]; ++k)
+      if (remap[in.slice_items[k]] != kGone) cs.slice_items.push_back(remap[in.slice_items[k]]);
+    cs.slice_start[z + 1] = static_cast<uint32_t>(cs.slice_items.size());
+  }
+  bool any_pair = false;
+  for (uint32_t b : cs.back) {
+    const int z = cs.SliceOf(space, cs.samples[b]) + cs.dual_support_slices;
+    if (z < nz && cs.slice_start[z + 1] > cs.slice_start[z]) {
+      any_pair = true;
+      break;
+    }
+  }
+  if (!any_pair) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        what, ": after the trunk constraint no RD sample has an RLU sample a dual-support length ahead; raise "
+              "quad.trunk_tolerance_deg"));
+  }
+  *out = std::move(cs);
+  return absl::OkStatus();
+}
+
+absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace& hind_cs, const LimbSpace& fore,
+                                  const ConstrainedSpace& fore_cs, const TrunkSpace& trunk, const TrunkMatch& match,
+                                  int threads, const StageControl& control, ConstrainedSpace* hind_out,
+                                  ConstrainedSpace* fore_out, TrunkConstraintStats* stats) {
+  if (!(match.tolerance_rad > 0 && match.tolerance_rad <= 45 * kDegToRad)) {
+    return absl::InvalidArgumentError("quad.trunk_tolerance_deg: must be in (0, 45]");
+  }
+  if (!(match.box_cm > 0)) return absl::InvalidArgumentError("quad.trunk_box_cm: must be > 0");
+  if (threads <= 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  const double tol = match.tolerance_rad, box = match.box_cm;
+  const int64_t nh = hind_cs.ConstrainedCount(), nf = fore_cs.ConstrainedCount();
+  std::vector<uint32_t> all_f(nf);
+  std::iota(all_f.begin(), all_f.end(), 0u);
+  PoseIndex fore_index;
+  fore_index.Build(fore, fore_cs, all_f, box, tol);
+
+  std::atomic<bool> cancelled{false};
+  std::atomic<int64_t> done{0};
+  const double total_work = static_cast<double>(nh + nf);
+  auto progress = [&](int64_t n) {
+    const int64_t d = done.fetch_add(n) + n;
+    if (control.on_progress) control.on_progress(std::min(1.0, static_cast<double>(d) / total_work));
+  };
+  // Hind: the first trunk sample (least bent first) whose prediction matches
+  // a fore sample keeps the hind sample.
+  std::vector<uint32_t> order(trunk.size());
+  std::iota(order.begin(), order.end(), 0u);
+  auto bend = [&](uint32_t s) {
+    return std::fabs(trunk.ml_value[s / trunk.dv_samples]) + std::fabs(trunk.dv_value[s % trunk.dv_samples]);
+  };
+  std::stable_sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) { return bend(a) < bend(b); });
+  std::vector<uint8_t> keep_h(nh, 0);
+  ParallelFor(threads, nh, 64, control, &cancelled, [&](int64_t begin, int64_t end) {
+    for (int64_t i = begin; i < end; ++i) {
+      const Transform X_h = BodyPose(hind, hind_cs, hind_cs.samples[i]);
+      for (uint32_t s : order) {
+        const Transform X = X_h * trunk.X_HF[s];
+        const bool none = fore_index.ForEachMatch(X, box, tol, [&](const PoseIndex::Entry& e) {
+          return !TrunkPosesMatch(X, BodyPose(fore, fore_cs, fore_cs.samples[e.item]), match);
+        });
+        if (!none) {
+          keep_h[i] = 1;
+          break;
+        }
+      }
+    }
+    progress(end - begin);
+  });
+  // Fore: the rule is a distance between the prediction X_h * X_HF(s) and the
+  // fore pose, so index the kept hind samples' predictions (a batch of trunk
+  // samples at a time, bounding memory) and look each unreached fore sample
+  // up, stopping at its first match.
+  std::vector<uint32_t> kept_h;
+  for (int64_t i = 0; i < nh; ++i)
+    if (keep_h[i]) kept_h.push_back(static_cast<uint32_t>(i));
+  std::vector<uint8_t> keep_f(nf, 0);
+  std::vector<uint32_t> open(all_f);
+  const int64_t batch =
+      kept_h.empty() ? trunk.size() : std::max<int64_t>(1, (int64_t{4} << 20) / static_cast<int64_t>(kept_h.size()));
+  std::vector<Transform> X_h(kept_h.size());
+  for (size_t k = 0; k < kept_h.size(); ++k) X_h[k] = BodyPose(hind, hind_cs, hind_cs.samples[kept_h[k]]);
+  for (int64_t s0 = 0; s0 < trunk.size() && !open.empty() && !kept_h.empty() && !cancelled; s0 += batch) {
+    const int64_t s1 = std::min<int64_t>(trunk.size(), s0 + batch);
+    std::vector<Transform> preds;
+    std::vector<uint32_t> ids;
+    preds.reserve(kept_h.size() * (s1 - s0));
+    ids.reserve(preds.capacity());
+    for (int64_t s = s0; s < s1; ++s) {
+      for (size_t k = 0; k < kept_h.size(); ++k) {
+        preds.push_back(X_h[k] * trunk.X_HF[order[s]]);
+        ids.push_back(static_cast<uint32_t>(preds.size() - 1));
+      }
+    }
+    PoseIndex pred_index;
+    pred_index.BuildFromPoses(preds, ids, box, tol);
+    ParallelFor(threads, static_cast<int64_t>(open.size()), 256, control, &cancelled, [&](int64_t begin, int64_t end) {
+      for (int64_t i = begin; i < end; ++i) {
+        const uint32_t f = open[i];
+        const Transform X_f = BodyPose(fore, fore_cs, fore_cs.samples[f]);
+        const bool none = pred_index.ForEachMatch(X_f, box, tol, [&](const PoseIndex::Entry& e) {
+          return !TrunkPosesMatch(preds[e.item], X_f, match);
+        });
+        if (!none) keep_f[f] = 1;
+      }
+    });
+    std::vector<uint32_t> still;
+    for (uint32_t f : open)
+      if (!keep_f[f]) still.push_back(f);
+    progress(static_cast<int64_t>(open.size() - still.size()));
+    open.swap(still);
+  }
+  if (cancelled || control.IsCancelled()) return absl::CancelledError("trunk constraint cancelled");
+  TrunkConstraintStats st;
+  st.hind_before = nh;
+  st.fore_before = nf;
+  st.hind_after = std::count(keep_h.begin(), keep_h.end(), 1);
+  st.fore_after = std::count(keep_f.begin(), keep_f.end(), 1);
+  if (stats) *stats = st;
+  if (absl::Status s = PruneConstrainedSpace(hind, hind_cs, keep_h, "trunk constraint (hind)", hind_out); !s.ok())
+    return s;
+  return PruneConstrainedSpace(fore, fore_cs, keep_f, "trunk constraint (fore)", fore_out);
+}
+
+}  // namespace gaga
