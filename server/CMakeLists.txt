@@ -35,7 +35,14 @@ target_link_libraries(gaga_service
   PUBLIC gaga_translate gaga_storage gaga_proto gRPC::grpc++
   PRIVATE spdlog::spdlog gaga_warnings)
 
+# The Slurm spool and the task side of the Slurm executor (`gaga-server task`).
+add_library(gaga_spool spool.cc)
+target_include_directories(gaga_spool PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(gaga_spool
+  PUBLIC gaga_translate gaga_storage gaga_proto
+  PRIVATE spdlog::spdlog gaga_warnings)
+
 add_executable(gaga-server main.cc)
 target_compile_definitions(gaga-server PRIVATE GAGA_WEB_DIR="${PROJECT_SOURCE_DIR}/web")
-target_link_libraries(gaga-server PRIVATE gaga_service gaga_translate gRPC::grpc++_reflection CLI11::CLI11
+target_link_libraries(gaga-server PRIVATE gaga_service gaga_translate gaga_spool gRPC::grpc++_reflection CLI11::CLI11
                       spdlog::spdlog gaga_warnings)

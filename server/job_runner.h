@@ -17,14 +17,15 @@
 
 namespace gaga {
 
-class StageCache;
+class StageStore;
 
 struct RunOptions {
   int threads = 0;  // 0 = hardware concurrency
   StageControl control;
-  // Optional stage cache for Explore and Organize Space (not owned). Outputs are
-  // looked up by their keys and stored after a miss.
-  StageCache* cache = nullptr;
+  // Optional stage cache for Explore and Organize Space (not owned): the SQLite
+  // StageCache, or a Slurm spool (server/spool.h). Outputs are looked up by
+  // their keys and stored after a miss.
+  StageStore* cache = nullptr;
   // Optional: called with the current stage name ("explore", "organize",
   // "find_path", "animate") and that stage's fraction done; thread-safe and cheap.
   std::function<void(const char* stage, double fraction)> on_stage;

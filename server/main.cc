@@ -4,8 +4,14 @@
 //                                           run one job in-process, print the result JSON
 //   gaga-server stand-model FILE --lateral AXIS [--sprawl DEG]
 //                                           derive a limb's world_from_root (§3)
+//   gaga-server backup --db FILE --to FILE  online backup of the SQLite file (storage/backup.h)
+//   gaga-server task --spool DIR (--task ID | --task-list FILE [--index N])
+//                                           run one Slurm task from the spool (server/spool.h)
 //
-// Exit codes: 0 success, 1 the job failed, 2 usage or invalid input.
+// Exit codes: 0 success, 1 the job failed, 2 usage or invalid input; task
+// also 3 (spool I/O error, no outcome written: retry) and 143 (SIGTERM, e.g.
+// scancel: no outcome written).
+#include <atomic>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -15,6 +21,7 @@
 #include <pthread.h>
 
 #include "CLI/CLI.hpp"
+#include "absl/strings/str_cat.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
@@ -26,7 +33,9 @@
 #include "server/job_runner.h"
 #include "server/job_spec.h"
 #include "server/model_io.h"
+#include "server/spool.h"
 #include "spdlog/spdlog.h"
+#include "storage/backup.h"
 #include "storage/stage_cache.h"
 
 namespace {
@@ -184,6 +193,75 @@ int StandModel(const std::string& file, const std::string& axis, double sprawl_d
   return 0;
 }
 
+int Backup(const std::string& db, const std::string& to, int pages_per_step) {
+  gaga::BackupOptions options;
+  options.pages_per_step = pages_per_step;
+  absl::StatusOr<gaga::BackupReport> r = gaga::BackupDatabase(db, to, options);
+  if (!r.ok()) {
+    return PrintStatus(r.status(), r.status().code() == absl::StatusCode::kInvalidArgument ? kExitUsage : kExitFailed);
+  }
+  std::printf("backup: %s -> %s: %lld pages, %.1f MiB in %d steps, %.2f s%s, checked\n", db.c_str(), to.c_str(),
+              static_cast<long long>(r->pages), static_cast<double>(r->bytes) / (1 << 20), r->steps, r->seconds,
+              r->snapshot ? " (one WAL snapshot)" : "");
+  return 0;
+}
+
+// Set by SIGTERM/SIGINT during `gaga-server task` (scancel sends SIGTERM
+// before SIGKILL); the stages poll it.
+std::atomic<bool> g_task_cancelled{false};
+extern "C" void OnTaskSignal(int) { g_task_cancelled.store(true); }
+
+struct TaskFlags {
+  std::string spool, task, task_list;
+  int64_t index = -1;
+  int threads = 0;
+};
+
+int Task(const TaskFlags& f) {
+  constexpr int kExitSpool = 3, kExitSignal = 143;
+  absl::StatusOr<gaga::Spool> spool = gaga::Spool::Open(f.spool, "--spool");
+  if (!spool.ok()) return PrintStatus(spool.status(), kExitUsage);
+  std::string task_id = f.task;
+  if (task_id.empty()) {
+    if (f.task_list.empty()) {
+      std::cerr << "error: give --task ID, or --task-list FILE with --index N or SLURM_ARRAY_TASK_ID\n";
+      return kExitUsage;
+    }
+    if (f.index < 0) {
+      std::cerr << "error: --index: not given and SLURM_ARRAY_TASK_ID is not set\n";
+      return kExitUsage;
+    }
+    absl::StatusOr<std::string> id = gaga::TaskIdFromList(f.task_list, f.index);
+    if (!id.ok()) return PrintStatus(id.status(), kExitUsage);
+    task_id = *id;
+  }
+  struct sigaction sa = {};
+  sa.sa_handler = OnTaskSignal;
+  sigemptyset(&sa.sa_mask);
+  sigaction(SIGTERM, &sa, nullptr);
+  sigaction(SIGINT, &sa, nullptr);
+  gaga::TaskRunOptions options;
+  options.threads = f.threads;
+  options.cancelled = &g_task_cancelled;
+  absl::StatusOr<gaga::TaskOutcome> o = gaga::RunSpoolTask(*spool, task_id, options);
+  if (!o.ok()) {
+    const absl::StatusCode c = o.status().code();
+    const int code = c == absl::StatusCode::kCancelled               ? kExitSignal
+                     : c == absl::StatusCode::kInvalidArgument || c == absl::StatusCode::kNotFound ? kExitUsage
+                                                                    : kExitSpool;
+    return PrintStatus(o.status(), code);
+  }
+  std::string stages;
+  for (const auto& [name, cached] : o->stages) absl::StrAppend(&stages, " ", name, cached ? " (cached)" : "");
+  std::printf("task %s: %s on %s in %.2f s;%s\n", task_id.c_str(), o->succeeded ? "SUCCEEDED" : "FAILED",
+              o->host.c_str(), o->seconds, stages.c_str());
+  if (!o->succeeded) {
+    std::cerr << "error: " << absl::StatusCodeToString(o->code) << ": " << o->message << "\n";
+    return o->code == absl::StatusCode::kInvalidArgument ? kExitUsage : kExitFailed;
+  }
+  return 0;
+}
+
 struct ServeFlags {
   std::string grpc_listen = "127.0.0.1:50051";
   std::string http_listen = "127.0.0.1:8080";
@@ -299,6 +377,28 @@ int main(int argc, char** argv) {
   serve->add_option("--cache-max-mb", serve_flags.cache_max_mb, "Stage cache size cap, MiB")
       ->check(CLI::Range(int64_t{1}, int64_t{1} << 30))
       ->capture_default_str();
+  std::string backup_db, backup_to;
+  int backup_pages = 1024;
+  CLI::App* backup = app.add_subcommand("backup", "Online backup of the SQLite file (jobs and stage cache), safe "
+                                                  "while the server runs; restore by starting a server on the copy");
+  backup->add_option("--db", backup_db, "The server's SQLite file")->required();
+  backup->add_option("--to", backup_to, "The backup file (written as FILE.partial, checked, then renamed)")
+      ->required();
+  backup->add_option("--pages-per-step", backup_pages, "Pages copied per backup step (16 KiB each)")
+      ->check(CLI::Range(1, 1 << 20))
+      ->capture_default_str();
+  TaskFlags task_flags;
+  CLI::App* task = app.add_subcommand("task", "Run one Slurm task from a spool directory and write its result "
+                                              "there (the same job runner as run)");
+  task->add_option("--spool", task_flags.spool, "Spool directory on the shared filesystem")->required();
+  task->add_option("--task", task_flags.task, "Task id (spool/tasks/<id>/spec.json)");
+  task->add_option("--task-list", task_flags.task_list, "File of task ids, one a line (for sbatch --array)");
+  task->add_option("--index", task_flags.index, "Line of --task-list, 0-based")
+      ->envname("SLURM_ARRAY_TASK_ID")
+      ->check(CLI::Range(int64_t{0}, int64_t{1} << 40));
+  task->add_option("--threads", task_flags.threads, "Worker threads (0 = all cores)")
+      ->envname("SLURM_CPUS_PER_TASK")
+      ->check(CLI::Range(0, 1024));
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -307,6 +407,8 @@ int main(int argc, char** argv) {
   spdlog::set_level(spdlog::level::warn);
   if (*run) return Run(spec_path, out_dir, threads, summary, db_path);
   if (*stand) return StandModel(model_file, axis, sprawl);
+  if (*backup) return Backup(backup_db, backup_to, backup_pages);
+  if (*task) return Task(task_flags);
   if (*serve) {
     spdlog::set_level(spdlog::level::info);
     return Serve(serve_flags);

@@ -24,6 +24,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "storage/stage_store.h"
 
 struct sqlite3;
 
@@ -42,24 +43,24 @@ struct StageCounters {
   int64_t entries = 0, bytes = 0, hits = 0, misses = 0;
 };
 
-class StageCache {
+class StageCache : public StageStore {
  public:
   // Opens (creating if needed) the cache tables in the SQLite file at `path`.
   static absl::StatusOr<std::unique_ptr<StageCache>> Open(const std::string& path, const CacheOptions& options = {});
-  ~StageCache();
+  ~StageCache() override;
   StageCache(const StageCache&) = delete;
   StageCache& operator=(const StageCache&) = delete;
 
   // The blob stored under `key`, or nullopt on a miss (absent, or dropped for
   // a bad checksum). Counts a hit or a miss for `stage`.
-  absl::StatusOr<std::optional<std::string>> Get(const std::string& stage, const std::string& key);
+  absl::StatusOr<std::optional<std::string>> Get(const std::string& stage, const std::string& key) override;
   // Stores a blob (replacing any under the same key), then evicts least
   // recently used entries until the cap holds (never the new entry itself).
   // `parent_key` may be empty; otherwise it must be present.
   absl::Status Put(const std::string& stage, const std::string& key, const std::string& parent_key,
-                   std::string_view blob);
+                   std::string_view blob) override;
   // Removes one entry and its dependents; true if it existed.
-  absl::StatusOr<bool> Erase(const std::string& key);
+  absl::StatusOr<bool> Erase(const std::string& key) override;
   // Removes everything.
   absl::Status Clear();
   // Per-stage entries, bytes, hits and misses (hits and misses persist).

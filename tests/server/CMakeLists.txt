@@ -21,3 +21,9 @@ target_link_libraries(http_test PRIVATE GTest::gtest_main Threads::Threads gaga_
 target_compile_definitions(http_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>")
 add_dependencies(http_test gaga-server)
 gtest_discover_tests(http_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)
+
+add_executable(spool_test spool_test.cc)
+target_link_libraries(spool_test PRIVATE gaga_spool GTest::gtest_main gaga_warnings)
+target_compile_definitions(spool_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>")
+add_dependencies(spool_test gaga-server)
+gtest_discover_tests(spool_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)
