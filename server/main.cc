@@ -34,6 +34,7 @@
 #include "server/job_spec.h"
 #include "server/model_io.h"
 #include "server/spool.h"
+#include "spdlog/sinks/stdout_color_sinks.h"
 #include "spdlog/spdlog.h"
 #include "storage/backup.h"
 #include "storage/stage_cache.h"
@@ -405,6 +406,11 @@ int main(int argc, char** argv) {
     return app.exit(e) == 0 ? 0 : kExitUsage;
   }
   spdlog::set_level(spdlog::level::warn);
+  if (*run || *task) {
+    // stdout carries the result: warnings (e.g. a corrupt cached space) go to stderr.
+    spdlog::set_default_logger(spdlog::stderr_color_mt("gaga-stderr"));
+    spdlog::set_level(spdlog::level::warn);
+  }
   if (*run) return Run(spec_path, out_dir, threads, summary, db_path);
   if (*stand) return StandModel(model_file, axis, sprawl);
   if (*backup) return Backup(backup_db, backup_to, backup_pages);

@@ -78,12 +78,14 @@ TEST_F(BackupRestoreTest, ABackupTakenWhileAJobRunsRestoresEveryJobAndCachedSpac
   ServerProcess server(GAGA_SERVER_BIN, db, {"--workers", "1", "--threads-per-job", "2"});
   ASSERT_TRUE(server.Start()) << server.stderr_text();
   const int port = server.port();
-  // Three finished jobs over two explored and three constrained spaces.
+  // Four finished jobs (three succeeded, one failed in Organize Space) over
+  // two explored and three constrained spaces.
   const std::vector<std::string> specs = {
       R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 8}, "ga": {"population": 200, "iterations": 300}})",
-      R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 8}, "organize": {"box_count": 40},
+      R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 8}, "organize": {"box_count": 60},
           "ga": {"population": 200, "iterations": 300}})",
       R"({"model": "dog", "explore": {"angular_resolution_deg": 10}, "ga": {"population": 200, "iterations": 300}})",
+      R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 8}, "organize": {"box_count": 40}})",
   };
   std::vector<std::string> ids;
   for (const std::string& spec : specs) {
@@ -97,9 +99,11 @@ TEST_F(BackupRestoreTest, ABackupTakenWhileAJobRunsRestoresEveryJobAndCachedSpac
     final_states[id] = WaitFor(port, id, v1::SUCCEEDED, 120);
     results[id] = HttpCall(port, "GET", "/v1/jobs/" + id + "/result").body;
   }
-  // The dog job's spaces may be empty or fail; either way its record counts.
   EXPECT_EQ(final_states[ids[0]], v1::SUCCEEDED);
   EXPECT_EQ(final_states[ids[1]], v1::SUCCEEDED);
+  EXPECT_EQ(final_states[ids[2]], v1::SUCCEEDED);
+  // At 40 boxes no RD sample has an RLU a dual-support length ahead.
+  EXPECT_EQ(final_states[ids[3]], v1::FAILED);
   // A long GA on cached spaces: it writes progress, not new spaces.
   const auto running = HttpCall(port, "POST", "/v1/jobs",
                                 R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 8},
@@ -109,7 +113,7 @@ TEST_F(BackupRestoreTest, ABackupTakenWhileAJobRunsRestoresEveryJobAndCachedSpac
   ASSERT_EQ(WaitFor(port, running_id, v1::RUNNING, 30), v1::RUNNING);
   const auto cache_before = CacheEntries(port);
   EXPECT_EQ(cache_before.at("explore").first, 2);
-  EXPECT_GE(cache_before.at("organize").first, 2);
+  EXPECT_EQ(cache_before.at("organize").first, 3);
 
   const std::string log = (dir_ / "backup.log").string();
   ASSERT_EQ(RunProgram({GAGA_SERVER_BIN, "backup", "--db", db, "--to", backup, "--pages-per-step", "16"}, log), 0)
@@ -130,7 +134,7 @@ TEST_F(BackupRestoreTest, ABackupTakenWhileAJobRunsRestoresEveryJobAndCachedSpac
     EXPECT_EQ(HttpCall(restored.port(), "GET", "/v1/jobs/" + id + "/result").body, results[id]) << id;
   }
   const auto list = Parse<v1::ListJobsResponse>(HttpCall(restored.port(), "GET", "/v1/jobs?page_size=100").body);
-  EXPECT_EQ(list.jobs_size(), 4);
+  EXPECT_EQ(list.jobs_size(), 5);
   // The job that was running when the copy was taken runs again and finishes.
   EXPECT_EQ(WaitFor(restored.port(), running_id, v1::SUCCEEDED, 180), v1::SUCCEEDED);
   EXPECT_EQ(CacheEntries(restored.port()), cache_before) << "the resumed job recomputed a cached space";

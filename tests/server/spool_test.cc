@@ -81,9 +81,14 @@ class SpoolTest : public ::testing::Test {
   // Runs `gaga-server task` on one task id; returns its exit code.
   int Task(const std::string& id, std::vector<std::pair<std::string, std::string>> env = {}) {
     return RunProgram({GAGA_SERVER_BIN, "task", "--spool", spool_->root().string(), "--task", id, "--threads", "2"},
-                      (dir_ / ("task_" + id + ".log")).string(), env);
+                      Log(id), env);
   }
-  std::string TaskErr(const std::string& id) { return ReadText((dir_ / ("task_" + id + ".log.err")).string()); }
+  std::string TaskErr(const std::string& id) { return ReadText(Log(id) + ".err"); }
+  std::string Log(std::string id) const {
+    for (char& c : id)
+      if (c == '/') c = '_';
+    return (dir_ / ("task_" + id + ".log")).string();
+  }
   TaskOutcome Outcome(const std::string& id) {
     auto o = spool_->ReadOutcome(id);
     EXPECT_TRUE(o.ok()) << o.status();
