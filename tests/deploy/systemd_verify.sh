@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
-# Checks deploy/systemd/gaga-server.service: `systemd-analyze verify` must pass
-# with no warning at all, on a copy whose ExecStart points at the built
-# gaga-server (verify needs the binary to exist), and the unit must keep its
-# hardening and its command line. Exit 77 (skip) without systemd-analyze.
-#   systemd_verify.sh UNIT GAGA_SERVER_BIN
+# Checks deploy/systemd/: `systemd-analyze verify` must pass with no warning at
+# all on gaga-server.service and the backup service and timer, on copies whose
+# /usr/local/bin/gaga-server points at the built binary (verify needs it to
+# exist), and the server unit must keep its hardening and its command line.
+# Exit 77 (skip) without systemd-analyze.
+#   systemd_verify.sh UNIT GAGA_SERVER_BIN   (UNIT: deploy/systemd/gaga-server.service)
 set -euo pipefail
-UNIT="$1"
-BIN="$2"
+UNIT="$(realpath "$1")"
+BIN="$(realpath "$2")"
 if ! command -v systemd-analyze >/dev/null 2>&1; then
   echo "systemd-analyze not installed (apt-get install systemd); skipping"
   exit 77
@@ -14,8 +15,13 @@ fi
 TMP="$(mktemp -d)"
 trap 'rm -rf "$TMP"' EXIT
 grep -q '^ExecStart=/usr/local/bin/gaga-server serve ' "$UNIT" || { echo "FAIL: ExecStart is not /usr/local/bin/gaga-server serve ..."; exit 1; }
-sed "s|^ExecStart=/usr/local/bin/gaga-server |ExecStart=$BIN |" "$UNIT" > "$TMP/gaga-server.service"
-out="$(systemd-analyze verify --man=no "$TMP/gaga-server.service" 2>&1)" || { echo "FAIL: systemd-analyze verify:"; echo "$out"; exit 1; }
+DIR="$(dirname "$UNIT")"
+for u in "$UNIT" "$DIR/gaga-backup.service" "$DIR/gaga-backup.timer"; do
+  sed "s|/usr/local/bin/gaga-server |$BIN |" "$u" > "$TMP/$(basename "$u")"
+done
+cd "$TMP"
+out="$(systemd-analyze verify --man=no gaga-server.service gaga-backup.service gaga-backup.timer 2>&1)" || {
+  echo "FAIL: systemd-analyze verify:"; echo "$out"; exit 1; }
 if [ -n "$out" ]; then
   echo "FAIL: systemd-analyze verify warned:"
   echo "$out"
