@@ -284,10 +284,17 @@ absl::StatusOr<Spool> Spool::Open(const std::string& root, const std::string& se
   }
   for (const char* sub : {"tasks", "blobs", "arrays"}) {
     fs::create_directories(p / sub, ec);
-    if (ec || ::access((p / sub).c_str(), W_OK | X_OK) != 0) {
-      return absl::FailedPreconditionError(
-          absl::StrCat(setting, ": the spool directory '", (p / sub).string(), "' is not writable"));
+    // Probe by writing: access(2) says yes to root even where NFS root
+    // squashing or a read-only mount will refuse the write.
+    const fs::path probe = p / sub / absl::StrCat(".probe.", HostName(), ".", ::getpid());
+    const int fd = ec ? -1 : ::open(probe.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    if (fd < 0) {
+      return absl::FailedPreconditionError(absl::StrCat(setting, ": the spool directory '", (p / sub).string(),
+                                                        "' is not writable: ",
+                                                        ec ? ec.message() : std::string(std::strerror(errno))));
     }
+    ::close(fd);
+    ::unlink(probe.c_str());
   }
   return Spool(std::move(p));
 }

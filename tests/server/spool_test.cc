@@ -308,6 +308,12 @@ TEST_F(SpoolTest, BadInputIsNamed) {
   const std::string log = (dir_ / "bad_spool.log").string();
   EXPECT_EQ(RunProgram({GAGA_SERVER_BIN, "task", "--spool", (dir_ / "file").string(), "--task", "x"}, log), 2);
   EXPECT_NE(ReadText(log + ".err").find("--spool"), std::string::npos);
+  // A directory nobody can write into, root included.
+  const absl::Status unwritable = Spool::Open("/proc", "slurm.spool_dir").status();
+  EXPECT_EQ(unwritable.code(), absl::StatusCode::kFailedPrecondition) << unwritable;
+  EXPECT_NE(unwritable.message().find("slurm.spool_dir: the spool directory '/proc/tasks' is not writable"),
+            std::string::npos)
+      << unwritable;
   EXPECT_EQ(Spool::Open((dir_ / "missing").string(), "slurm.spool_dir").status().code(),
             absl::StatusCode::kFailedPrecondition);
   EXPECT_NE(Spool::Open((dir_ / "missing").string(), "slurm.spool_dir").status().message().find("slurm.spool_dir"),
