@@ -3,20 +3,29 @@
 //   gaga submit SPEC.json [--wait] [--request-id ID] [--priority N]
 //   gaga get ID | list [--state S] [--model M] [--page-size N] [--page-token T]
 //   gaga cancel ID | delete ID | watch ID
-//   gaga result ID [--export NAME] [-o FILE]
+//   gaga result ID [--summary] [--export NAME] [-o FILE] [--out DIR]
 //   gaga models list | models show NAME | models validate FILE
+//   gaga models upload FILE [--name N] | models delete NAME
 //   gaga cache stats
-// Every subcommand takes --server HOST:PORT and --json (machine-readable output).
-// Exit codes: 0 success, 2 usage error, 3 server or transport error, 4 the job
-// failed or was cancelled.
+//   gaga health
+// Every subcommand takes --server HOST:PORT, --token, --tls / --tls-ca FILE and
+// --json (machine-readable output).
+// Exit codes: 0 success, 2 usage error (also an invalid model file), 3 server
+// or transport error (also a server that is not SERVING), 4 the job failed or
+// was cancelled.
+#include <unistd.h>
+
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <sstream>
 
 #include "CLI/CLI.hpp"
+#include "client/summary.h"
 #include "gaga/v1/service.grpc.pb.h"
 #include "google/protobuf/util/json_util.h"
+#include "grpc/health/v1/health.grpc.pb.h"
 #include "grpcpp/grpcpp.h"
 
 namespace {
@@ -43,9 +52,26 @@ int Fail(const grpc::Status& s) {
   std::cerr << "error: " << s.error_code() << " " << s.error_message() << "\n";
   gaga::v1::BadRequest details;
   if (!s.error_details().empty() && details.ParseFromString(s.error_details())) {
-    for (const auto& v : details.field_violations()) std::cerr << "  " << v.field() << ": " << v.description() << "\n";
+    for (const auto& v : details.field_violations()) {
+      std::cerr << "  " << v.field();
+      if (v.line() > 0) std::cerr << " (line " << v.line() << ", column " << v.column() << ")";
+      std::cerr << ": " << v.description() << "\n";
+    }
   }
   return kExitServer;
+}
+
+bool ReadText(const std::string& path, std::string* out) {
+  std::stringstream ss;
+  if (path == "-") {
+    ss << std::cin.rdbuf();
+  } else {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) return false;
+    ss << in.rdbuf();
+  }
+  *out = ss.str();
+  return true;
 }
 
 void PrintJob(const gaga::v1::Job& j, bool json) {
@@ -87,9 +113,12 @@ int Watch(gaga::v1::JobService::Stub& stub, const std::string& id, bool json) {
     }
     const double f = job.progress().fraction();
     const int filled = static_cast<int>(f * 30 + 0.5);
-    std::fprintf(stderr, "\r[%s%s] %5.1f%%  %-10s ETA %5.1fs  %-9s", std::string(filled, '#').c_str(),
+    // On a terminal, redraw one line (\033[K clears what a longer detail left).
+    std::fprintf(stderr, "\r[%s%s] %5.1f%%  %-10s ETA %5.1fs  %-9s%s%s", std::string(filled, '#').c_str(),
                  std::string(30 - filled, '-').c_str(), 100 * f, job.progress().stage().c_str(),
-                 job.progress().eta_seconds(), gaga::v1::JobState_Name(job.state()).c_str());
+                 job.progress().eta_seconds(), gaga::v1::JobState_Name(job.state()).c_str(),
+                 job.progress().detail().empty() ? "" : ("  " + job.progress().detail()).c_str(),
+                 isatty(STDERR_FILENO) ? "\033[K" : "");
   }
   if (!json) std::fprintf(stderr, "\n");
   const grpc::Status s = reader->Finish();
@@ -99,24 +128,35 @@ int Watch(gaga::v1::JobService::Stub& stub, const std::string& id, bool json) {
   return JobExit(last);
 }
 
+bool WriteFile(const std::filesystem::path& path, const std::string& data) {
+  std::ofstream out(path, std::ios::binary);
+  out << data;
+  return static_cast<bool>(out);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app{"gaga: client of gaga-server"};
   app.require_subcommand(1);
-  app.fallthrough();  // --server and --json may follow the subcommand
+  app.fallthrough();  // the global options may follow the subcommand
   std::string server = "127.0.0.1:50051";
   bool json = false;
   app.add_option("--server", server, "gaga-server gRPC address")->capture_default_str();
   app.add_flag("--json", json, "Machine-readable JSON output");
   std::string token;
   app.add_option("--token", token, "Bearer token for state-changing calls")->envname("GAGA_TOKEN");
-  std::string spec_file, id, request_id, export_name, out_file, state, model, page_token;
+  std::string tls_ca;
+  bool tls = false;
+  app.add_option("--tls-ca", tls_ca, "Connect over TLS, trusting the CA certificate(s) in this PEM file")
+      ->check(CLI::ExistingFile);
+  app.add_flag("--tls", tls, "Connect over TLS, trusting the system's root certificates");
+  std::string spec_file, id, request_id, export_name, out_file, out_dir, state, model, page_token;
   int priority = 0, page_size = 0;
-  bool wait = false;
+  bool wait = false, summary = false;
   auto* submit = app.add_subcommand("submit", "Submit a job spec (JSON file, '-' for stdin)");
   submit->add_option("spec", spec_file)->required();
-  submit->add_flag("--wait", wait, "Follow progress until the job ends");
+  submit->add_flag("--wait", wait, "Follow progress until the job ends (the last line starts with the job id)");
   submit->add_option("--request-id", request_id, "Idempotency key");
   submit->add_option("--priority", priority, "Higher runs first")->check(CLI::Range(-10, 10));
   auto* get = app.add_subcommand("get", "Show a job");
@@ -132,30 +172,62 @@ int main(int argc, char** argv) {
   del->add_option("id", id)->required();
   auto* watch = app.add_subcommand("watch", "Follow a job's progress");
   watch->add_option("id", id)->required();
-  auto* result = app.add_subcommand("result", "A finished job's result (JSON) or one export");
+  auto* result = app.add_subcommand("result", "A finished job's result (JSON), its summary, or its exports");
   result->add_option("id", id)->required();
-  result->add_option("--export", export_name, "Export name, e.g. animation.bvh");
+  result->add_flag("--summary", summary, "Print a short human-readable summary");
+  result->add_option("--export", export_name, "One export, e.g. animation.bvh");
   result->add_option("-o,--output", out_file, "Write to this file instead of stdout");
-  auto* models = app.add_subcommand("models", "Built-in models and model-file validation");
+  result->add_option("--out", out_dir, "Write result.json and every export into this directory");
+  auto* models = app.add_subcommand("models", "Models: list, show, validate, upload, delete");
   models->require_subcommand(1);
-  auto* models_list = models->add_subcommand("list", "List the built-in models");
-  std::string model_name, model_file;
-  auto* models_show = models->add_subcommand("show", "Print a model");
+  auto* models_list = models->add_subcommand("list", "List the built-in and uploaded models");
+  std::string model_name, model_file, upload_name;
+  auto* models_show = models->add_subcommand("show", "Print a model (by name or sha256)");
   models_show->add_option("name", model_name)->required();
   auto* models_validate = models->add_subcommand("validate", "Validate a model file (.textproto or .json)");
   models_validate->add_option("file", model_file)->required();
+  auto* models_upload = models->add_subcommand("upload", "Upload a model file (.textproto or .json)");
+  models_upload->add_option("file", model_file)->required();
+  models_upload->add_option("--name", upload_name, "Name jobs use (default: the file's name field)");
+  auto* models_delete = models->add_subcommand("delete", "Delete an uploaded model (by name or sha256)");
+  models_delete->add_option("name", model_name)->required();
   auto* cache = app.add_subcommand("cache", "The server's stage cache");
   cache->require_subcommand(1);
   auto* cache_stats = cache->add_subcommand("stats", "Entries, bytes, hits and misses per stage");
+  auto* health = app.add_subcommand("health", "The standard gRPC health check (exit 0 when SERVING)");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e) == 0 ? 0 : kExitUsage;
   }
   g_token = token;
-  auto channel = grpc::CreateChannel(server, grpc::InsecureChannelCredentials());
+  std::shared_ptr<grpc::ChannelCredentials> credentials = grpc::InsecureChannelCredentials();
+  if (!tls_ca.empty() || tls) {
+    grpc::SslCredentialsOptions ssl;
+    if (!tls_ca.empty() && !ReadText(tls_ca, &ssl.pem_root_certs)) {
+      std::cerr << "error: --tls-ca: cannot read '" << tls_ca << "'\n";
+      return kExitUsage;
+    }
+    credentials = grpc::SslCredentials(ssl);
+  }
+  auto channel = grpc::CreateChannel(server, credentials);
   auto stub = gaga::v1::JobService::NewStub(channel);
-  if (*models_list || *models_show || *models_validate) {
+
+  if (*health) {
+    auto hs = grpc::health::v1::Health::NewStub(channel);
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+    grpc::health::v1::HealthCheckResponse r;
+    if (auto s = hs->Check(&ctx, {}, &r); !s.ok()) return Fail(s);
+    if (json) {
+      std::cout << Json(r);
+    } else {
+      std::printf("%s\n", grpc::health::v1::HealthCheckResponse::ServingStatus_Name(r.status()).c_str());
+    }
+    return r.status() == grpc::health::v1::HealthCheckResponse::SERVING ? 0 : kExitServer;
+  }
+
+  if (*models_list || *models_show || *models_validate || *models_upload || *models_delete) {
     auto ms = gaga::v1::ModelService::NewStub(channel);
     grpc::ClientContext ctx;
     AddToken(&ctx);
@@ -166,9 +238,11 @@ int main(int argc, char** argv) {
         std::cout << Json(r);
       } else {
         for (const auto& m : r.models()) {
-          std::printf("%-14s %-10s FDOFs %s  %s\n", m.name().c_str(), m.quadruped() ? "quadruped" : "biped",
-                      m.fdof_counts_size() > 1 ? (std::to_string(m.fdof_counts(0)) + "+" + std::to_string(m.fdof_counts(1))).c_str()
-                                               : std::to_string(m.fdof_counts(0)).c_str(),
+          const std::string fdofs = m.fdof_counts_size() > 1
+                                        ? std::to_string(m.fdof_counts(0)) + "+" + std::to_string(m.fdof_counts(1))
+                                        : m.fdof_counts_size() ? std::to_string(m.fdof_counts(0)) : "?";
+          std::printf("%-14s %-8s %-10s FDOFs %-6s %.12s  %s\n", m.name().c_str(), m.builtin() ? "built-in" : "uploaded",
+                      m.quadruped() ? "quadruped" : "biped", fdofs.c_str(), m.sha256().c_str(),
                       m.display_name().c_str());
         }
       }
@@ -177,21 +251,58 @@ int main(int argc, char** argv) {
     if (*models_show) {
       gaga::v1::GetModelRequest req;
       req.set_name(model_name);
-      gaga::v1::Model m;
+      gaga::v1::ModelResource m;
       if (auto s = ms->GetModel(&ctx, req, &m); !s.ok()) return Fail(s);
       std::cout << Json(m);
       return 0;
     }
-    std::ifstream in(model_file);
-    if (!in) {
+    if (*models_delete) {
+      gaga::v1::DeleteModelRequest req;
+      req.set_name(model_name);
+      gaga::v1::DeleteModelResponse r;
+      if (auto s = ms->DeleteModel(&ctx, req, &r); !s.ok()) return Fail(s);
+      if (!json) std::printf("deleted model %s\n", model_name.c_str());
+      return 0;
+    }
+    std::string content;
+    if (!ReadText(model_file, &content)) {
       std::cerr << "error: cannot read model file '" << model_file << "'\n";
       return kExitUsage;
     }
-    std::stringstream ss;
-    ss << in.rdbuf();
+    const bool is_json = model_file.size() > 5 && model_file.substr(model_file.size() - 5) == ".json";
+    if (*models_upload) {
+      gaga::v1::UploadModelRequest req;
+      req.set_content(content);
+      req.set_name(upload_name);
+      if (is_json) req.set_format("json");
+      gaga::v1::ModelSummary r;
+      if (auto s = ms->UploadModel(&ctx, req, &r); !s.ok()) {
+        if (s.error_code() != grpc::StatusCode::INVALID_ARGUMENT) return Fail(s);
+        // An invalid file: "FILE:LINE:COLUMN: field: reason" per problem, like validate.
+        gaga::v1::BadRequest details;
+        if (details.ParseFromString(s.error_details())) {
+          std::cerr << "error: " << model_file << " was not uploaded:\n";
+          for (const auto& v : details.field_violations()) {
+            std::string reason = v.description();
+            if (v.line() > 0 && reason.rfind("line ", 0) == 0) reason = reason.substr(reason.find(": ") + 2);
+            std::cerr << model_file << ":" << v.line() << ":" << v.column() << ": " << v.field() << ": " << reason
+                      << "\n";
+          }
+        } else {
+          Fail(s);
+        }
+        return kExitUsage;
+      }
+      if (json) {
+        std::cout << Json(r);
+      } else {
+        std::printf("uploaded %s (sha256 %s)\n", r.name().c_str(), r.sha256().c_str());
+      }
+      return 0;
+    }
     gaga::v1::ValidateModelRequest req;
-    req.set_content(ss.str());
-    if (model_file.size() > 5 && model_file.substr(model_file.size() - 5) == ".json") req.set_format("json");
+    req.set_content(content);
+    if (is_json) req.set_format("json");
     gaga::v1::ValidateModelResponse r;
     if (auto s = ms->ValidateModel(&ctx, req, &r); !s.ok()) return Fail(s);
     if (json) {
@@ -221,20 +332,14 @@ int main(int argc, char** argv) {
   }
 
   if (*submit) {
-    std::stringstream ss;
-    if (spec_file == "-") {
-      ss << std::cin.rdbuf();
-    } else {
-      std::ifstream in(spec_file);
-      if (!in) {
-        std::cerr << "error: cannot read spec file '" << spec_file << "'\n";
-        return kExitUsage;
-      }
-      ss << in.rdbuf();
+    std::string text;
+    if (!ReadText(spec_file, &text)) {
+      std::cerr << "error: cannot read spec file '" << spec_file << "'\n";
+      return kExitUsage;
     }
     gaga::v1::SubmitJobRequest req;
     google::protobuf::util::JsonParseOptions po;
-    if (auto st = google::protobuf::util::JsonStringToMessage(ss.str(), req.mutable_spec(), po); !st.ok()) {
+    if (auto st = google::protobuf::util::JsonStringToMessage(text, req.mutable_spec(), po); !st.ok()) {
       std::cerr << "error: " << spec_file << ": not a job spec: " << st.message() << "\n";
       return kExitUsage;
     }
@@ -306,29 +411,60 @@ int main(int argc, char** argv) {
     return 0;
   }
   if (*result) {
-    std::string data;
-    if (export_name.empty()) {
-      grpc::ClientContext ctx;
-      AddToken(&ctx);
-      gaga::v1::GetJobResultRequest r;
-      r.set_id(id);
-      gaga::v1::JobResult res;
-      if (auto s = stub->GetJobResult(&ctx, r, &res); !s.ok()) return Fail(s);
-      data = Json(res);
-    } else {
+    auto fetch_export = [&](const std::string& name, std::string* data) {
       grpc::ClientContext ctx;
       AddToken(&ctx);
       gaga::v1::GetExportRequest r;
       r.set_id(id);
-      r.set_name(export_name);
+      r.set_name(name);
       gaga::v1::Export e;
-      if (auto s = stub->GetExport(&ctx, r, &e); !s.ok()) return Fail(s);
-      data = e.data();
+      grpc::Status s = stub->GetExport(&ctx, r, &e);
+      *data = e.data();
+      return s;
+    };
+    if (!export_name.empty() && out_dir.empty()) {
+      std::string data;
+      if (auto s = fetch_export(export_name, &data); !s.ok()) return Fail(s);
+      if (out_file.empty()) {
+        std::cout << data;
+      } else if (!WriteFile(out_file, data)) {
+        std::cerr << "error: cannot write '" << out_file << "'\n";
+        return kExitUsage;
+      }
+      return 0;
     }
+    grpc::ClientContext ctx;
+    AddToken(&ctx);
+    gaga::v1::GetJobResultRequest r;
+    r.set_id(id);
+    gaga::v1::JobResult res;
+    if (auto s = stub->GetJobResult(&ctx, r, &res); !s.ok()) return Fail(s);
+    if (!out_dir.empty()) {
+      // result.json and every export, as `gaga-server run --out DIR` writes them.
+      std::error_code ec;
+      std::filesystem::create_directories(out_dir, ec);
+      const std::filesystem::path dir(out_dir);
+      if (!WriteFile(dir / "result.json", Json(res))) {
+        std::cerr << "error: cannot write into '" << out_dir << "'\n";
+        return kExitUsage;
+      }
+      for (const std::string& name : res.exports()) {
+        std::string data;
+        if (auto s = fetch_export(name, &data); !s.ok()) return Fail(s);
+        if (!WriteFile(dir / name, data)) {
+          std::cerr << "error: cannot write '" << (dir / name).string() << "'\n";
+          return kExitUsage;
+        }
+      }
+      if (!json && !summary) std::printf("wrote result.json and %d exports to %s/\n", res.exports_size(), out_dir.c_str());
+    }
+    std::string text = summary ? gaga::ResultSummary(res) : out_dir.empty() ? Json(res) : "";
+    if (summary && !out_dir.empty()) text += "  exports   " + out_dir + "/ (result.json and " + std::to_string(res.exports_size()) + " files)\n";
     if (out_file.empty()) {
-      std::cout << data;
-    } else {
-      std::ofstream(out_file, std::ios::binary) << data;
+      std::cout << text;
+    } else if (!WriteFile(out_file, text)) {
+      std::cerr << "error: cannot write '" << out_file << "'\n";
+      return kExitUsage;
     }
     return 0;
   }

@@ -4,6 +4,7 @@ set(GAGA_PROTOS
   gaga/v1/model.proto
   gaga/v1/job.proto
   gaga/v1/service.proto
+  grpc/health/v1/health.proto  # client side of the standard health service
 )
 find_program(GRPC_CPP_PLUGIN grpc_cpp_plugin REQUIRED)
 set(GEN_DIR ${CMAKE_CURRENT_BINARY_DIR}/gen)

@@ -22,6 +22,8 @@ add_library(gaga_translate
   model_io.cc
   job_spec.cc
   job_runner.cc
+  model_registry.cc
+  single_flight.cc
   ${EMBEDDED})
 target_include_directories(gaga_translate PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(gaga_translate
@@ -29,7 +31,7 @@ target_link_libraries(gaga_translate
   PRIVATE spdlog::spdlog gaga_warnings)
 
 # Jobs and the gRPC service.
-add_library(gaga_service job_manager.cc grpc_service.cc http_service.cc catalog.cc)
+add_library(gaga_service job_manager.cc job_log.cc grpc_service.cc http_service.cc catalog.cc)
 target_include_directories(gaga_service PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(gaga_service
   PUBLIC gaga_translate gaga_storage gaga_proto gRPC::grpc++
@@ -37,5 +39,5 @@ target_link_libraries(gaga_service
 
 add_executable(gaga-server main.cc)
 target_compile_definitions(gaga-server PRIVATE GAGA_WEB_DIR="${PROJECT_SOURCE_DIR}/web")
-target_link_libraries(gaga-server PRIVATE gaga_service gaga_translate gRPC::grpc++_reflection CLI11::CLI11
+target_link_libraries(gaga-server PRIVATE gaga_service gaga_translate gaga_summary gRPC::grpc++_reflection CLI11::CLI11
                       spdlog::spdlog gaga_warnings)

@@ -1,40 +1,9 @@
 #include "server/catalog.h"
 
 #include "server/model_io.h"
+#include "server/model_registry.h"
 
 namespace gaga {
-namespace {
-v1::ModelSummary Summarize(const Model& m, bool builtin) {
-  v1::ModelSummary s;
-  s.set_name(m.name);
-  s.set_display_name(m.display_name);
-  s.set_quadruped(m.IsQuadruped());
-  s.set_builtin(builtin);
-  s.add_fdof_counts(static_cast<uint32_t>(m.hind.FdofCount()));
-  if (m.fore) s.add_fdof_counts(static_cast<uint32_t>(m.fore->FdofCount()));
-  return s;
-}
-}  // namespace
-
-absl::StatusOr<v1::ListModelsResponse> ListModels() {
-  v1::ListModelsResponse r;
-  for (const std::string& name : BuiltinModelNames()) {
-    absl::StatusOr<Model> m = LoadModel(name);
-    if (!m.ok()) return m.status();
-    *r.add_models() = Summarize(*m, true);
-  }
-  return r;
-}
-
-absl::StatusOr<v1::Model> GetModel(const std::string& name) {
-  if (name.find('/') != std::string::npos || name.find('.') != std::string::npos) {
-    return absl::InvalidArgumentError("name: a built-in model name, not a path");
-  }
-  absl::StatusOr<Model> m = LoadModel(name);
-  if (!m.ok()) return m.status();
-  return ModelToProto(*m);
-}
-
 absl::StatusOr<v1::ValidateModelResponse> ValidateModel(const v1::ValidateModelRequest& req) {
   if (req.content().size() > (4u << 20)) return absl::ResourceExhaustedError("content: larger than 4 MiB");
   if (!req.format().empty() && req.format() != "textproto" && req.format() != "json") {
@@ -51,7 +20,7 @@ absl::StatusOr<v1::ValidateModelResponse> ValidateModel(const v1::ValidateModelR
     o->set_field(d.field);
     o->set_reason(d.reason);
   }
-  if (p.model) *r.mutable_summary() = Summarize(*p.model, false);
+  if (p.model) *r.mutable_summary() = SummarizeModel(*p.model, false);
   return r;
 }
 

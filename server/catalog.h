@@ -1,6 +1,7 @@
-// Models and cache resources for the API: built-in model summaries,
-// validation with line/column diagnostics, and stage-cache statistics.
-// Transport-agnostic (gRPC and REST call these). Thread-safe.
+// API resources without state of their own: model-file validation with
+// line/column diagnostics, and stage-cache statistics and eviction. (Models
+// themselves: server/model_registry.h.) Transport-agnostic (gRPC and REST call
+// these). Thread-safe.
 #ifndef GAGA_SERVER_CATALOG_H_
 #define GAGA_SERVER_CATALOG_H_
 
@@ -10,8 +11,6 @@
 
 namespace gaga {
 
-absl::StatusOr<v1::ListModelsResponse> ListModels();
-absl::StatusOr<v1::Model> GetModel(const std::string& name);
 absl::StatusOr<v1::ValidateModelResponse> ValidateModel(const v1::ValidateModelRequest& request);
 absl::StatusOr<v1::CacheStats> GetCacheStats(StageCache* cache);
 absl::Status EvictCache(StageCache* cache);

@@ -75,10 +75,21 @@ grpc::Status JobServiceImpl::WatchJob(grpc::ServerContext* ctx, const v1::WatchJ
 
 grpc::Status ModelServiceImpl::ListModels(grpc::ServerContext*, const v1::ListModelsRequest*,
                                           v1::ListModelsResponse* resp) {
-  return Reply(gaga::ListModels(), resp);
+  return Reply(models_->List(), resp);
 }
-grpc::Status ModelServiceImpl::GetModel(grpc::ServerContext*, const v1::GetModelRequest* req, v1::Model* resp) {
-  return Reply(gaga::GetModel(req->name()), resp);
+grpc::Status ModelServiceImpl::GetModel(grpc::ServerContext*, const v1::GetModelRequest* req,
+                                        v1::ModelResource* resp) {
+  return Reply(models_->Get(req->name()), resp);
+}
+grpc::Status ModelServiceImpl::UploadModel(grpc::ServerContext* ctx, const v1::UploadModelRequest* req,
+                                           v1::ModelSummary* resp) {
+  if (absl::Status s = CheckBearerToken(ctx, token_); !s.ok()) return ToGrpcStatus(s);
+  return Reply(models_->Upload(*req), resp);
+}
+grpc::Status ModelServiceImpl::DeleteModel(grpc::ServerContext* ctx, const v1::DeleteModelRequest* req,
+                                           v1::DeleteModelResponse*) {
+  if (absl::Status s = CheckBearerToken(ctx, token_); !s.ok()) return ToGrpcStatus(s);
+  return ToGrpcStatus(models_->Delete(req->name()));
 }
 grpc::Status ModelServiceImpl::ValidateModel(grpc::ServerContext*, const v1::ValidateModelRequest* req,
                                              v1::ValidateModelResponse* resp) {

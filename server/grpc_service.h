@@ -6,6 +6,7 @@
 
 #include "gaga/v1/service.grpc.pb.h"
 #include "server/job_manager.h"
+#include "server/model_registry.h"
 
 namespace gaga {
 
@@ -37,10 +38,20 @@ class JobServiceImpl final : public v1::JobService::Service {
 
 class ModelServiceImpl final : public v1::ModelService::Service {
  public:
+  // `models` is not owned. With a non-empty token, UploadModel and DeleteModel require it.
+  explicit ModelServiceImpl(const ModelRegistry* models, std::string token = "")
+      : models_(models), token_(std::move(token)) {}
   grpc::Status ListModels(grpc::ServerContext*, const v1::ListModelsRequest*, v1::ListModelsResponse* resp) override;
-  grpc::Status GetModel(grpc::ServerContext*, const v1::GetModelRequest* req, v1::Model* resp) override;
+  grpc::Status GetModel(grpc::ServerContext*, const v1::GetModelRequest* req, v1::ModelResource* resp) override;
   grpc::Status ValidateModel(grpc::ServerContext*, const v1::ValidateModelRequest* req,
                              v1::ValidateModelResponse* resp) override;
+  grpc::Status UploadModel(grpc::ServerContext*, const v1::UploadModelRequest* req, v1::ModelSummary* resp) override;
+  grpc::Status DeleteModel(grpc::ServerContext*, const v1::DeleteModelRequest* req,
+                           v1::DeleteModelResponse* resp) override;
+
+ private:
+  const ModelRegistry* models_;
+  std::string token_;
 };
 
 class CacheServiceImpl final : public v1::CacheService::Service {

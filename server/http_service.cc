@@ -121,7 +121,9 @@ HttpResponse ErrorResponse(const absl::Status& s) {
   bool first = true;
   for (const v1::FieldViolation& v : ViolationsFromStatus(s)) {
     absl::StrAppend(&body, first ? "" : ", ", "{\"field\": \"", JsonEscape(v.field()), "\", \"description\": \"",
-                    JsonEscape(v.description()), "\"}");
+                    JsonEscape(v.description()), "\"");
+    if (v.line() > 0) absl::StrAppend(&body, ", \"line\": ", v.line(), ", \"column\": ", v.column());
+    absl::StrAppend(&body, "}");
     first = false;
   }
   absl::StrAppend(&body, "]}}");
@@ -145,14 +147,26 @@ HttpResponse HandleHttp(JobManager& jobs, const HttpOptions& opts, const HttpReq
     if (opts.draining) return {503, "application/json", "{\"status\": \"NOT_SERVING\"}"};
     return {200, "application/json", "{\"status\": \"SERVING\"}"};
   }
-  if (path == "/v1/models" && req.method == "GET") return Json(ListModels());
+  const ModelRegistry& models = opts.models ? *opts.models : ModelRegistry::BuiltinOnly();
+  if (path == "/v1/models" && req.method == "GET") return Json(models.List());
+  if (path == "/v1/models" && req.method == "POST") {
+    v1::UploadModelRequest r;
+    r.set_content(req.body);
+    r.set_format(q("format"));
+    r.set_name(q("name"));
+    return Json(models.Upload(r));
+  }
   if (path == "/v1/models:validate" && req.method == "POST") {
     v1::ValidateModelRequest r;
     r.set_content(req.body);
     r.set_format(q("format"));
     return Json(ValidateModel(r));
   }
-  if (path.rfind("/v1/models/", 0) == 0 && req.method == "GET") return Json(GetModel(path.substr(11)));
+  if (path.rfind("/v1/models/", 0) == 0 && req.method == "GET") return Json(models.Get(path.substr(11)));
+  if (path.rfind("/v1/models/", 0) == 0 && req.method == "DELETE") {
+    const absl::Status s = models.Delete(path.substr(11));
+    return s.ok() ? HttpResponse{200, "application/json", "{}"} : ErrorResponse(s);
+  }
   if (path == "/v1/cache" && req.method == "GET") {
     if (!opts.cache) return ErrorResponse(absl::UnavailableError("no stage cache"));
     return Json(GetCacheStats(opts.cache));

@@ -2,14 +2,17 @@
 // process) and the static dashboard files. Bodies are the proto JSON mapping
 // with proto field names; errors are
 //   {"error": {"code": <http>, "status": "INVALID_ARGUMENT", "message": "...",
-//              "field_violations": [{"field": "...", "description": "..."}]}}
+//              "field_violations": [{"field": "...", "description": "...",
+//                                    "line": 3, "column": 5}]}}   (line/column: uploaded files only)
 // with the absl code mapped onto the matching HTTP status.
 //
 // Routes: POST /v1/jobs (body: a job spec; ?request_id=&priority=),
 // GET /v1/jobs (?page_size=&page_token=&state=&model=), GET /v1/jobs/{id},
 // POST /v1/jobs/{id}:cancel, DELETE /v1/jobs/{id}, GET /v1/jobs/{id}/result,
 // GET /v1/jobs/{id}/exports/{name}, GET /v1/models, GET /v1/models/{name},
-// POST /v1/models:validate (body: the file; ?format=json for JSON),
+// POST /v1/models (upload; body: the file; ?name=&format=json),
+// DELETE /v1/models/{name}, POST /v1/models:validate (body: the file;
+// ?format=json for JSON),
 // GET /v1/cache, POST /v1/cache:evict, GET /healthz, and GET of files under the
 // web directory at / (index.html for /).
 //
@@ -25,6 +28,7 @@
 
 #include "absl/status/status.h"
 #include "server/job_manager.h"
+#include "server/model_registry.h"
 
 namespace gaga {
 
@@ -46,6 +50,7 @@ struct HttpOptions {
   size_t max_body_bytes = 1 << 20;     // larger bodies get 413 RESOURCE_EXHAUSTED
   bool draining = false;               // /healthz reports 503 while true
   StageCache* cache = nullptr;         // for /v1/cache (not owned)
+  const ModelRegistry* models = nullptr;  // for /v1/models (not owned); nullptr: the built-ins only
   std::string token;                   // non-empty: POST and DELETE need "Authorization: Bearer <token>"
 };
 

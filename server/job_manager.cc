@@ -67,11 +67,11 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Create(JobStore* store, 
     job->clear_stages();
     job->set_start_time_ms(0);
     if (absl::Status s = m->Persist(*job); !s.ok()) return s;
-    auto a = std::make_shared<Active>();
-    a->job = *job;
+    auto a = std::make_shared<Active>(*job);
     m->active_[row.id] = a;
     m->queue_[{-row.priority, row.seq}] = row.id;
-    spdlog::info("[job {}] recovered after restart; queued again", row.id);
+    ScopedJobLog scope(&a->log);
+    spdlog::info("recovered after restart; queued again");
   }
   return m;
 }
@@ -81,6 +81,14 @@ JobManager::~JobManager() { Shutdown(); }
 void JobManager::Start() {
   std::lock_guard lock(mu_);
   for (int i = 0; i < options_.workers; ++i) workers_.emplace_back([this] { WorkerLoop(); });
+}
+
+int JobManager::Drain(double grace_seconds) {
+  std::unique_lock lock(mu_);
+  draining_ = true;
+  change_cv_.wait_for(lock, std::chrono::duration<double>(std::max(0.0, grace_seconds)),
+                      [&] { return running_ == 0; });
+  return running_;
 }
 
 void JobManager::Shutdown() {
@@ -117,11 +125,11 @@ absl::StatusOr<v1::Job> JobManager::Submit(const v1::SubmitJobRequest& request) 
     if (!existing.ok()) return existing.status();
     if (*existing) return Get((*existing)->id);
   }
-  absl::StatusOr<ResolvedJob> resolved = ResolveJobSpec(request.spec(), /*allow_model_paths=*/false);
+  absl::StatusOr<ResolvedJob> resolved = ResolveJobSpec(request.spec(), /*allow_model_paths=*/false, options_.models);
   if (!resolved.ok()) return resolved.status();
 
   std::lock_guard lock(mu_);
-  if (stopping_) return absl::UnavailableError("server is shutting down; not admitting jobs");
+  if (stopping_ || draining_) return absl::UnavailableError("the server is shutting down; not admitting jobs");
   if (static_cast<int>(queue_.size()) >= options_.max_queue) {
     return absl::ResourceExhaustedError(
         absl::StrCat("the job queue is full (", options_.max_queue, " pending jobs); retry later"));
@@ -146,11 +154,11 @@ absl::StatusOr<v1::Job> JobManager::Submit(const v1::SubmitJobRequest& request) 
     }
     return s;
   }
-  auto a = std::make_shared<Active>();
-  a->job = job;
+  auto a = std::make_shared<Active>(job);
   active_[job.id()] = a;
   queue_[{-job.priority(), row.seq}] = job.id();
-  spdlog::info("[job {}] submitted: model {}", job.id(), job.model());
+  ScopedJobLog scope(&a->log);
+  spdlog::info("submitted: model {}, priority {}", job.model(), job.priority());
   work_cv_.notify_one();
   return job;
 }
@@ -160,12 +168,18 @@ void JobManager::WorkerLoop() {
     std::string id;
     {
       std::unique_lock lock(mu_);
-      work_cv_.wait(lock, [&] { return stopping_ || !queue_.empty(); });
+      work_cv_.wait(lock, [&] { return stopping_ || (!draining_ && !queue_.empty()); });
       if (stopping_) return;
       id = queue_.begin()->second;
       queue_.erase(queue_.begin());
+      ++running_;
     }
     RunOne(id);
+    {
+      std::lock_guard lock(mu_);
+      --running_;
+    }
+    change_cv_.notify_all();
   }
 }
 
@@ -177,6 +191,7 @@ void JobManager::RunOne(const std::string& id) {
     auto it = active_.find(id);
     if (it == active_.end()) return;
     a = it->second;
+    a->log.SetStage("explore");
     a->job.set_state(v1::RUNNING);
     a->job.set_start_time_ms(NowMs());
     a->job.mutable_progress()->set_stage("explore");
@@ -185,8 +200,9 @@ void JobManager::RunOne(const std::string& id) {
     Touch(a.get());
     (void)Persist(a->job);
   }
-  spdlog::info("[job {}] running", id);
-  absl::StatusOr<ResolvedJob> resolved = ResolveJobSpec(spec, false);
+  ScopedJobLog scope(&a->log);
+  spdlog::info("running");
+  absl::StatusOr<ResolvedJob> resolved = ResolveJobSpec(spec, false, options_.models);
   absl::StatusOr<JobOutput> out = absl::UnknownError("not run");
   if (!resolved.ok()) {
     out = resolved.status();
@@ -195,7 +211,15 @@ void JobManager::RunOne(const std::string& id) {
     opts.threads = options_.threads_per_job;
     opts.control.cancelled = &a->cancel;
     opts.cache = cache_;
-    opts.on_stage = [this, a, id](const char* stage, double f) {
+    opts.single_flight = &single_flight_;
+    opts.holder = id;
+    opts.on_wait = [this, a](const char* stage, const std::string& holder) {
+      std::lock_guard lock(mu_);
+      a->job.mutable_progress()->set_detail(
+          holder.empty() ? "" : absl::StrCat("waiting for job ", holder, " computing the same ", stage, " output"));
+      Touch(a.get());
+    };
+    opts.on_stage = [this, a](const char* stage, double f) {
       std::lock_guard lock(mu_);
       double begin = 0, weight = 0;
       for (const StageSpan& s : kSpans) {
@@ -204,7 +228,12 @@ void JobManager::RunOne(const std::string& id) {
       const double fraction = begin + weight * std::clamp(f, 0.0, 1.0);
       v1::Progress* p = a->job.mutable_progress();
       if (p->stage() == stage && fraction - p->fraction() < 0.005) return;  // rate limit
-      if (p->stage() != stage) spdlog::info("[job {}] stage {}", id, stage);
+      if (p->stage() != stage) {
+        a->log.SetStage(stage);
+        ScopedJobLog stage_scope(&a->log);  // the callback may run on a stage's worker thread
+        spdlog::info("stage started");
+        p->clear_detail();
+      }
       p->set_stage(stage);
       p->set_fraction(fraction);
       const double elapsed = SteadySeconds() - a->started;
@@ -226,7 +255,8 @@ void JobManager::RunOne(const std::string& id) {
     job.clear_progress();
     job.set_start_time_ms(0);
     (void)Persist(job);
-    spdlog::info("[job {}] interrupted by shutdown; requeued for the next start", id);
+    spdlog::info("interrupted by shutdown; requeued for the next start");
+    a->log.SetStage("pending");
     active_.erase(id);
     change_cv_.notify_all();
     return;
@@ -243,8 +273,13 @@ void JobManager::RunOne(const std::string& id) {
   absl::Status persisted = out.ok() ? store_->Finish(id, job.state(), job.SerializeAsString(),
                                                      out->result.SerializeAsString(), out->exports)
                                     : Persist(job);
-  if (!persisted.ok()) spdlog::error("[job {}] could not record the outcome: {}", id, persisted.ToString());
-  spdlog::info("[job {}] {}", id, v1::JobState_Name(job.state()));
+  if (!persisted.ok()) spdlog::error("could not record the outcome: {}", persisted.ToString());
+  a->log.SetStage("done");
+  if (out.ok()) {
+    spdlog::info("{}", v1::JobState_Name(job.state()));
+  } else {
+    spdlog::info("{}: {}", v1::JobState_Name(job.state()), out.status().ToString());
+  }
   active_.erase(id);
   Touch(a.get());
 }
@@ -302,6 +337,10 @@ absl::StatusOr<v1::Job> JobManager::Cancel(const std::string& id) {
   }
   std::shared_ptr<Active> a = it->second;
   a->cancel = true;
+  if (a->job.state() == v1::RUNNING) {
+    ScopedJobLog scope(&a->log);
+    spdlog::info("cancel requested");
+  }
   if (a->job.state() == v1::PENDING) {
     for (auto q = queue_.begin(); q != queue_.end(); ++q) {
       if (q->second == id) {
@@ -314,7 +353,8 @@ absl::StatusOr<v1::Job> JobManager::Cancel(const std::string& id) {
     if (absl::Status s = Persist(a->job); !s.ok()) return s;
     active_.erase(it);
     Touch(a.get());
-    spdlog::info("[job {}] cancelled while pending", id);
+    ScopedJobLog scope(&a->log);
+    spdlog::info("cancelled while pending");
   }
   return a->job;
 }

@@ -6,12 +6,16 @@
 //     honours request_id idempotency, refuses when the queue is full
 //     (RESOURCE_EXHAUSTED), and writes the PENDING record to SQLite before it
 //     returns.
-//   - Workers run jobs off the gRPC/HTTP threads, through the stage cache.
+//   - Workers run jobs off the gRPC/HTTP threads, through the stage cache;
+//     two jobs that need the same stage output at once compute it once
+//     (server/single_flight.h; the waiter's progress.detail says so).
 //   - Cancel sets the job's flag; every stage polls it (explore per block,
 //     organize per chunk, the GA every iteration), so it lands within ~200 ms.
 //   - On start, jobs left PENDING or RUNNING by a crash are queued again.
-//   - Shutdown stops admission, interrupts running jobs and leaves them PENDING
-//     in the store, so the next start runs them.
+//   - Drain stops admission and the start of queued jobs and gives running
+//     jobs a grace period to finish; Shutdown then interrupts what still runs
+//     and leaves it PENDING in the store, so the next start runs it.
+//   - Log lines about a job carry "[job=ID stage=STAGE]" (server/job_log.h).
 //
 // Thread safety: every public method is thread-safe.
 #ifndef GAGA_SERVER_JOB_MANAGER_H_
@@ -28,6 +32,9 @@
 
 #include "absl/status/statusor.h"
 #include "gaga/v1/service.pb.h"
+#include "server/job_log.h"
+#include "server/model_registry.h"
+#include "server/single_flight.h"
 #include "storage/job_store.h"
 #include "storage/stage_cache.h"
 
@@ -37,6 +44,9 @@ struct JobManagerOptions {
   int workers = 0;           // concurrent jobs; 0 = hardware concurrency
   int threads_per_job = 1;   // worker threads inside one job's stages
   int max_queue = 256;       // pending jobs admitted before RESOURCE_EXHAUSTED
+  // Resolves JobSpec.model at submit and at run time (not owned; must outlive
+  // the manager). nullptr: the built-in models only.
+  const ModelRegistry* models = nullptr;
 };
 
 class JobManager {
@@ -48,6 +58,10 @@ class JobManager {
   ~JobManager();  // calls Shutdown()
 
   void Start();
+  // Stops admitting jobs (Submit is UNAVAILABLE) and starting queued ones,
+  // then waits up to `grace_seconds` for the running jobs to end. Returns how
+  // many still run. Idempotent; Shutdown() follows it.
+  int Drain(double grace_seconds);
   // Stops admitting jobs, interrupts running ones (left PENDING for the next
   // start) and joins the workers. Idempotent.
   void Shutdown();
@@ -66,10 +80,12 @@ class JobManager {
 
  private:
   struct Active {
+    explicit Active(const v1::Job& j) : job(j), log(j.id()) {}
     v1::Job job;
     std::atomic<bool> cancel{false};
     uint64_t version = 1;
     double started = 0;  // steady seconds
+    JobLogContext log;
   };
   JobManager(JobStore* store, StageCache* cache, JobManagerOptions options)
       : store_(store), cache_(cache), options_(options) {}
@@ -84,6 +100,9 @@ class JobManager {
   std::mutex mu_;
   std::condition_variable work_cv_, change_cv_;
   bool stopping_ = false;
+  bool draining_ = false;  // no admission, no new starts
+  int running_ = 0;
+  SingleFlight single_flight_;
   // Pending queue ordered by (-priority, seq).
   std::map<std::pair<int, int64_t>, std::string> queue_;
   std::map<std::string, std::shared_ptr<Active>> active_;  // pending and running jobs

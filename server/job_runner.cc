@@ -7,6 +7,7 @@
 #include "core/export.h"
 #include "core/pipeline.h"
 #include "core/stage_keys.h"
+#include "server/single_flight.h"
 #include "spdlog/spdlog.h"
 #include "storage/space_codec.h"
 #include "storage/stage_cache.h"
@@ -130,6 +131,24 @@ void FillGait(const Limb& limb, const PathResult& path, const AnimationResult& a
   g->set_mid_swing_ik_error_cm(a.mid_swing_ik_error_cm);
 }
 
+// Holds `key` while this job computes and stores a stage output (a no-op
+// lease without a cache or single-flight).
+absl::StatusOr<SingleFlight::Lease> LeaseFor(const RunOptions& o, const char* stage, const std::string& key) {
+  if (!o.cache || !o.single_flight) return SingleFlight::Lease();
+  absl::StatusOr<SingleFlight::Lease> lease = o.single_flight->Acquire(
+      key, o.holder, [&o] { return o.control.IsCancelled(); },
+      [&o, stage, &key](const std::string& other) {
+        spdlog::info("waiting for job {} to compute the same {} output ({})", other, stage, key.substr(0, 12));
+        if (o.on_wait) o.on_wait(stage, other);
+      });
+  if (!lease.ok()) return absl::CancelledError(absl::StrCat(stage, ": cancelled while waiting for another job"));
+  if (lease->waited()) {
+    spdlog::info("the other job is done with the {} output; reading the cache", stage);
+    if (o.on_wait) o.on_wait(stage, "");
+  }
+  return lease;
+}
+
 }  // namespace
 
 absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& options) {
@@ -156,6 +175,9 @@ absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& optio
   LimbSpace space;
   const std::string explore_key = Sha256Hex(CanonicalExploreInputs(limb, job.sampling));
   bool explore_cached = false;
+  if (options.on_stage) options.on_stage("explore", 0.0);
+  absl::StatusOr<SingleFlight::Lease> explore_lease = LeaseFor(options, "explore", explore_key);
+  if (!explore_lease.ok()) return explore_lease.status();
   if (options.cache) {
     absl::StatusOr<std::optional<std::string>> blob = options.cache->Get("explore", explore_key);
     if (!blob.ok()) return blob.status();
@@ -178,6 +200,7 @@ absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& optio
     }
     if (options.control.IsCancelled()) return absl::CancelledError("explore: cancelled");
   }
+  explore_lease->Release();
   const double t_explore = clock.Lap();
   FillExplore(limb, space, t_explore, threads, r.mutable_explore());
   AddStage(&r, "explore", t_explore, explore_cached);
@@ -189,6 +212,9 @@ absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& optio
   if (!organize.ok()) return organize.status();
   const std::string organize_key = Sha256Hex(CanonicalOrganizeInputs(*organize, explore_key));
   bool organize_cached = false;
+  if (options.on_stage) options.on_stage("organize", 0.0);
+  absl::StatusOr<SingleFlight::Lease> organize_lease = LeaseFor(options, "organize", organize_key);
+  if (!organize_lease.ok()) return organize_lease.status();
   if (options.cache) {
     absl::StatusOr<std::optional<std::string>> blob = options.cache->Get("organize", organize_key);
     if (!blob.ok()) return blob.status();
@@ -213,6 +239,7 @@ absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& optio
       }
     }
   }
+  organize_lease->Release();
   const double t_organize = clock.Lap();
   FillOrganize(space, cs, t_organize, r.mutable_organize());
   AddStage(&r, "organize", t_organize, organize_cached);

@@ -18,6 +18,7 @@
 namespace gaga {
 
 class StageCache;
+class SingleFlight;
 
 struct RunOptions {
   int threads = 0;  // 0 = hardware concurrency
@@ -28,6 +29,13 @@ struct RunOptions {
   // Optional: called with the current stage name ("explore", "organize",
   // "find_path", "animate") and that stage's fraction done; thread-safe and cheap.
   std::function<void(const char* stage, double fraction)> on_stage;
+  // Optional, with `cache` (not owned): concurrent jobs compute each cached
+  // stage output once (server/single_flight.h). `holder` names this job.
+  SingleFlight* single_flight = nullptr;
+  std::string holder;
+  // Optional: called when a stage starts waiting for another job (`holder`)
+  // that computes the same output, and with an empty holder when the wait ends.
+  std::function<void(const char* stage, const std::string& holder)> on_wait;
 };
 
 struct JobOutput {

@@ -8,6 +8,7 @@
 #include "absl/strings/str_join.h"
 #include "google/protobuf/util/json_util.h"
 #include "server/model_io.h"
+#include "server/model_registry.h"
 
 namespace gaga {
 
@@ -148,7 +149,8 @@ absl::StatusOr<v1::JobSpec> ParseJobSpecJson(std::string_view json) {
   return InvalidArgumentWithViolations({Violation(field, description)});
 }
 
-absl::StatusOr<ResolvedJob> ResolveJobSpec(const v1::JobSpec& spec, bool allow_model_paths) {
+absl::StatusOr<ResolvedJob> ResolveJobSpec(const v1::JobSpec& spec, bool allow_model_paths,
+                                           const ModelRegistry* models) {
   std::vector<v1::FieldViolation> violations;
   ResolvedJob job;
   if (spec.limb().empty() || spec.limb() == "hind") {
@@ -180,14 +182,15 @@ absl::StatusOr<ResolvedJob> ResolveJobSpec(const v1::JobSpec& spec, bool allow_m
   job.biped.sampling = job.sampling;
 
   if (spec.model().empty()) {
-    violations.push_back(Violation("model", "required: a built-in model name"));
+    violations.push_back(Violation("model", "required: a built-in or uploaded model name (or sha256)"));
   } else {
     const bool looks_like_path = spec.model().find('/') != std::string::npos ||
                                  spec.model().find('.') != std::string::npos;
     if (looks_like_path && !allow_model_paths) {
       violations.push_back(Violation("model", "model file paths are not accepted here; upload the model instead"));
     } else {
-      absl::StatusOr<Model> model = LoadModel(spec.model());
+      absl::StatusOr<Model> model = looks_like_path ? LoadModel(spec.model())
+                                                    : (models ? *models : ModelRegistry::BuiltinOnly()).Resolve(spec.model());
       if (!model.ok()) {
         if (model.status().code() == absl::StatusCode::kNotFound && violations.empty()) return model.status();
         violations.push_back(Violation("model", std::string(model.status().message())));

@@ -39,9 +39,14 @@ struct ResolvedJob {
   double cycle_seconds = 1.0;  // BVH playback
 };
 
-// Checks every field of `spec` and loads its model (built-in name, or a file
-// path when allow_model_paths). Reports all violations at once.
-absl::StatusOr<ResolvedJob> ResolveJobSpec(const v1::JobSpec& spec, bool allow_model_paths);
+class ModelRegistry;
+
+// Checks every field of `spec` and loads its model through
+// `models->Resolve` (built-in name, then uploaded name or hash; the built-ins
+// only when `models` is nullptr), or from a file path when allow_model_paths.
+// Reports all violations at once; an unknown model alone is NOT_FOUND.
+absl::StatusOr<ResolvedJob> ResolveJobSpec(const v1::JobSpec& spec, bool allow_model_paths,
+                                           const ModelRegistry* models = nullptr);
 
 }  // namespace gaga
 

@@ -1,11 +1,14 @@
 // gaga-server: the GAGA service binary.
 //
-//   gaga-server run SPEC.json [--out DIR] [--summary]
+//   gaga-server serve [--config FILE] [flags]
+//                                           the gRPC + REST service (README: The service)
+//   gaga-server run SPEC.json [--out DIR] [--summary] [--db FILE]
 //                                           run one job in-process, print the result JSON
 //   gaga-server stand-model FILE --lateral AXIS [--sprawl DEG]
 //                                           derive a limb's world_from_root (§3)
 //
-// Exit codes: 0 success, 1 the job failed, 2 usage or invalid input.
+// Exit codes: 0 success, 1 the job failed, 2 usage or invalid input (also a
+// bad config file).
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -15,13 +18,18 @@
 #include <pthread.h>
 
 #include "CLI/CLI.hpp"
+#include "client/summary.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
 #include "server/grpc_service.h"
 #include "server/http_service.h"
+#include "server/job_log.h"
 #include "server/job_manager.h"
+#include "server/model_registry.h"
+#include "spdlog/sinks/stdout_color_sinks.h"
 #include "storage/job_store.h"
+#include "storage/model_store.h"
 #include "google/protobuf/util/json_util.h"
 #include "server/job_runner.h"
 #include "server/job_spec.h"
@@ -50,46 +58,6 @@ int PrintStatus(const absl::Status& s, int code) {
   return code;
 }
 
-// A short human-readable summary of a result.
-void PrintSummary(const gaga::v1::JobResult& r, const std::string& out_dir) {
-  const auto& e = r.explore();
-  std::printf("%s %s limbs\n", r.model().c_str(), r.limb().c_str());
-  auto cached = [&](const char* stage) {
-    for (const auto& st : r.stages())
-      if (st.stage() == stage && st.cached()) return " (cached)";
-    return "";
-  };
-  std::printf("  explore   %llu samples, hip height %.1f cm, %.3f s%s\n",
-              static_cast<unsigned long long>(e.sample_count()), e.hip_height_cm(), e.seconds(), cached("explore"));
-  if (r.has_organize()) {
-    const auto& o = r.organize();
-    std::printf("  organize  %llu constrained, %llu back, max slice %llu; step %.1f cm, stride %.1f cm, box %.1f cm, %.3f s%s\n",
-                static_cast<unsigned long long>(o.constrained_count()), static_cast<unsigned long long>(o.back_count()),
-                static_cast<unsigned long long>(o.max_slice_count()), o.step_length_cm(), o.stride_cm(), o.box_cm(),
-                o.seconds(), cached("organize"));
-  }
-  if (r.has_gait()) {
-    const auto& g = r.gait();
-    const auto& t = g.error_terms();
-    const auto& ob = g.observables();
-    std::printf("  gait      fitness %.6g (%u-bit candidates, best at iteration %u, %.3f s)\n", g.fitness(),
-                g.candidate_bits(), g.best_iteration(), g.find_path_seconds());
-    std::printf("  errors    pitch %.2f yaw %.2f roll %.2f vertical %.2f lateral %.2f fdof %.2f (total %.2f)\n", t.pitch(),
-                t.yaw(), t.roll(), t.vertical(), t.lateral(), t.fdof(), t.total());
-    std::printf("  body      pitch %.1f deg, yaw %.1f deg, roll %.1f deg, lateral %.1f cm, vertical %.1f cm\n",
-                ob.pitch_deg(), ob.yaw_deg(), ob.roll_deg(), ob.lateral_cm(), ob.vertical_cm());
-    for (const auto& x : ob.fdof_excursions())
-      std::printf("  excursion %-34s %6.1f %s\n", x.fdof().c_str(), x.excursion(), x.unit().c_str());
-    const auto& tw = g.trackway();
-    std::printf("  trackway  stride %.1f cm, pace %.1f cm, gauge %.1f cm, pace angle %.1f deg\n", tw.stride_cm(),
-                tw.pace_cm(), tw.gauge_cm(), tw.pace_angle_deg());
-  }
-  double total = 0;
-  for (const auto& st : r.stages()) total += st.seconds();
-  std::printf("  total     %.3f s\n", total);
-  if (!out_dir.empty()) std::printf("  exports   %s/ (result.json and %d files)\n", out_dir.c_str(), r.exports_size());
-}
-
 int Run(const std::string& spec_path, const std::string& out_dir, int threads, bool summary, const std::string& db) {
   std::stringstream ss;
   if (spec_path == "-") {
@@ -104,19 +72,28 @@ int Run(const std::string& spec_path, const std::string& out_dir, int threads, b
   }
   absl::StatusOr<gaga::v1::JobSpec> spec = gaga::ParseJobSpecJson(ss.str());
   if (!spec.ok()) return PrintStatus(spec.status(), kExitUsage);
-  absl::StatusOr<gaga::ResolvedJob> job = gaga::ResolveJobSpec(*spec, /*allow_model_paths=*/true);
-  if (!job.ok()) return PrintStatus(job.status(), kExitUsage);
+  // With a database, uploaded models resolve too (the same registry as serve).
   std::unique_ptr<gaga::StageCache> cache;
+  std::unique_ptr<gaga::ModelStore> model_store;
   if (!db.empty()) {
     absl::StatusOr<std::unique_ptr<gaga::StageCache>> opened = gaga::StageCache::Open(db);
     if (!opened.ok()) return PrintStatus(opened.status(), kExitFailed);
     cache = *std::move(opened);
+    absl::StatusOr<std::unique_ptr<gaga::ModelStore>> models = gaga::ModelStore::Open(db);
+    if (!models.ok()) return PrintStatus(models.status(), kExitFailed);
+    model_store = *std::move(models);
   }
+  const gaga::ModelRegistry registry(model_store.get());
+  absl::StatusOr<gaga::ResolvedJob> job = gaga::ResolveJobSpec(*spec, /*allow_model_paths=*/true, &registry);
+  if (!job.ok()) return PrintStatus(job.status(), kExitUsage);
   absl::StatusOr<gaga::JobOutput> output = gaga::RunJob(*job, {threads, {}, cache.get()});
   if (!output.ok()) return PrintStatus(output.status(), kExitFailed);
   const std::string json = ToJson(output->result);
   if (summary) {
-    PrintSummary(output->result, out_dir);
+    std::cout << gaga::ResultSummary(output->result);
+    if (!out_dir.empty()) {
+      std::printf("  exports   %s/ (result.json and %d files)\n", out_dir.c_str(), output->result.exports_size());
+    }
   } else {
     std::cout << json;
   }
@@ -184,21 +161,89 @@ int StandModel(const std::string& file, const std::string& axis, double sprawl_d
   return 0;
 }
 
+// Every serve setting: a flag, or a key of the same name in the --config file
+// (deploy/gaga-server.example.toml lists them with their defaults).
 struct ServeFlags {
   std::string grpc_listen = "127.0.0.1:50051";
   std::string http_listen = "127.0.0.1:8080";
-  std::string web_dir = GAGA_WEB_DIR;
   std::string db = "gaga.db";
+  std::string web_dir = GAGA_WEB_DIR;
+  std::string token;
   int workers = 0;
-  int threads_per_job = 0;
+  int threads_per_job = 1;
   int max_queue = 256;
   int64_t cache_max_mb = 8192;
-  std::string token;
+  int http_threads = 2;
+  int64_t max_body_kb = 1024;
+  std::string tls_cert;
+  std::string tls_key;
+  double drain_seconds = 5;
+  std::string log_level = "info";
 };
 
-// gaga-server serve: the gRPC service over the SQLite store and stage cache
-// until SIGTERM or SIGINT, then a graceful shutdown (health NOT_SERVING, no new
-// jobs, running jobs interrupted and left queued for the next start).
+// Config files: flat keys are serve settings (a [serve] section works too).
+class ServeConfigFormat : public CLI::ConfigTOML {
+ public:
+  std::vector<CLI::ConfigItem> from_config(std::istream& input) const override {
+    std::vector<CLI::ConfigItem> parsed = CLI::ConfigTOML::from_config(input);
+    for (CLI::ConfigItem& item : parsed) {
+      if (item.parents.empty() || item.parents.front() != "serve") item.parents.insert(item.parents.begin(), "serve");
+    }
+    return parsed;
+  }
+};
+
+bool LooksNumeric(const std::string& v) {
+  if (v.empty()) return false;
+  char* end = nullptr;
+  (void)std::strtod(v.c_str(), &end);
+  return *end == '\0';
+}
+
+// The effective serve settings as TOML (flag > config file > default), the
+// token masked.
+std::string SettingsToml(const CLI::App& serve) {
+  std::string out;
+  for (const CLI::Option* opt : serve.get_options()) {
+    if (!opt->get_configurable() || opt->get_lnames().empty() || opt->get_expected_min() == 0) continue;
+    const std::string name = opt->get_lnames().front();
+    std::string value = opt->count() > 0 ? opt->results().back() : opt->get_default_str();
+    if (name == "token" && !value.empty()) value = "(set)";
+    out += name + " = " + (LooksNumeric(value) ? value : "\"" + value + "\"") + "\n";
+  }
+  return out;
+}
+
+// The --config file named on the command line ("" if none), without
+// re-running its validator.
+std::string ConfigPath(CLI::App& app) {
+  const CLI::Option* opt = app.get_config_ptr();
+  return opt && !opt->results().empty() ? opt->results().front() : "";
+}
+
+int ConfigFail(CLI::App& app, std::string message) {
+  const std::string kUnknown = "INI was not able to parse ";
+  if (message.rfind(kUnknown, 0) == 0) {
+    std::string key = message.substr(kUnknown.size());
+    if (key.rfind("serve.", 0) == 0) key = key.substr(6);
+    message = "unknown setting '" + key + "' (deploy/gaga-server.example.toml lists every setting)";
+  }
+  std::cerr << "error: config file '" << ConfigPath(app) << "': " << message << "\n";
+  return kExitUsage;
+}
+
+absl::StatusOr<std::string> ReadFile(const std::string& path, const char* setting) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::InvalidArgumentError(absl::StrCat(setting, ": cannot read '", path, "'"));
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// gaga-server serve: the gRPC and REST service over one SQLite file (jobs,
+// stage cache, uploaded models) until SIGTERM or SIGINT, then a graceful
+// shutdown: health NOT_SERVING, no new jobs, running jobs get drain-seconds to
+// finish, then are interrupted and left queued for the next start.
 int Serve(const ServeFlags& f) {
   // Block the shutdown signals in every thread; one thread waits for them.
   sigset_t signals;
@@ -207,55 +252,81 @@ int Serve(const ServeFlags& f) {
   sigaddset(&signals, SIGINT);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
+  std::shared_ptr<grpc::ServerCredentials> credentials = grpc::InsecureServerCredentials();
+  if (!f.tls_cert.empty() || !f.tls_key.empty()) {
+    if (f.tls_cert.empty() || f.tls_key.empty()) {
+      std::cerr << "error: tls-cert and tls-key go together (give both, or neither for plaintext)\n";
+      return kExitUsage;
+    }
+    absl::StatusOr<std::string> cert = ReadFile(f.tls_cert, "tls-cert");
+    if (!cert.ok()) return PrintStatus(cert.status(), kExitUsage);
+    absl::StatusOr<std::string> key = ReadFile(f.tls_key, "tls-key");
+    if (!key.ok()) return PrintStatus(key.status(), kExitUsage);
+    grpc::SslServerCredentialsOptions ssl;
+    ssl.pem_key_cert_pairs.push_back({*key, *cert});
+    credentials = grpc::SslServerCredentials(ssl);
+  }
+
   gaga::CacheOptions cache_options;
   cache_options.max_bytes = f.cache_max_mb << 20;
   auto cache = gaga::StageCache::Open(f.db, cache_options);
   if (!cache.ok()) return PrintStatus(cache.status(), kExitFailed);
   auto store = gaga::JobStore::Open(f.db);
   if (!store.ok()) return PrintStatus(store.status(), kExitFailed);
+  auto model_store = gaga::ModelStore::Open(f.db);
+  if (!model_store.ok()) return PrintStatus(model_store.status(), kExitFailed);
+  const gaga::ModelRegistry models(model_store->get());
   gaga::JobManagerOptions jm;
   jm.workers = f.workers;
   jm.threads_per_job = f.threads_per_job > 0 ? f.threads_per_job : 1;
   jm.max_queue = f.max_queue;
+  jm.models = &models;
   auto jobs = gaga::JobManager::Create(store->get(), cache->get(), jm);
   if (!jobs.ok()) return PrintStatus(jobs.status(), kExitFailed);
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   gaga::JobServiceImpl service(jobs->get(), f.token);
-  gaga::ModelServiceImpl model_service;
+  gaga::ModelServiceImpl model_service(&models, f.token);
   gaga::CacheServiceImpl cache_service(cache->get(), f.token);
   grpc::ServerBuilder builder;
   int port = 0;
-  builder.AddListeningPort(f.grpc_listen, grpc::InsecureServerCredentials(), &port);
+  builder.AddListeningPort(f.grpc_listen, credentials, &port);
   builder.RegisterService(&service);
   builder.RegisterService(&model_service);
   builder.RegisterService(&cache_service);
-  builder.SetMaxReceiveMessageSize(4 << 20);
+  builder.SetMaxReceiveMessageSize(8 << 20);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (!server || port == 0) {
-    std::cerr << "error: --grpc-listen: cannot listen on '" << f.grpc_listen << "'\n";
+    std::cerr << "error: grpc-listen: cannot serve on '" << f.grpc_listen << "'"
+              << (f.tls_cert.empty() ? "" : " (or tls-cert / tls-key do not hold a PEM certificate and its key)")
+              << "\n";
     return kExitUsage;
   }
   gaga::HttpOptions http_options;
   http_options.web_dir = f.web_dir;
   http_options.cache = cache->get();
+  http_options.models = &models;
   http_options.token = f.token;
+  http_options.max_body_bytes = static_cast<size_t>(f.max_body_kb) << 10;
   gaga::HttpServer http(jobs->get(), http_options);
-  if (absl::Status s = http.Start(f.http_listen, 2); !s.ok()) return PrintStatus(s, kExitUsage);
+  if (absl::Status s = http.Start(f.http_listen, f.http_threads); !s.ok()) return PrintStatus(s, kExitUsage);
   (*jobs)->Start();
-  spdlog::info("gaga-server: gRPC on {} (port {}), HTTP on {} (port {}), database {}", f.grpc_listen, port,
-               f.http_listen, http.port(), f.db);
+  spdlog::info("gaga-server: gRPC on {} (port {}, {}), HTTP on {} (port {}), database {}", f.grpc_listen, port,
+               f.tls_cert.empty() ? "plaintext" : "TLS", f.http_listen, http.port(), f.db);
   std::printf("listening grpc %d http %d\n", port, http.port());
   std::fflush(stdout);
   int sig = 0;
   sigwait(&signals, &sig);
-  spdlog::info("gaga-server: signal {}; shutting down", sig);
+  spdlog::info("gaga-server: signal {}; draining (up to {} s for running jobs)", sig, f.drain_seconds);
   server->GetHealthCheckService()->SetServingStatus(false);
   http.SetDraining(true);
+  const int still_running = (*jobs)->Drain(f.drain_seconds);
+  if (still_running > 0) spdlog::info("gaga-server: interrupting {} running job(s); they stay queued", still_running);
   (*jobs)->Shutdown();
   http.Stop();
   server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
+  spdlog::info("gaga-server: stopped");
   return 0;
 }
 
@@ -281,34 +352,78 @@ int main(int argc, char** argv) {
   stand->add_option("--sprawl", sprawl, "Tilt the standing limb outward about the forward axis, degrees")
       ->check(CLI::Range(0.0, 85.0));
   ServeFlags serve_flags;
-  CLI::App* serve = app.add_subcommand("serve", "Run the gRPC service");
-  serve->add_option("--grpc-listen", serve_flags.grpc_listen, "gRPC address (host:port)")->capture_default_str();
-  serve->add_option("--db", serve_flags.db, "SQLite file for jobs and the stage cache")->capture_default_str();
-  serve->add_option("--http-listen", serve_flags.http_listen, "REST and dashboard address (host:port)")
+  bool print_config = false;
+  // Config files hold serve settings: `gaga-server serve --config FILE`.
+  app.config_formatter(std::make_shared<ServeConfigFormat>());
+  app.set_config("--config", "", "TOML (or INI) file of serve settings; flags override it")->check(CLI::ExistingFile);
+  app.allow_config_extras(CLI::config_extras_mode::error);
+  CLI::App* serve = app.add_subcommand("serve", "Run the gRPC and REST service");
+  serve->fallthrough();  // --config may follow `serve`
+  serve->add_option("--grpc-listen", serve_flags.grpc_listen, "gRPC address (host:port; port 0 picks one)")
+      ->capture_default_str();
+  serve->add_option("--http-listen", serve_flags.http_listen, "REST and dashboard address (host:port; port 0 picks one)")
+      ->capture_default_str();
+  serve->add_option("--db", serve_flags.db, "SQLite file for jobs, the stage cache and uploaded models")
       ->capture_default_str();
   serve->add_option("--web-dir", serve_flags.web_dir, "Dashboard files served at /")->capture_default_str();
   serve->add_option("--token", serve_flags.token,
                     "Bearer token required by every state-changing call (gRPC and REST); reads stay open")
-      ->envname("GAGA_TOKEN");
-  serve->add_option("--workers", serve_flags.workers, "Concurrent jobs (0 = cores)")->check(CLI::Range(0, 256));
-  serve->add_option("--threads-per-job", serve_flags.threads_per_job, "Threads inside one job (default 1)")
-      ->check(CLI::Range(0, 256));
+      ->envname("GAGA_TOKEN")
+      ->capture_default_str();
+  serve->add_option("--workers", serve_flags.workers, "Concurrent jobs (0 = cores)")
+      ->check(CLI::Range(0, 256))
+      ->capture_default_str();
+  serve->add_option("--threads-per-job", serve_flags.threads_per_job, "Threads inside one job")
+      ->check(CLI::Range(1, 256))
+      ->capture_default_str();
   serve->add_option("--max-queue", serve_flags.max_queue, "Pending jobs before RESOURCE_EXHAUSTED")
       ->check(CLI::Range(1, 1000000))
       ->capture_default_str();
   serve->add_option("--cache-max-mb", serve_flags.cache_max_mb, "Stage cache size cap, MiB")
       ->check(CLI::Range(int64_t{1}, int64_t{1} << 30))
       ->capture_default_str();
+  serve->add_option("--http-threads", serve_flags.http_threads, "Threads serving REST and static files")
+      ->check(CLI::Range(1, 256))
+      ->capture_default_str();
+  serve->add_option("--max-body-kb", serve_flags.max_body_kb, "Largest REST request body, KiB (larger: 413)")
+      ->check(CLI::Range(int64_t{1}, int64_t{1} << 20))
+      ->capture_default_str();
+  serve->add_option("--tls-cert", serve_flags.tls_cert, "PEM certificate (chain) for gRPC over TLS; with --tls-key")
+      ->capture_default_str();
+  serve->add_option("--tls-key", serve_flags.tls_key, "PEM private key of --tls-cert")->capture_default_str();
+  serve->add_option("--drain-seconds", serve_flags.drain_seconds,
+                    "On SIGTERM, how long running jobs may go on before they are interrupted and requeued")
+      ->check(CLI::Range(0.0, 86400.0))
+      ->capture_default_str();
+  serve->add_option("--log-level", serve_flags.log_level, "trace, debug, info, warn, error or off")
+      ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "off"}))
+      ->capture_default_str();
+  serve->add_flag("--print-config", print_config, "Print the effective settings as TOML and exit")
+      ->configurable(false);
   try {
     app.parse(argc, argv);
+  } catch (const CLI::ConfigError& e) {
+    return ConfigFail(app, e.what());
   } catch (const CLI::ParseError& e) {
+    if (!ConfigPath(app).empty() && e.get_exit_code() != 0) {
+      // The error may come from the file (a bad value) or from a flag.
+      std::cerr << "error: " << e.what() << " (from the flags or the config file '" << ConfigPath(app) << "')\n";
+      return kExitUsage;
+    }
     return app.exit(e) == 0 ? 0 : kExitUsage;
   }
+  // Logs go to stderr (stdout carries the "listening" line and results).
+  spdlog::set_default_logger(spdlog::stderr_color_mt("gaga"));
+  gaga::InstallJobLogPattern();
   spdlog::set_level(spdlog::level::warn);
   if (*run) return Run(spec_path, out_dir, threads, summary, db_path);
   if (*stand) return StandModel(model_file, axis, sprawl);
   if (*serve) {
-    spdlog::set_level(spdlog::level::info);
+    if (print_config) {
+      std::cout << SettingsToml(*serve);
+      return 0;
+    }
+    spdlog::set_level(spdlog::level::from_str(serve_flags.log_level));
     return Serve(serve_flags);
   }
   return kExitUsage;
