@@ -11,13 +11,16 @@ gaga_server_test(job_spec_test)
 
 add_executable(service_test service_test.cc)
 target_link_libraries(service_test PRIVATE gaga_service GTest::gtest_main gaga_warnings)
-target_compile_definitions(service_test PRIVATE GAGA_CLIENT_BIN="$<TARGET_FILE:gaga>")
+target_compile_definitions(service_test PRIVATE GAGA_CLIENT_BIN="$<TARGET_FILE:gaga>"
+                           GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>" GAGA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(service_test gaga)
 # Service tests start servers and heavy jobs: never two at once on a 2-core machine.
 gtest_discover_tests(service_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)
 
 add_executable(http_test http_test.cc)
 target_link_libraries(http_test PRIVATE GTest::gtest_main Threads::Threads gaga_warnings)
-target_compile_definitions(http_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>")
+target_include_directories(http_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(http_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>"
+                           GAGA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(http_test gaga-server)
 gtest_discover_tests(http_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)

@@ -11,14 +11,18 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <regex>
+#include <sstream>
 #include <thread>
 
 #include <gtest/gtest.h>
+
+#include "tests/server/server_process.h"
 
 namespace {
 
@@ -59,47 +63,7 @@ std::string Field(const std::string& json, const std::string& key) {
   return std::regex_search(json, m, re) ? std::string(m[1]) : "";
 }
 
-// A gaga-server child process on ports it picks itself.
-class ServerProcess {
- public:
-  explicit ServerProcess(const std::string& db, std::string token = "") : db_(db), token_(std::move(token)) {}
-  ~ServerProcess() { Kill(SIGTERM); }
-  void Start() {
-    log_ = db_ + ".log";
-    pid_ = fork();
-    if (pid_ == 0) {
-      std::freopen(log_.c_str(), "w", stdout);
-      std::freopen((log_ + ".err").c_str(), "w", stderr);
-      if (!token_.empty()) setenv("GAGA_TOKEN", token_.c_str(), 1);
-      execl(GAGA_SERVER_BIN, GAGA_SERVER_BIN, "serve", "--grpc-listen", "127.0.0.1:0", "--http-listen",
-            "127.0.0.1:0", "--db", db_.c_str(), "--threads-per-job", "2", nullptr);
-      _exit(127);
-    }
-    for (int i = 0; i < 200 && http_port_ == 0; ++i) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(25));
-      std::ifstream in(log_);
-      std::string word;
-      while (in >> word) {
-        if (word == "http") in >> http_port_;
-      }
-    }
-    ASSERT_GT(http_port_, 0) << "server did not start";
-  }
-  void Kill(int sig) {
-    if (pid_ <= 0) return;
-    kill(pid_, sig);
-    int status = 0;
-    waitpid(pid_, &status, 0);
-    pid_ = -1;
-    http_port_ = 0;
-  }
-  int port() const { return http_port_; }
-
- private:
-  std::string db_, token_, log_;
-  pid_t pid_ = -1;
-  int http_port_ = 0;
-};
+using gaga::testing::ServerProcess;
 
 class HttpTest : public ::testing::Test {
  protected:
@@ -226,3 +190,95 @@ TEST_F(HttpTest, SigkillDuringAJobThenRestartCompletesIt) {
 }
 
 }  // namespace
+
+namespace {
+
+std::string ReadSource(const std::string& rel) {
+  std::ifstream in(std::string(GAGA_SOURCE_DIR) + "/" + rel);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// The 1-based line of the first occurrence of `needle` in `text` (0 if absent).
+int LineOf(const std::string& text, const std::string& needle) {
+  const size_t at = text.find(needle);
+  if (at == std::string::npos) return 0;
+  return 1 + static_cast<int>(std::count(text.begin(), text.begin() + static_cast<std::ptrdiff_t>(at), '\n'));
+}
+
+std::string Replace(std::string text, const std::string& from, const std::string& to) {
+  const size_t at = text.find(from);
+  EXPECT_NE(at, std::string::npos) << from;
+  if (at != std::string::npos) text.replace(at, from.size(), to);
+  return text;
+}
+
+}  // namespace
+
+TEST_F(HttpTest, ModelUploadListGetDeleteAndAJobOnTheUploadedModel) {
+  ServerProcess server(Db());
+  server.Start();
+  const int p = server.port();
+  const std::string rex =
+      Replace(ReadSource("models/tyrannosaurus.textproto"), "name: \"tyrannosaurus\"", "name: \"rex_upload\"");
+  const Reply up = Call(p, http::verb::post, "/v1/models", rex);
+  ASSERT_EQ(up.status, 200) << up.body;
+  EXPECT_EQ(Field(up.body, "name"), "rex_upload");
+  const std::string sha = Field(up.body, "sha256");
+  ASSERT_EQ(sha.size(), 64u) << up.body;
+  EXPECT_EQ(up.body.find("\"builtin\":true"), std::string::npos);
+  // Uploading the same file again under the same name is idempotent.
+  EXPECT_EQ(Field(Call(p, http::verb::post, "/v1/models", rex).body, "sha256"), sha);
+  // Listed after the built-ins, marked uploaded, with its hash.
+  const Reply list = Call(p, http::verb::get, "/v1/models");
+  EXPECT_LT(list.body.find("\"tyrannosaurus\""), list.body.find("\"rex_upload\"")) << list.body;
+  EXPECT_NE(list.body.find("\"builtin\":true"), std::string::npos);
+  EXPECT_NE(list.body.find(sha), std::string::npos);
+  // Get by name and by hash.
+  const Reply by_hash = Call(p, http::verb::get, "/v1/models/" + sha);
+  EXPECT_EQ(by_hash.status, 200);
+  EXPECT_EQ(Field(by_hash.body, "name"), "rex_upload");
+  EXPECT_EQ(Call(p, http::verb::get, "/v1/models/rex_upload").status, 200);
+
+  // A job on the uploaded model, by name; by hash the spec validates too.
+  const Reply job = Call(p, http::verb::post, "/v1/jobs", R"({"model": "rex_upload", "explore": {"angular_resolution_deg": 8},
+                                                             "ga": {"population": 200, "iterations": 300}})");
+  ASSERT_EQ(job.status, 200) << job.body;
+  EXPECT_EQ(WaitState(p, Field(job.body, "id"), "SUCCEEDED", 60), "SUCCEEDED");
+  const Reply result = Call(p, http::verb::get, "/v1/jobs/" + Field(job.body, "id") + "/result");
+  EXPECT_EQ(Field(result.body, "model"), "rex_upload");
+  const Reply by_hash_job = Call(p, http::verb::post, "/v1/jobs", R"({"model": ")" + sha + R"(", "explore_only": true})");
+  EXPECT_EQ(by_hash_job.status, 200) << by_hash_job.body;
+
+  // An invalid file: every problem with its field, line and column, nothing stored.
+  std::string broken = Replace(rex, "base { r_deg: [0, 0, 0] t_cm: [4, 5, -6] }", "base { r_deg: [0, 0] t_cm: [4, 5, -6] }");
+  broken = Replace(broken, "max { r_deg: [0, 5, 0] t_cm: [0, 0, 0] }", "max { r_deg: [0, 5, 0, 1] t_cm: [0, 0, 0] }");
+  broken = Replace(broken, "name: \"rex_upload\"", "name: \"rex_broken\"");
+  const Reply bad = Call(p, http::verb::post, "/v1/models", broken);
+  EXPECT_EQ(bad.status, 400) << bad.body;
+  const int line1 = LineOf(broken, "base { r_deg: [0, 0] t_cm");
+  const int line2 = LineOf(broken, "max { r_deg: [0, 5, 0, 1]");
+  ASSERT_GT(line1, 40);
+  EXPECT_NE(bad.body.find("\"field\": \"hind.joints[0].base.r_deg\""), std::string::npos) << bad.body;
+  EXPECT_NE(bad.body.find("\"line\": " + std::to_string(line1) + ","), std::string::npos) << bad.body;
+  EXPECT_NE(bad.body.find("\"field\": \"hind.joints[0].fdofs[1].max.r_deg\""), std::string::npos) << bad.body;
+  EXPECT_NE(bad.body.find("\"line\": " + std::to_string(line2) + ","), std::string::npos) << bad.body;
+  const Reply syntax = Call(p, http::verb::post, "/v1/models?name=x", "name: \"x\"\nhind {\n  colour: 1\n}\n");
+  EXPECT_EQ(syntax.status, 400);
+  EXPECT_NE(syntax.body.find("\"line\": 3,"), std::string::npos) << syntax.body;
+  EXPECT_EQ(Call(p, http::verb::get, "/v1/models/rex_broken").status, 404);
+  // Names: a built-in's is taken; a path-like one is refused.
+  EXPECT_EQ(Call(p, http::verb::post, "/v1/models?name=dog", rex).status, 409);
+  EXPECT_EQ(Call(p, http::verb::post, "/v1/models?name=Rex-1", rex).status, 400);
+
+  // Delete: built-ins cannot be, unknown ones are 404, the upload goes.
+  const Reply builtin = Call(p, http::verb::delete_, "/v1/models/dog");
+  EXPECT_EQ(builtin.status, 409);
+  EXPECT_NE(builtin.body.find("FAILED_PRECONDITION"), std::string::npos);
+  EXPECT_EQ(Call(p, http::verb::delete_, "/v1/models/nope").status, 404);
+  EXPECT_EQ(Call(p, http::verb::delete_, "/v1/models/rex_upload").status, 200);
+  EXPECT_EQ(Call(p, http::verb::get, "/v1/models/rex_upload").status, 404);
+  EXPECT_EQ(Call(p, http::verb::delete_, "/v1/models/" + sha).status, 404);
+  EXPECT_EQ(Call(p, http::verb::post, "/v1/jobs", R"({"model": "rex_upload"})").status, 404);
+}
