@@ -143,7 +143,7 @@ absl::StatusOr<SingleFlight::Lease> LeaseFor(const RunOptions& o, const char* st
       });
   if (!lease.ok()) return absl::CancelledError(absl::StrCat(stage, ": cancelled while waiting for another job"));
   if (lease->waited()) {
-    spdlog::info("the other job is done with the {} output; reading the cache", stage);
+    spdlog::info("done waiting for the {} output (read from the cache, or computed if nothing was stored)", stage);
     if (o.on_wait) o.on_wait(stage, "");
   }
   return lease;
