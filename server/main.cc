@@ -311,6 +311,11 @@ int Serve(const ServeFlags& f) {
   http_options.max_body_bytes = static_cast<size_t>(f.max_body_kb) << 10;
   gaga::HttpServer http(jobs->get(), http_options);
   if (absl::Status s = http.Start(f.http_listen, f.http_threads); !s.ok()) return PrintStatus(s, kExitUsage);
+  // The standard health service: the server ("") and each API service by name.
+  grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
+  for (const char* name : {"gaga.v1.JobService", "gaga.v1.ModelService", "gaga.v1.CacheService"}) {
+    health->SetServingStatus(name, true);
+  }
   (*jobs)->Start();
   spdlog::info("gaga-server: gRPC on {} (port {}, {}), HTTP on {} (port {}), database {}", f.grpc_listen, port,
                f.tls_cert.empty() ? "plaintext" : "TLS", f.http_listen, http.port(), f.db);
@@ -319,7 +324,7 @@ int Serve(const ServeFlags& f) {
   int sig = 0;
   sigwait(&signals, &sig);
   spdlog::info("gaga-server: signal {}; draining (up to {} s for running jobs)", sig, f.drain_seconds);
-  server->GetHealthCheckService()->SetServingStatus(false);
+  health->SetServingStatus(false);  // every service, "" included
   http.SetDraining(true);
   const int still_running = (*jobs)->Drain(f.drain_seconds);
   if (still_running > 0) spdlog::info("gaga-server: interrupting {} running job(s); they stay queued", still_running);

@@ -26,3 +26,12 @@ target_compile_definitions(http_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga
                            GAGA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(http_test gaga-server)
 gtest_discover_tests(http_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)
+
+# gaga-server serve as a process: health, reflection, TLS, config file, logs.
+add_executable(serve_test serve_test.cc)
+target_link_libraries(serve_test PRIVATE gaga_proto gRPC::grpc++ GTest::gtest_main gaga_warnings)
+target_include_directories(serve_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(serve_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>"
+                           GAGA_CLIENT_BIN="$<TARGET_FILE:gaga>" GAGA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(serve_test gaga-server gaga)
+gtest_discover_tests(serve_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)
