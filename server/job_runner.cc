@@ -141,7 +141,7 @@ absl::StatusOr<SingleFlight::Lease> LeaseFor(const RunOptions& o, const char* st
         spdlog::info("waiting for job {} to compute the same {} output ({})", other, stage, key.substr(0, 12));
         if (o.on_wait) o.on_wait(stage, other);
       });
-  if (!lease.ok()) return absl::CancelledError(absl::StrCat(stage, ": cancelled while waiting for another job"));
+  if (!lease.ok()) return absl::CancelledError(absl::StrCat(stage, ": ", std::string(lease.status().message())));
   if (lease->waited()) {
     spdlog::info("done waiting for the {} output (read from the cache, or computed if nothing was stored)", stage);
     if (o.on_wait) o.on_wait(stage, "");
