@@ -1,6 +1,8 @@
-// The gRPC JobService: thin handlers that translate between the proto and the
-// JobManager, mapping absl::Status codes 1:1 onto gRPC codes. Field violations
-// travel as a serialized gaga.v1.BadRequest in the status details.
+// The gRPC JobService, ModelService and CacheService: thin handlers that
+// translate between the proto and the JobManager, ModelRegistry and
+// StageCache, mapping absl::Status codes 1:1 onto gRPC codes. Field
+// violations travel as a serialized gaga.v1.BadRequest in the status details.
+// Thread safety: the handlers are thread-safe (their targets are).
 #ifndef GAGA_SERVER_GRPC_SERVICE_H_
 #define GAGA_SERVER_GRPC_SERVICE_H_
 
