@@ -242,44 +242,60 @@ void JobManager::RunOne(const std::string& id) {
     };
     out = RunJob(*resolved, opts);
   }
-  std::lock_guard lock(mu_);
-  v1::Job& job = a->job;
-  if (out.ok()) {
-    job.set_state(v1::SUCCEEDED);
-    job.mutable_stages()->CopyFrom(out->result.stages());
-    job.mutable_progress()->set_fraction(1.0);
-    job.mutable_progress()->set_eta_seconds(0);
-  } else if (out.status().code() == absl::StatusCode::kCancelled && stopping_) {
-    // Interrupted by shutdown: leave it PENDING so the next start runs it.
-    job.set_state(v1::PENDING);
-    job.clear_progress();
-    job.set_start_time_ms(0);
-    (void)Persist(job);
-    spdlog::info("interrupted by shutdown; requeued for the next start");
-    a->log.SetStage("pending");
-    active_.erase(id);
-    change_cv_.notify_all();
-    return;
-  } else if (out.status().code() == absl::StatusCode::kCancelled) {
-    job.set_state(v1::CANCELLED);
-  } else {
-    job.set_state(v1::FAILED);
-    v1::JobError* e = job.mutable_error();
-    e->set_code(absl::StatusCodeToString(out.status().code()));
-    e->set_message(std::string(out.status().message()));
-    for (const v1::FieldViolation& v : ViolationsFromStatus(out.status())) *e->add_field_violations() = v;
+  // The outcome. CANCELLED and FAILED are published at once, so a cancel
+  // takes effect for readers even while SQLite is busy with another job's
+  // large cache write; SUCCEEDED only once its result is stored, so a reader
+  // never sees a SUCCEEDED job without one. The record is written without mu_.
+  v1::Job job;
+  bool requeue = false;
+  std::string serialized;
+  {
+    std::lock_guard lock(mu_);
+    job = a->job;
+    if (out.ok()) {
+      job.set_state(v1::SUCCEEDED);
+      job.mutable_stages()->CopyFrom(out->result.stages());
+      job.mutable_progress()->set_fraction(1.0);
+      job.mutable_progress()->set_eta_seconds(0);
+      job.mutable_progress()->clear_detail();
+    } else if (out.status().code() == absl::StatusCode::kCancelled && stopping_) {
+      // Interrupted by shutdown: leave it PENDING so the next start runs it.
+      requeue = true;
+      job.set_state(v1::PENDING);
+      job.clear_progress();
+      job.set_start_time_ms(0);
+    } else if (out.status().code() == absl::StatusCode::kCancelled) {
+      job.set_state(v1::CANCELLED);
+      job.mutable_progress()->clear_detail();
+    } else {
+      job.set_state(v1::FAILED);
+      job.mutable_progress()->clear_detail();
+      v1::JobError* e = job.mutable_error();
+      e->set_code(absl::StatusCodeToString(out.status().code()));
+      e->set_message(std::string(out.status().message()));
+      for (const v1::FieldViolation& v : ViolationsFromStatus(out.status())) *e->add_field_violations() = v;
+    }
+    if (!requeue) job.set_end_time_ms(NowMs());
+    if (!out.ok() && !requeue) {
+      a->job = job;
+      Touch(a.get());
+    }
+    serialized = job.SerializeAsString();
   }
-  job.set_end_time_ms(NowMs());
-  absl::Status persisted = out.ok() ? store_->Finish(id, job.state(), job.SerializeAsString(),
-                                                     out->result.SerializeAsString(), out->exports)
-                                    : Persist(job);
+  const absl::Status persisted =
+      out.ok() ? store_->Finish(id, job.state(), serialized, out->result.SerializeAsString(), out->exports)
+               : store_->Update(id, job.state(), serialized);
   if (!persisted.ok()) spdlog::error("could not record the outcome: {}", persisted.ToString());
-  a->log.SetStage("done");
-  if (out.ok()) {
+  a->log.SetStage(requeue ? "pending" : "done");
+  if (requeue) {
+    spdlog::info("interrupted by shutdown; requeued for the next start");
+  } else if (out.ok()) {
     spdlog::info("{}", v1::JobState_Name(job.state()));
   } else {
     spdlog::info("{}: {}", v1::JobState_Name(job.state()), out.status().ToString());
   }
+  std::lock_guard lock(mu_);
+  a->job = job;
   active_.erase(id);
   Touch(a.get());
 }
@@ -336,6 +352,9 @@ absl::StatusOr<v1::Job> JobManager::Cancel(const std::string& id) {
     return absl::FailedPreconditionError(absl::StrCat("job '", id, "' has already ended"));
   }
   std::shared_ptr<Active> a = it->second;
+  if (a->job.state() != v1::PENDING && a->job.state() != v1::RUNNING) {  // ended; its record is being written
+    return absl::FailedPreconditionError(absl::StrCat("job '", id, "' has already ended"));
+  }
   a->cancel = true;
   if (a->job.state() == v1::RUNNING) {
     ScopedJobLog scope(&a->log);
@@ -361,7 +380,14 @@ absl::StatusOr<v1::Job> JobManager::Cancel(const std::string& id) {
 
 absl::Status JobManager::Delete(const std::string& id) {
   {
-    std::lock_guard lock(mu_);
+    std::unique_lock lock(mu_);
+    // A job that has ended but whose record is still being written is waited for.
+    auto ended_but_recording = [&] {
+      auto it = active_.find(id);
+      return it != active_.end() && it->second->job.state() != v1::PENDING &&
+             it->second->job.state() != v1::RUNNING;
+    };
+    change_cv_.wait_for(lock, std::chrono::seconds(30), [&] { return !ended_but_recording(); });
     if (active_.contains(id)) {
       return absl::FailedPreconditionError(absl::StrCat("job '", id, "' has not ended; cancel it first"));
     }
