@@ -494,6 +494,9 @@ TEST_F(ServiceTest, AJobWaitingForAnotherJobsStageIsCancelledWithin200Ms) {
     std::this_thread::sleep_for(std::chrono::milliseconds(2));
   }
   ASSERT_FALSE(waiting_id.empty()) << "neither job waited for the other";
+  // Give the holder time to be writing its space into SQLite (or to be on
+  // to Organize Space): the cancel must not wait for either.
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
   const auto t0 = std::chrono::steady_clock::now();
   ASSERT_TRUE(server.jobs().Cancel(waiting_id).ok());
   v1::Job end;
