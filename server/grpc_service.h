@@ -1,11 +1,14 @@
-// The gRPC JobService: thin handlers that translate between the proto and the
-// JobManager, mapping absl::Status codes 1:1 onto gRPC codes. Field violations
-// travel as a serialized gaga.v1.BadRequest in the status details.
+// The gRPC JobService, ModelService and CacheService: thin handlers that
+// translate between the proto and the JobManager, ModelRegistry and
+// StageCache, mapping absl::Status codes 1:1 onto gRPC codes. Field
+// violations travel as a serialized gaga.v1.BadRequest in the status details.
+// Thread safety: the handlers are thread-safe (their targets are).
 #ifndef GAGA_SERVER_GRPC_SERVICE_H_
 #define GAGA_SERVER_GRPC_SERVICE_H_
 
 #include "gaga/v1/service.grpc.pb.h"
 #include "server/job_manager.h"
+#include "server/model_registry.h"
 
 namespace gaga {
 
@@ -37,10 +40,20 @@ class JobServiceImpl final : public v1::JobService::Service {
 
 class ModelServiceImpl final : public v1::ModelService::Service {
  public:
+  // `models` is not owned. With a non-empty token, UploadModel and DeleteModel require it.
+  explicit ModelServiceImpl(const ModelRegistry* models, std::string token = "")
+      : models_(models), token_(std::move(token)) {}
   grpc::Status ListModels(grpc::ServerContext*, const v1::ListModelsRequest*, v1::ListModelsResponse* resp) override;
-  grpc::Status GetModel(grpc::ServerContext*, const v1::GetModelRequest* req, v1::Model* resp) override;
+  grpc::Status GetModel(grpc::ServerContext*, const v1::GetModelRequest* req, v1::ModelResource* resp) override;
   grpc::Status ValidateModel(grpc::ServerContext*, const v1::ValidateModelRequest* req,
                              v1::ValidateModelResponse* resp) override;
+  grpc::Status UploadModel(grpc::ServerContext*, const v1::UploadModelRequest* req, v1::ModelSummary* resp) override;
+  grpc::Status DeleteModel(grpc::ServerContext*, const v1::DeleteModelRequest* req,
+                           v1::DeleteModelResponse* resp) override;
+
+ private:
+  const ModelRegistry* models_;
+  std::string token_;
 };
 
 class CacheServiceImpl final : public v1::CacheService::Service {

@@ -6,3 +6,6 @@ gtest_discover_tests(stage_cache_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS sto
 add_executable(backup_test backup_test.cc)
 target_link_libraries(backup_test PRIVATE gaga_storage SQLite::SQLite3 GTest::gtest_main gaga_warnings)
 gtest_discover_tests(backup_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS storage)
+add_executable(model_store_test model_store_test.cc)
+target_link_libraries(model_store_test PRIVATE gaga_storage GTest::gtest_main gaga_warnings)
+gtest_discover_tests(model_store_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS storage)
