@@ -38,6 +38,7 @@ if(NOT GAGA_CORE_ONLY)
   add_subdirectory(storage)
   add_subdirectory(server)
   add_subdirectory(client)
+  add_subdirectory(web)
 endif()
 
 if(GAGA_BUILD_TESTS)

@@ -11,6 +11,7 @@ add_library(gaga_core
   pipeline.cc
   export.cc
   stage_keys.cc
+  space_view.cc
 )
 target_include_directories(gaga_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(gaga_core

@@ -29,7 +29,7 @@ target_link_libraries(gaga_translate
   PRIVATE spdlog::spdlog gaga_warnings)
 
 # Jobs and the gRPC service.
-add_library(gaga_service job_manager.cc grpc_service.cc http_service.cc catalog.cc)
+add_library(gaga_service job_manager.cc grpc_service.cc http_service.cc catalog.cc job_space.cc)
 target_include_directories(gaga_service PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(gaga_service
   PUBLIC gaga_translate gaga_storage gaga_proto gRPC::grpc++

@@ -1,6 +1,7 @@
 #include "server/grpc_service.h"
 
 #include "server/catalog.h"
+#include "server/job_space.h"
 #include "server/job_spec.h"
 
 namespace gaga {
@@ -56,6 +57,10 @@ grpc::Status JobServiceImpl::GetJobResult(grpc::ServerContext*, const v1::GetJob
 }
 grpc::Status JobServiceImpl::GetExport(grpc::ServerContext*, const v1::GetExportRequest* req, v1::Export* resp) {
   return Reply(jobs_->GetExport(req->id(), req->name()), resp);
+}
+
+grpc::Status JobServiceImpl::GetJobSpace(grpc::ServerContext*, const v1::GetJobSpaceRequest* req, v1::JobSpace* resp) {
+  return Reply(gaga::GetJobSpace(*jobs_, jobs_->cache(), req->id(), req->limit()), resp);
 }
 
 grpc::Status JobServiceImpl::WatchJob(grpc::ServerContext* ctx, const v1::WatchJobRequest* req,

@@ -29,6 +29,7 @@ class JobServiceImpl final : public v1::JobService::Service {
   grpc::Status WatchJob(grpc::ServerContext*, const v1::WatchJobRequest* req, grpc::ServerWriter<v1::Job>* w) override;
   grpc::Status GetJobResult(grpc::ServerContext*, const v1::GetJobResultRequest* req, v1::JobResult* resp) override;
   grpc::Status GetExport(grpc::ServerContext*, const v1::GetExportRequest* req, v1::Export* resp) override;
+  grpc::Status GetJobSpace(grpc::ServerContext*, const v1::GetJobSpaceRequest* req, v1::JobSpace* resp) override;
 
  private:
   JobManager* jobs_;

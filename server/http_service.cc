@@ -13,7 +13,9 @@
 
 #include "absl/strings/str_cat.h"
 #include "google/protobuf/util/json_util.h"
+#include "core/space_view.h"
 #include "server/catalog.h"
+#include "server/job_space.h"
 #include "server/job_spec.h"
 #include "spdlog/spdlog.h"
 
@@ -216,6 +218,21 @@ HttpResponse HandleHttp(JobManager& jobs, const HttpOptions& opts, const HttpReq
       }
     } else if (rest.substr(slash) == "/result" && req.method == "GET") {
       return Json(jobs.Result(id));
+    } else if (rest.substr(slash) == "/space" && req.method == "GET") {
+      // ?limit=N, N in [1, 200000] (default 20000): see server/job_space.h.
+      int64_t limit = 0;
+      if (query.count("limit")) {
+        const std::string& text = query.at("limit");
+        char* end = nullptr;
+        limit = std::strtoll(text.c_str(), &end, 10);
+        if (text.empty() || *end != '\0') {
+          v1::FieldViolation v;
+          v.set_field("limit");
+          v.set_description(absl::StrCat("must be an integer in [1, ", kMaxSpaceViewLimit, "], got '", text, "'"));
+          return ErrorResponse(InvalidArgumentWithViolations({v}));
+        }
+      }
+      return Json(GetJobSpace(jobs, jobs.cache(), id, limit));
     } else if (rest.compare(slash, 9, "/exports/") == 0 && req.method == "GET") {
       absl::StatusOr<v1::Export> e = jobs.GetExport(id, rest.substr(slash + 9));
       if (!e.ok()) return ErrorResponse(e.status());

@@ -8,7 +8,7 @@
 // Routes: POST /v1/jobs (body: a job spec; ?request_id=&priority=),
 // GET /v1/jobs (?page_size=&page_token=&state=&model=), GET /v1/jobs/{id},
 // POST /v1/jobs/{id}:cancel, DELETE /v1/jobs/{id}, GET /v1/jobs/{id}/result,
-// GET /v1/jobs/{id}/exports/{name}, GET /v1/models, GET /v1/models/{name},
+// GET /v1/jobs/{id}/exports/{name}, GET /v1/jobs/{id}/space (?limit=), GET /v1/models, GET /v1/models/{name},
 // POST /v1/models:validate (body: the file; ?format=json for JSON),
 // GET /v1/cache, POST /v1/cache:evict, GET /healthz, and GET of files under the
 // web directory at / (index.html for /).

@@ -63,6 +63,8 @@ class JobManager {
   // then returns it with its version. NOT_FOUND for an unknown job.
   absl::StatusOr<std::pair<v1::Job, uint64_t>> WaitForChange(const std::string& id, uint64_t seen_version,
                                                              int timeout_ms);
+  // The stage cache jobs run through (not owned; may be null).
+  StageCache* cache() const { return cache_; }
 
  private:
   struct Active {

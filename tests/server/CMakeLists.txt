@@ -21,3 +21,10 @@ target_link_libraries(http_test PRIVATE GTest::gtest_main Threads::Threads gaga_
 target_compile_definitions(http_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>")
 add_dependencies(http_test gaga-server)
 gtest_discover_tests(http_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)
+
+# GET /v1/jobs/{id}/space and JobService.GetJobSpace against a real server process.
+add_executable(space_route_test space_route_test.cc)
+target_link_libraries(space_route_test PRIVATE gaga_proto gRPC::grpc++ GTest::gtest_main Threads::Threads gaga_warnings)
+target_compile_definitions(space_route_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>")
+add_dependencies(space_route_test gaga-server)
+gtest_discover_tests(space_route_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)

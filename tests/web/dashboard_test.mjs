@@ -1,0 +1,477 @@
+// The dashboard in a real browser: Debian's chromium driven by playwright-core,
+// against a real gaga-server (the built binary) on free loopback ports with a
+// temp SQLite file, a bearer token, and real small jobs. Screenshots of every
+// view go to --artifacts.
+//
+//   node tests/web/dashboard_test.mjs --server build/server/gaga-server --web-dir web --artifacts DIR
+//
+// Exits 77 (ctest: skipped) when chromium, playwright-core (web/node_modules)
+// or web/vendor is missing, unless CI is set, where that is a failure.
+import assert from 'node:assert/strict';
+import { spawn } from 'node:child_process';
+import fs from 'node:fs';
+import { createRequire } from 'node:module';
+import os from 'node:os';
+import path from 'node:path';
+import { after, before, describe, it } from 'node:test';
+import { fileURLToPath } from 'node:url';
+
+const here = path.dirname(fileURLToPath(import.meta.url));
+const arg = (name, fallback) => {
+  const i = process.argv.indexOf(`--${name}`);
+  return i > 0 ? process.argv[i + 1] : fallback;
+};
+const serverBin = path.resolve(arg('server', path.join(here, '../../build/server/gaga-server')));
+const webDir = path.resolve(arg('web-dir', path.join(here, '../../web')));
+const artifacts = path.resolve(arg('artifacts', path.join(os.tmpdir(), 'gaga-web-artifacts')));
+const chromiumPath = process.env.GAGA_CHROMIUM || '/usr/bin/chromium';
+const TOKEN = 'web-test-token';
+
+function skip(reason) {
+  if (process.env.CI) {
+    console.error(`web tests cannot run under CI: ${reason}`);
+    process.exit(1);
+  }
+  console.log(`SKIP: ${reason}`);
+  process.exit(77);
+}
+if (!fs.existsSync(chromiumPath)) skip(`no chromium at ${chromiumPath} (apt-get install chromium)`);
+if (!fs.existsSync(serverBin)) skip(`no gaga-server at ${serverBin}`);
+let chromium;
+try {
+  ({ chromium } = createRequire(path.join(webDir, 'package.json'))('playwright-core'));
+} catch {
+  skip('playwright-core is not installed in web/node_modules (the build runs npm ci there)');
+}
+for (const f of ['vendor/three/three.module.js', 'vendor/uplot/uPlot.esm.js']) {
+  if (!fs.existsSync(path.join(webDir, f))) skip(`web/${f} is missing (the build copies it from node_modules)`);
+}
+
+// Small real jobs (tests/server/service_test.cc kSmallJob and heavier kin).
+const SMALL = { model: 'tyrannosaurus', explore: { angular_resolution_deg: 8 }, ga: { population: 200, iterations: 300, seed: 1 } };
+const LONG = { model: 'tyrannosaurus', explore: { angular_resolution_deg: 8 }, ga: { population: 1000, iterations: 10000000 } };
+
+let server, base, tmp, context, page;
+const pageErrors = [];
+
+async function api(method, route, body) {
+  const res = await fetch(`${base}${route}`, {
+    method, headers: { Authorization: `Bearer ${TOKEN}`, 'Content-Type': 'application/json' },
+    body: body === undefined ? undefined : JSON.stringify(body),
+  });
+  const json = await res.json();
+  if (!res.ok) throw new Error(`${method} ${route}: ${res.status} ${JSON.stringify(json)}`);
+  return json;
+}
+
+async function waitJob(id, states, timeoutMs = 60000) {
+  const t0 = Date.now();
+  for (;;) {
+    const j = await api('GET', `/v1/jobs/${id}`);
+    if (states.includes(j.state)) return j;
+    if (Date.now() - t0 > timeoutMs) throw new Error(`job ${id} stayed ${j.state}`);
+    await new Promise((r) => setTimeout(r, 100));
+  }
+}
+
+async function shot(name) {
+  await page.screenshot({ path: path.join(artifacts, `${name}.png`) });
+}
+
+// Pixel statistics of a WebGL canvas (drawn with preserveDrawingBuffer).
+async function canvasStats(selector) {
+  return page.evaluate((sel) => {
+    const src = document.querySelector(sel);
+    const c = document.createElement('canvas');
+    c.width = src.width;
+    c.height = src.height;
+    const g = c.getContext('2d');
+    g.drawImage(src, 0, 0);
+    const d = g.getImageData(0, 0, c.width, c.height).data;
+    const bg = [d[0], d[1], d[2]];
+    let differ = 0;
+    const colours = new Set();
+    for (let i = 0; i < d.length; i += 4) {
+      if (Math.abs(d[i] - bg[0]) + Math.abs(d[i + 1] - bg[1]) + Math.abs(d[i + 2] - bg[2]) > 30) differ++;
+      colours.add(((d[i] >> 4) << 8) | ((d[i + 1] >> 4) << 4) | (d[i + 2] >> 4));
+    }
+    return { width: c.width, height: c.height, differ: differ / (d.length / 4), colours: colours.size };
+  }, selector);
+}
+
+async function go(hash) {
+  await page.goto(`${base}/?poll=250${hash}`);
+}
+
+describe('dashboard', { concurrency: false }, () => {
+  let formJobId = '', smallJobId = '';
+
+  before(async () => {
+    fs.mkdirSync(artifacts, { recursive: true });
+    tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'gaga-web-test-'));
+    server = spawn(serverBin, ['serve', '--grpc-listen', '127.0.0.1:0', '--http-listen', '127.0.0.1:0',
+      '--db', path.join(tmp, 'gaga.db'), '--web-dir', webDir, '--workers', '2', '--token', TOKEN],
+    { stdio: ['ignore', 'pipe', 'pipe'] });
+    const log = fs.createWriteStream(path.join(artifacts, 'server.log'));
+    server.stderr.pipe(log);
+    base = await new Promise((resolve, reject) => {
+      let out = '';
+      const timer = setTimeout(() => reject(new Error(`gaga-server did not start: ${out}`)), 20000);
+      server.stdout.on('data', (chunk) => {
+        out += chunk;
+        const m = out.match(/listening grpc (\d+) http (\d+)/);
+        if (m) { clearTimeout(timer); resolve(`http://127.0.0.1:${m[2]}`); }
+      });
+      server.on('exit', (code) => reject(new Error(`gaga-server exited with ${code}: ${out}`)));
+    });
+    context = await chromium.launchPersistentContext(path.join(tmp, 'profile'), {
+      executablePath: chromiumPath, headless: true, acceptDownloads: true,
+      viewport: { width: 1280, height: 800 },
+      args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
+        '--disable-background-networking', '--disable-component-update', '--disable-sync',
+        '--enable-unsafe-swiftshader'],
+    });
+    page = context.pages()[0] || await context.newPage();
+    page.on('pageerror', (e) => pageErrors.push(String(e)));
+    page.on('console', (m) => { if (m.type() === 'error' && !/Failed to load resource/.test(m.text())) pageErrors.push(m.text()); });
+    page.setDefaultTimeout(20000);
+  });
+
+  after(async () => {
+    if (context) await context.close();
+    if (server) {
+      server.kill('SIGTERM');
+      await new Promise((r) => { server.on('exit', r); setTimeout(r, 5000); });
+    }
+    if (tmp) fs.rmSync(tmp, { recursive: true, force: true });
+  });
+
+  it('submits a job from the form (asking for the token) and its progress bar advances to done', async () => {
+    await go('#/submit');
+    await page.selectOption('#f-model', 'tyrannosaurus');
+    await page.fill('#f-explore-angular_resolution_deg', '8');
+    await page.fill('#f-ga-population', '1000');
+    await page.fill('#f-ga-iterations', '60000');
+    await page.fill('#f-ga-seed', '3');
+    const preview = JSON.parse(await page.textContent('#spec-preview'));
+    assert.deepEqual(preview.ga, { population: 1000, iterations: 60000, seed: 3 });
+    await shot('submit-form');
+    await page.click('#submit-job');
+    // The server requires a token: the dialog asks for it, then the submit is retried.
+    await page.waitForSelector('#token-dialog[open]');
+    await shot('token-dialog');
+    await page.fill('#token-input', TOKEN);
+    await page.click('#token-ok');
+    await page.waitForURL(/#\/jobs\/[0-9a-f]{16}$/);
+    formJobId = page.url().split('/').pop();
+    // Sample the detail page's progress bar until the job is done.
+    const seen = [];
+    const t0 = Date.now();
+    for (;;) {
+      const v = await page.$eval('#job-progress progress', (p) => p.value).catch(() => null);
+      const state = await page.textContent('#job-state').catch(() => '');
+      if (v !== null) seen.push(v);
+      if (state === 'SUCCEEDED') break;
+      assert.ok(!['FAILED', 'CANCELLED'].includes(state), `the form job ended ${state}`);
+      assert.ok(Date.now() - t0 < 90000, 'the form job did not finish in 90 s');
+      await page.waitForTimeout(100);
+    }
+    assert.ok(seen.some((v) => v > 0 && v < 1), `no intermediate progress seen: ${seen.slice(0, 50)}`);
+    for (let i = 1; i < seen.length; i++) assert.ok(seen[i] >= seen[i - 1] - 1e-9, 'progress went backwards');
+    assert.equal(await page.$eval('#job-progress progress', (p) => p.value), 1);
+    assert.equal((await page.textContent('#job-progress .ptext')).trim(), 'done');
+    // The spec shown is the one submitted.
+    const spec = JSON.parse(await page.textContent('#job-spec'));
+    assert.equal(spec.ga.iterations, 60000);
+    assert.equal(spec.explore.angular_resolution_deg, 8);
+    // Stage timings: explore and organize computed the first time.
+    assert.equal(await page.locator('#stages-table tbody tr').count(), 5);
+    assert.match(await page.textContent('#stages-table tr[data-stage="explore"]'), /computed/);
+    await shot('job-detail');
+  });
+
+  it('lists jobs with live progress, filters by state and model, and pages', async () => {
+    // Five more finished jobs: three explore-only, one dog, one that fails.
+    const ids = [];
+    for (const seed of [1, 2, 3]) ids.push((await api('POST', '/v1/jobs', { ...SMALL, explore_only: true, ga: { seed } })).id);
+    ids.push((await api('POST', '/v1/jobs', { model: 'dog', explore_only: true, explore: { angular_resolution_deg: 10 } })).id);
+    const failing = (await api('POST', '/v1/jobs', { ...SMALL, organize: { step_length_hip_heights: 9 } })).id;
+    smallJobId = (await api('POST', '/v1/jobs', SMALL)).id;
+    for (const id of [...ids, failing, smallJobId]) await waitJob(id, ['SUCCEEDED', 'FAILED', 'CANCELLED']);
+    assert.equal((await api('GET', `/v1/jobs/${failing}`)).state, 'FAILED');
+
+    await go('#/jobs');
+    await page.waitForSelector(`#jobs-body tr[data-id="${formJobId}"]`);
+    assert.equal(await page.locator('#jobs-body tr').count(), 7);
+    const row = page.locator(`#jobs-body tr[data-id="${formJobId}"]`);
+    assert.match(await row.textContent(), /SUCCEEDED/);
+    assert.match(await row.textContent(), /tyrannosaurus/);
+    assert.match(await row.textContent(), /biped \(hind\)/);
+    assert.equal(await row.locator('progress').evaluate((p) => p.value), 1);
+    await shot('jobs-list');
+
+    // A job submitted now appears without a reload and shows live progress.
+    const live = (await api('POST', '/v1/jobs', { ...LONG, ga: { population: 1000, iterations: 40000 } })).id;
+    await page.waitForSelector(`#jobs-body tr[data-id="${live}"]`);
+    await page.waitForFunction((id) => {
+      const p = document.querySelector(`#jobs-body tr[data-id="${id}"] progress`);
+      return p && p.value > 0;
+    }, live);
+    assert.match(await page.textContent(`#jobs-body tr[data-id="${live}"] .ptext`), /done|%/);
+    await waitJob(live, ['SUCCEEDED']);
+    await page.waitForFunction((id) => /done/.test(document.querySelector(`#jobs-body tr[data-id="${id}"] .ptext`).textContent), live);
+
+    await page.selectOption('#filter-state', 'FAILED');
+    await page.waitForFunction(() => document.querySelectorAll('#jobs-body tr').length === 1);
+    assert.ok(await page.locator(`#jobs-body tr[data-id="${failing}"]`).count() === 1);
+    await page.selectOption('#filter-state', '');
+    await page.selectOption('#filter-model', 'dog');
+    await page.waitForFunction(() => document.querySelectorAll('#jobs-body tr').length === 1);
+    assert.match(await page.textContent('#jobs-body'), /dog/);
+    await page.selectOption('#filter-model', '');
+    // 8 jobs at 5 per page: two pages.
+    await page.selectOption('#page-size', '5');
+    await page.waitForFunction(() => document.querySelectorAll('#jobs-body tr').length === 5);
+    const first = await page.$$eval('#jobs-body tr', (r) => r.map((x) => x.dataset.id));
+    assert.equal(await page.isDisabled('#page-next'), false);
+    await page.click('#page-next');
+    await page.waitForFunction(() => document.querySelector('#page-label').textContent === 'page 2');
+    await page.waitForFunction(() => document.querySelectorAll('#jobs-body tr').length === 3);
+    const second = await page.$$eval('#jobs-body tr', (r) => r.map((x) => x.dataset.id));
+    assert.equal(new Set([...first, ...second]).size, 8, 'pages overlap or lose jobs');
+    assert.equal(await page.isDisabled('#page-next'), true);
+    await page.click('#page-prev');
+    await page.waitForFunction(() => document.querySelector('#page-label').textContent === 'page 1');
+
+    // The failed job's detail shows its error.
+    await go(`#/jobs/${failing}`);
+    await page.waitForSelector('#job-error');
+    assert.match(await page.textContent('#job-error'), /FAILED_PRECONDITION|INVALID_ARGUMENT/);
+    assert.match(await page.textContent('#job-error'), /organize/);
+    await shot('job-failed');
+  });
+
+  it('marks stages served from the cache', async () => {
+    await go(`#/jobs/${smallJobId}`);
+    await page.waitForSelector('#stages-table');
+    // The form job had the same explore and organize inputs: both spaces come from the cache.
+    assert.match(await page.textContent('#stages-table tr[data-stage="explore"]'), /cache hit/);
+    assert.match(await page.textContent('#stages-table tr[data-stage="organize"]'), /cache hit/);
+    assert.match(await page.textContent('#stages-table tr[data-stage="find_path"]'), /computed/);
+    await shot('job-cached');
+  });
+
+  it('draws the gait viewer, and play advances the frame counter', async () => {
+    await go(`#/jobs/${formJobId}/gait`);
+    await page.waitForSelector('#gait-canvas');
+    await page.waitForFunction(() => /frame 1 \//.test(document.querySelector('#gait-frame').textContent));
+    await page.waitForTimeout(300);
+    const stats = await canvasStats('#gait-canvas');
+    assert.ok(stats.width > 300 && stats.height > 200, JSON.stringify(stats));
+    assert.ok(stats.differ > 0.01, `the gait canvas looks blank: ${JSON.stringify(stats)}`);
+    assert.ok(stats.colours > 8, `the gait canvas has too few colours: ${JSON.stringify(stats)}`);
+    // Key-event markers on the timeline.
+    const events = await page.$$eval('#gait-markers .marker', (m) => m.map((x) => x.dataset.event));
+    for (const e of ['RD', 'RLU', 'RLD', 'RU']) assert.ok(events.includes(e), `no ${e} marker in ${events}`);
+    await shot('gait-viewer');
+    const before = Number(await page.getAttribute('#gait-frame', 'data-frame'));
+    await page.click('#gait-play');
+    await page.waitForTimeout(700);
+    const during = Number(await page.getAttribute('#gait-frame', 'data-frame'));
+    assert.ok(during > before, `play did not advance the frame (${before} -> ${during})`);
+    assert.equal(await page.getAttribute('#gait-play', 'aria-pressed'), 'true');
+    await page.click('#gait-play');  // pause
+    const paused = await page.getAttribute('#gait-frame', 'data-frame');
+    await page.waitForTimeout(300);
+    assert.equal(await page.getAttribute('#gait-frame', 'data-frame'), paused, 'pause did not stop the animation');
+    // Footprints appear as the body advances: more prints later in the cycles.
+    const prints = async () => Number((await page.textContent('#gait-frame')).match(/(\d+) prints/)[1]);
+    await page.click('#gait-restart');
+    const early = await prints();
+    await page.selectOption('#gait-speed', '2');
+    await page.click('#gait-play');
+    await page.waitForFunction(() => /cycle 3 \//.test(document.querySelector('#gait-frame').textContent), null, { timeout: 15000 });
+    await page.click('#gait-play');
+    assert.ok((await prints()) > early, 'no new prints appeared over the cycles');
+    // Scrub with the keyboard, jump to an event, change the view.
+    await page.focus('#gait-scrub');
+    await page.keyboard.press('End');
+    assert.match(await page.textContent('#gait-frame'), /frame 100 \/ 100/);
+    await page.click('#gait-markers .marker[data-event="RLU"]');
+    await page.click('#gait-view-top');
+    assert.equal(await page.getAttribute('#gait-view-top', 'aria-pressed'), 'true');
+    await page.waitForTimeout(200);
+    await shot('gait-viewer-top');
+    await page.focus('#gait-canvas-box');
+    const f0 = Number(await page.getAttribute('#gait-frame', 'data-frame'));
+    await page.keyboard.press('ArrowRight');
+    assert.equal(Number(await page.getAttribute('#gait-frame', 'data-frame')), f0 + 1);
+  });
+
+  it('shows the space viewer, and a bad sample limit shows the field message', async () => {
+    await go(`#/jobs/${formJobId}/space`);
+    await page.waitForFunction(() => Number(document.querySelector('#space-status')?.dataset.shown || 0) > 0, null, { timeout: 30000 });
+    const status = await page.textContent('#space-status');
+    assert.match(status, /Showing 20,000 of [\d,]+ explored samples: [\d,]+ kept/);
+    await page.waitForTimeout(200);
+    const stats = await canvasStats('#space-canvas');
+    assert.ok(stats.differ > 0.01 && stats.colours > 4, `the space canvas looks blank: ${JSON.stringify(stats)}`);
+    await shot('space-viewer');
+    await page.uncheck('#space-show-pruned');
+    await page.check('#space-show-boxes');
+    await page.click('#space-view-top');
+    await page.waitForTimeout(200);
+    await shot('space-viewer-kept-boxes');
+    await page.fill('#space-limit', '250000');
+    await page.click('#space-reload');
+    await page.waitForFunction(() => document.querySelector('#space-limit-error').textContent.length > 0);
+    assert.match(await page.textContent('#space-limit-error'), /must be an integer in \[1, 200000\]/);
+    assert.equal(await page.getAttribute('#space-limit', 'aria-invalid'), 'true');
+    await page.fill('#space-limit', '3000');
+    await page.click('#space-reload');
+    await page.waitForFunction(() => document.querySelector('#space-status').dataset.shown === '3000');
+    assert.equal(await page.getAttribute('#space-limit', 'aria-invalid'), null);
+  });
+
+  it('shows the convergence plot, the observables table and the trackway', async () => {
+    await go(`#/jobs/${formJobId}/plots`);
+    await page.waitForSelector('#convergence-plot canvas');
+    const series = await page.$$eval('#convergence-plot .u-legend .u-series', (s) => s.map((x) => x.textContent));
+    assert.ok(series.some((s) => /best/.test(s)) && series.some((s) => /mean/.test(s)), String(series));
+    assert.ok(await page.locator('#observables-table tr[data-observable="pitch"]').count() === 1);
+    assert.ok(await page.locator('#observables-table tr[data-fdof]').count() >= 3);
+    assert.ok(await page.locator('#trackway ellipse.print.right').count() >= 2);
+    assert.ok(await page.locator('#trackway ellipse.print.left').count() >= 2);
+    assert.match(await page.textContent('#trackway-numbers'), /stride[\s\S]*cm[\s\S]*gauge/);
+    await shot('plots');
+  });
+
+  it('lists every export for download', async () => {
+    await go(`#/jobs/${formJobId}/downloads`);
+    await page.waitForSelector('#downloads a');
+    const links = await page.$$eval('#downloads a', (a) => a.map((x) => x.getAttribute('href')));
+    const result = await api('GET', `/v1/jobs/${formJobId}/result`);
+    assert.equal(links.length, result.exports.length + 1);
+    for (const name of ['animation.json', 'animation.csv', 'animation.bvh', 'trackway.svg']) {
+      assert.ok(links.some((l) => l.endsWith(`/${name}`)), `no link to ${name}`);
+    }
+    for (const l of links) assert.equal((await fetch(`${base}${l}`)).status, 200, l);
+    await shot('downloads');
+  });
+
+  it('plots a study table (M with SD error bars, one panel per metric) and downloads it as CSV', async () => {
+    const fixture = path.join(here, 'fixtures', 'study_table.json');
+    const table = JSON.parse(fs.readFileSync(fixture, 'utf8'));
+    await go('#/study');
+    await page.setInputFiles('#study-file', fixture);
+    await page.waitForSelector('#study-panels .panel');
+    const metrics = Object.keys(table.rows[0].metrics);
+    assert.deepEqual(await page.$$eval('#study-panels .panel', (p) => p.map((x) => x.dataset.metric)), metrics);
+    assert.equal(await page.locator('#study-panels line.errbar').count(), metrics.length * table.rows.length);
+    assert.equal(await page.locator('#study-panels circle.mean').count(), metrics.length * table.rows.length);
+    // The error bar of the first point spans M +- SD in the panel's scale: longer SD, longer bar.
+    const bars = await page.$$eval('.panel[data-metric="fitness"] line.errbar', (l) => l.map((x) => Math.abs(x.y2.baseVal.value - x.y1.baseVal.value)));
+    assert.ok(bars[0] > bars[3], `SD 6.3 should draw a longer bar than SD 1.5: ${bars}`);
+    await shot('study-plot');
+    const [dl] = await Promise.all([page.waitForEvent('download'), page.click('#study-csv')]);
+    const csv = fs.readFileSync(await dl.path(), 'utf8').trim().split('\n');
+    assert.equal(csv[0], 'ga.tournament_probability,n,fitness_mean,fitness_sd,error_terms.pitch_mean,error_terms.pitch_sd,observables.yaw_deg_mean,observables.yaw_deg_sd');
+    assert.equal(csv.length, 1 + table.rows.length);
+    assert.equal(csv[1], '0,10,41.2,6.3,12.5,2.1,7.9,1.4');
+    // A table that is not a study says why.
+    await page.fill('#study-text', '{"rows": [{"point": {}, "metrics": {}}]}');
+    await page.click('#study-show');
+    assert.match(await page.textContent('#study-error'), /study table: no swept field/);
+  });
+
+  it('shows the field message from the server for invalid input', async () => {
+    await go('#/submit');
+    await page.selectOption('#f-model', 'tyrannosaurus');
+    await page.fill('#f-explore-angular_resolution_deg', '0');
+    await page.fill('#f-ga-population', '1');
+    await page.click('#submit-job');
+    await page.waitForSelector('#submit-errors .error-box');
+    const res = await page.textContent('#f-explore-angular_resolution_deg-error');
+    assert.ok(res.length > 0, 'no message next to the angular resolution');
+    assert.equal(await page.getAttribute('#f-explore-angular_resolution_deg', 'aria-invalid'), 'true');
+    // The message is the server's own for that field.
+    const direct = await fetch(`${base}/v1/jobs`, { method: 'POST', headers: { Authorization: `Bearer ${TOKEN}` },
+      body: JSON.stringify({ model: 'tyrannosaurus', explore: { angular_resolution_deg: 0 } }) }).then((r) => r.json());
+    const v = direct.error.field_violations.find((x) => x.field === 'explore.angular_resolution_deg');
+    assert.ok(v, JSON.stringify(direct));
+    assert.ok(res.includes(v.description), `'${res}' does not show '${v.description}'`);
+    assert.match(await page.textContent('#f-ga-population-error'), /./, 'no message next to the population');
+    await shot('submit-invalid');
+    // A wrong type is refused by the server's JSON parser, also against its field.
+    await page.fill('#f-explore-angular_resolution_deg', '');
+    await page.fill('#f-ga-population', '');
+    await page.fill('#f-ga-crossover', 'lots');
+    await page.click('#submit-job');
+    await page.waitForFunction(() => document.querySelector('#f-ga-crossover-error').textContent.length > 0);
+    assert.equal(await page.textContent('#f-explore-angular_resolution_deg-error'), '', 'a stale message stayed');
+    assert.match(page.url(), /#\/submit$/, 'an invalid job must not navigate away');
+  });
+
+  it('cancels a running job from its detail page', async () => {
+    const id = (await api('POST', '/v1/jobs', LONG)).id;
+    await waitJob(id, ['RUNNING']);
+    await go(`#/jobs/${id}`);
+    await page.waitForSelector('#cancel-job');
+    await page.waitForFunction(() => document.querySelector('#job-state').textContent === 'RUNNING');
+    await shot('job-running');
+    await page.click('#cancel-job');
+    await page.waitForFunction(() => document.querySelector('#job-state').textContent === 'CANCELLED', null, { timeout: 10000 });
+    assert.equal((await api('GET', `/v1/jobs/${id}`)).state, 'CANCELLED');
+    assert.equal(await page.locator('#cancel-job').count(), 0);
+    await shot('job-cancelled');
+  });
+
+  it('browses models and shows validation errors with their line numbers', async () => {
+    await go('#/models');
+    await page.waitForSelector('#models-body tr');
+    const names = await page.$$eval('#models-body tr', (r) => r.map((x) => x.dataset.model));
+    for (const m of ['dog', 'reptile', 'apatosaurus', 'triceratops', 'tyrannosaurus']) assert.ok(names.includes(m), m);
+    await page.click('#models-body tr[data-model="dog"] a');
+    await page.waitForSelector('section[data-limb="Fore"] .fdof-table');
+    assert.ok(await page.locator('section[data-limb="Hind"] .tree li').count() >= 3);
+    assert.ok(await page.locator('section[data-limb="Hind"] .fdof-table tbody tr').count() >= 3);
+    await shot('model-detail');
+    await go('#/models');
+    await page.fill('#model-text', 'name: "bad"\nhind {\n  colour: 1\n}\n');
+    await page.click('#model-validate');
+    await page.waitForSelector('#model-diagnostics .diagnostics li');
+    assert.match(await page.textContent('#model-diagnostics'), /line 3/);
+    assert.match(await page.textContent('#model-diagnostics'), /colour/);
+    assert.equal(await page.locator('#model-listing div.bad').count(), 1);
+    assert.match(await page.textContent('#model-listing div.bad'), /colour/);
+    await shot('model-validate');
+    // Upload of the same bad file is refused with a message (or not offered by this server yet).
+    await page.click('#model-upload-btn');
+    await page.waitForSelector('#model-diagnostics .error-box');
+  });
+
+  it('works at a narrow width and by keyboard', async () => {
+    await page.setViewportSize({ width: 390, height: 844 });
+    for (const [hash, name] of [['#/jobs', 'narrow-jobs'], [`#/jobs/${formJobId}/gait`, 'narrow-gait'], ['#/submit', 'narrow-submit']]) {
+      await go(hash);
+      await page.waitForTimeout(hash.includes('gait') ? 1500 : 600);
+      const overflow = await page.evaluate(() => document.documentElement.scrollWidth - window.innerWidth);
+      assert.ok(overflow <= 1, `${hash} overflows the narrow viewport by ${overflow}px`);
+      await shot(name);
+    }
+    await page.setViewportSize({ width: 1280, height: 800 });
+    // Tabs: arrow keys move between the job views.
+    await go(`#/jobs/${formJobId}`);
+    await page.waitForSelector('#stages-table');
+    await page.focus('#tab-summary');
+    await page.keyboard.press('ArrowRight');
+    await page.waitForURL(/\/gait$/);
+    assert.equal(await page.evaluate(() => document.activeElement.id), 'tab-gait');
+    // Every input on the submit form has a label.
+    await go('#/submit');
+    await page.waitForFunction(() => document.querySelectorAll('#f-model option').length > 0);
+    const unlabelled = await page.$$eval('input, select, textarea', (els) => els.filter((e) => e.type !== 'hidden' && !e.labels?.length && !e.getAttribute('aria-label')).map((e) => e.id));
+    assert.deepEqual(unlabelled, []);
+    assert.deepEqual(pageErrors, [], `errors in the page: ${pageErrors.join('\n')}`);
+  });
+});

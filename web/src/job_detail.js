@@ -1,0 +1,238 @@
+// One job: live state and progress, the spec, per-stage timings with cache
+// hits, the error with its field violations, cancel and delete, and (once it
+// has SUCCEEDED) the gait viewer, the space viewer, the plots and the
+// downloads as tabs (#/jobs/ID/summary|gait|space|plots|downloads).
+import { ApiError, jobsApi } from './api.js';
+import { FINISHED, clear, h, jobKind, num, pageParam, seconds, stateBadge, time } from './dom.js';
+import { progressCell, updateProgress } from './jobs.js';
+
+const TABS = [
+  ['summary', 'Summary'],
+  ['gait', 'Gait viewer'],
+  ['space', 'Space viewer'],
+  ['plots', 'Plots'],
+  ['downloads', 'Downloads'],
+];
+
+export function errorBox(err, title = 'Error') {
+  const violations = err.violations || err.field_violations || [];
+  return h('div', { class: 'error-box', role: 'alert' },
+    h('strong', {}, `${title}${err.status || err.code ? ` (${err.status || err.code})` : ''}: `), err.message || '',
+    violations.length ? h('ul', { class: 'violations' },
+      violations.map((v) => h('li', {}, h('code', {}, v.field), `: ${v.description}`))) : null);
+}
+
+export async function renderJob(id, initialTab) {
+  const poll = Number(pageParam('poll', 1000));
+  let job = null, result = null, timer = null, stopped = false, tab = initialTab, shownState = '', summarySig = '';
+  const mounted = new Map();  // tab -> {el, cleanup}
+
+  const title = h('h1', {}, 'Job ', h('code', {}, id));
+  const badge = h('span', { id: 'job-state' });
+  const progress = h('div', { id: 'job-progress' });
+  const actions = h('div', { class: 'buttons' });
+  const message = h('div', { id: 'job-message', 'aria-live': 'polite' });
+  const tablist = h('div', { role: 'tablist', 'aria-label': 'Job views' });
+  const panels = h('div');
+  const el = h('section', {}, h('p', {}, h('a', { href: '#/jobs' }, '\u2190 All jobs')), title,
+    h('div', { class: 'row' }, badge, progress, actions), message, tablist, panels);
+
+  const tabButtons = TABS.map(([key, label]) => {
+    const b = h('button', {
+      role: 'tab', id: `tab-${key}`, 'aria-controls': `panel-${key}`, 'aria-selected': 'false', tabindex: '-1',
+      onclick: () => { location.hash = `#/jobs/${id}/${key}`; },
+      onkeydown: (e) => {
+        const i = TABS.findIndex((t) => t[0] === key);
+        const j = e.key === 'ArrowRight' ? i + 1 : e.key === 'ArrowLeft' ? i - 1 : e.key === 'Home' ? 0 : e.key === 'End' ? TABS.length - 1 : null;
+        if (j === null) return;
+        e.preventDefault();
+        const k = TABS[(j + TABS.length) % TABS.length][0];
+        location.hash = `#/jobs/${id}/${k}`;
+        document.getElementById(`tab-${k}`).focus();
+      },
+    }, label);
+    tablist.append(b);
+    return b;
+  });
+
+  function renderActions() {
+    clear(actions);
+    if (!job) return;
+    if (!FINISHED.has(job.state)) {
+      actions.append(h('button', { class: 'danger', id: 'cancel-job', onclick: cancel }, 'Cancel job'));
+    } else {
+      actions.append(h('button', { class: 'secondary', id: 'delete-job', onclick: remove }, 'Delete job'));
+    }
+  }
+
+  async function cancel() {
+    message.textContent = 'Cancelling\u2026';
+    try {
+      job = await jobsApi.cancel(id);
+      message.textContent = 'Cancel requested.';
+      update();
+      load();
+    } catch (e) {
+      clear(message).append(errorBox(e, 'Cancel failed'));
+    }
+  }
+
+  async function remove() {
+    if (!confirm(`Delete job ${id}? Its result and exports go too.`)) return;
+    try {
+      await jobsApi.remove(id);
+      location.hash = '#/jobs';
+    } catch (e) {
+      clear(message).append(errorBox(e, 'Delete failed'));
+    }
+  }
+
+  function update() {
+    clear(badge).append(stateBadge(job.state));
+    if (!progress.firstChild) progress.append(progressCell(job, 'job-progress-bar'));
+    updateProgress(progress, job);
+    if (shownState !== job.state) { shownState = job.state; renderActions(); }  // keeps focus while it runs
+  }
+
+  async function load() {
+    clearTimeout(timer);
+    try {
+      job = await jobsApi.get(id);
+    } catch (e) {
+      clear(panels).append(errorBox(e, e.httpStatus === 404 ? 'No such job' : 'Could not load the job'));
+      return;
+    }
+    if (stopped) return;
+    update();
+    if (job.state === 'SUCCEEDED' && !result) {
+      try { result = await jobsApi.result(id); } catch (e) { clear(message).append(errorBox(e, 'Could not load the result')); }
+      for (const [k, m] of mounted) { if (m.cleanup) m.cleanup(); mounted.delete(k); }
+    }
+    const sig = `${job.state}/${(job.stages || []).length}/${result ? 1 : 0}`;
+    showTab(tab, sig !== summarySig);
+    summarySig = sig;
+    if (!FINISHED.has(job.state) && !stopped) timer = setTimeout(load, poll);
+  }
+
+  function showTab(key, refreshSummary = false) {
+    tab = TABS.some((t) => t[0] === key) ? key : 'summary';
+    tabButtons.forEach((b, i) => {
+      const on = TABS[i][0] === tab;
+      b.setAttribute('aria-selected', String(on));
+      b.tabIndex = on ? 0 : -1;
+    });
+    for (const [k, m] of mounted) m.el.hidden = k !== tab;
+    if (tab === 'summary' && refreshSummary && mounted.has('summary')) {
+      mounted.get('summary').el.remove();
+      mounted.delete('summary');
+    }
+    if (!mounted.has(tab)) {
+      const panel = h('div', { role: 'tabpanel', id: `panel-${tab}`, 'aria-labelledby': `tab-${tab}`, tabindex: '0' });
+      const m = { el: panel, cleanup: null };
+      mounted.set(tab, m);
+      panels.append(panel);
+      fillTab(tab, panel).then((c) => { m.cleanup = c || null; }).catch((e) => {
+        console.error(e);
+        clear(panel).append(errorBox(e, 'This view failed'));
+      });
+    }
+  }
+
+  async function fillTab(key, panel) {
+    if (key === 'summary') return summary(panel);
+    if (!job || job.state !== 'SUCCEEDED' || !result) {
+      panel.append(h('p', { class: 'muted' }, job && FINISHED.has(job.state)
+        ? `This job ${job.state.toLowerCase()}: it has no result to show.`
+        : 'The result appears here when the job has succeeded.'));
+      return null;
+    }
+    if (key === 'gait') {
+      panel.append(h('p', { class: 'muted', id: 'gait-loading' }, 'Loading the animation\u2026'));
+      const [{ GaitViewer }, text] = await Promise.all([import('./gait_viewer.js'), fetch(jobsApi.exportUrl(id, 'animation.json')).then(async (r) => {
+        if (!r.ok) throw new ApiError(r.status, await r.json().catch(() => null), 'no animation.json export');
+        return r.text();
+      })]);
+      clear(panel);
+      const viewer = new GaitViewer(panel, JSON.parse(text), { strideCm: ((result.gait || {}).trackway || {}).stride_cm });
+      return () => viewer.dispose();
+    }
+    if (key === 'space') {
+      const { SpaceViewer } = await import('./space_viewer.js');
+      const viewer = new SpaceViewer(panel, id);
+      return () => viewer.dispose();
+    }
+    if (key === 'plots') {
+      const { renderPlots } = await import('./plots.js');
+      return renderPlots(panel, result, job);
+    }
+    if (key === 'downloads') return downloads(panel);
+    return null;
+  }
+
+  function summary(panel) {
+    if (!job) return null;
+    const spec = job.spec || {};
+    panel.append(h('div', { class: 'card' },
+      h('dl', { class: 'kv' },
+        h('dt', {}, 'Model'), h('dd', {}, job.model || spec.model || ''),
+        h('dt', {}, 'Kind'), h('dd', {}, jobKind(spec)),
+        h('dt', {}, 'Priority'), h('dd', {}, String(job.priority || 0)),
+        job.request_id ? [h('dt', {}, 'Request id'), h('dd', {}, job.request_id)] : null,
+        h('dt', {}, 'Created'), h('dd', {}, time(job.create_time_ms)),
+        h('dt', {}, 'Started'), h('dd', {}, time(job.start_time_ms) || '\u2014'),
+        h('dt', {}, 'Ended'), h('dd', {}, time(job.end_time_ms) || '\u2014'))));
+    if (job.error && (job.error.message || job.error.code)) {
+      panel.append(h('h2', {}, 'Error'), h('div', { id: 'job-error' }, errorBox({
+        status: job.error.code, message: job.error.message, violations: job.error.field_violations || [],
+      }, 'The job failed')));
+    }
+    const stages = (result && result.stages) || job.stages || [];
+    panel.append(h('h2', {}, 'Stages'));
+    if (stages.length) {
+      const total = stages.reduce((a, s) => a + Number(s.seconds || 0), 0);
+      panel.append(h('div', { class: 'table-wrap' }, h('table', { id: 'stages-table' },
+        h('thead', {}, h('tr', {}, h('th', { scope: 'col' }, 'Stage'), h('th', { scope: 'col', class: 'num' }, 'Time'),
+          h('th', { scope: 'col' }, 'Stage cache'))),
+        h('tbody', {}, stages.map((s) => h('tr', { dataset: { stage: s.stage } },
+          h('td', {}, s.stage), h('td', { class: 'num' }, seconds(s.seconds)),
+          h('td', {}, s.cached ? h('span', { class: 'cached', 'aria-label': 'cache hit' }, '\u2713 cache hit') : h('span', { class: 'muted' }, 'computed'))))),
+        h('tfoot', {}, h('tr', {}, h('th', { scope: 'row' }, 'total'), h('td', { class: 'num' }, seconds(total)), h('td'))))));
+    } else {
+      panel.append(h('p', { class: 'muted' }, 'No stage has finished yet.'));
+    }
+    if (result && result.gait) {
+      const g = result.gait;
+      panel.append(h('h2', {}, 'Gait'), h('div', { class: 'card' }, h('dl', { class: 'kv' },
+        h('dt', {}, 'Fitness'), h('dd', {}, num(g.fitness, 5)),
+        h('dt', {}, 'Candidate bits'), h('dd', {}, String(g.candidate_bits || '')),
+        h('dt', {}, 'Best at iteration'), h('dd', {}, String(g.best_iteration || 0)),
+        h('dt', {}, 'Max stance slip'), h('dd', {}, `${num(g.max_stance_slip_cm)} cm`),
+        h('dt', {}, 'Mid-swing IK shortfall'), h('dd', {}, `${num(g.mid_swing_ik_error_cm)} cm`))));
+    }
+    panel.append(h('h2', {}, 'Spec'), h('pre', { id: 'job-spec' }, JSON.stringify(spec, null, 2)));
+    return null;
+  }
+
+  function downloads(panel) {
+    const names = [...(result.exports || [])];
+    const label = (n) => ({
+      csv: 'CSV', bvh: 'BVH (Blender)', svg: 'SVG picture', json: 'JSON',
+    })[n.split('.').pop()] || 'file';
+    panel.append(h('h2', {}, 'Downloads'), h('ul', { id: 'downloads' },
+      h('li', {}, h('a', { href: `/v1/jobs/${id}/result`, download: `${id}-result.json` }, 'result.json'), ' \u2014 the job result (JSON)'),
+      names.map((n) => h('li', {}, h('a', { href: jobsApi.exportUrl(id, n), download: `${id}-${n}` }, n), ` \u2014 ${label(n)}`))));
+    return null;
+  }
+
+  load();
+  return {
+    el,
+    title: `Job ${id}`,
+    onHash: (hash) => showTab(hash.split('/')[3] || 'summary'),
+    cleanup: () => {
+      stopped = true;
+      clearTimeout(timer);
+      for (const m of mounted.values()) if (m.cleanup) m.cleanup();
+    },
+  };
+}
