@@ -60,8 +60,9 @@ class SpaceViewTest : public ::testing::Test {
   void SetUp() override {
     space_ = Synthetic(80, 150, 20240611);  // 12000 samples
     cs_ = Organized(space_, 9);             // shifts every sample by +1.5 cm laterally
-    ASSERT_GT(cs_.ConstrainedCount(), 100);
-    ASSERT_LT(cs_.ConstrainedCount(), 6000);  // so a 12000-sample budget split is exercised
+    // Both kept and pruned samples in numbers, so that the budget split is exercised.
+    ASSERT_GT(cs_.ConstrainedCount(), 1000);
+    ASSERT_LT(cs_.ConstrainedCount(), 11000);
   }
   LimbSpace space_;
   ConstrainedSpace cs_;
@@ -83,8 +84,8 @@ TEST_F(SpaceViewTest, SmallSpaceIsReturnedWhole) {
 }
 
 TEST_F(SpaceViewTest, DownsamplesWithAtLeastHalfTheBudgetForKeptSamples) {
-  const int64_t m = cs_.ConstrainedCount();
-  const int64_t limit = m;  // kept get limit / 2 of themselves, pruned the rest
+  const int64_t m = cs_.ConstrainedCount(), pruned = 12000 - m;
+  const int64_t limit = std::min(m, pruned);  // both exceed half of it: an even split
   absl::StatusOr<SpaceView> v = MakeSpaceView(space_, &cs_, limit);
   ASSERT_TRUE(v.ok()) << v.status();
   EXPECT_EQ(static_cast<int64_t>(v->samples.size()), limit);
@@ -95,7 +96,6 @@ TEST_F(SpaceViewTest, DownsamplesWithAtLeastHalfTheBudgetForKeptSamples) {
   EXPECT_EQ(std::adjacent_find(v->samples.begin(), v->samples.end()), v->samples.end());  // no duplicates
 
   // A budget larger than the pruned count gives the kept samples the rest.
-  const int64_t pruned = 12000 - m;
   absl::StatusOr<SpaceView> w = MakeSpaceView(space_, &cs_, 11000);
   ASSERT_TRUE(w.ok());
   EXPECT_EQ(w->kept_shown + w->pruned_shown, 11000);

@@ -230,7 +230,7 @@ export class GaitViewer {
     }
     this.viewSet = true;
     const d = this.size * 4.2;
-    const dir = { side: [1, 0.12, 0], top: [0.001, 1, 0], front: [0, 0.12, 1] }[key] || [1, 0.12, 0];
+    const dir = { side: [-1, 0.12, 0], top: [-0.001, 1, 0], front: [0, 0.12, 1] }[key] || [-1, 0.12, 0];
     this.camera.position.copy(target).add(new THREE.Vector3(...dir).normalize().multiplyScalar(d));
     this.controls.target.copy(target);
     this.controls.update();

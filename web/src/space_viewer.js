@@ -180,7 +180,7 @@ export class SpaceViewer {
 
   setView(key) {
     if (this.kept) this.fit();
-    const dir = { side: [1, 0.15, 0], top: [0.001, 1, 0], front: [0, 0.15, 1] }[key] || [1, 0.15, 0];
+    const dir = { side: [-1, 0.15, 0], top: [-0.001, 1, 0], front: [0, 0.15, 1] }[key] || [-1, 0.15, 0];
     this.controls.target.copy(this.centre || new THREE.Vector3());
     this.camera.position.copy(this.controls.target).add(new THREE.Vector3(...dir).normalize().multiplyScalar((this.radius || 100) * 2.6));
     this.controls.update();
