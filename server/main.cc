@@ -10,12 +10,10 @@
 //   gaga-server task --spool DIR (--task ID | --task-list FILE [--index N])
 //                                           run one Slurm task from the spool (server/spool.h)
 //
-// Exit codes: 0 success, 1 the job failed, 2 usage or invalid input; task
-// also 3 (spool I/O error, no outcome written: retry) and 143 (SIGTERM, e.g.
-// scancel: no outcome written).
-#include <atomic>
 // Exit codes: 0 success, 1 the job failed, 2 usage or invalid input (also a
-// bad config file).
+// bad config file); task also 3 (spool I/O error, no outcome written: retry)
+// and 143 (SIGTERM, e.g. scancel: no outcome written).
+#include <atomic>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
