@@ -53,7 +53,8 @@ int main(int argc, char** argv) {
   check(ApplyTrunkConstraint(hind, hind_cs, fore, fore_cs, trunk, ResolveTrunkMatch(spec, hind_cs, fore_cs), threads,
                              {}, &hind_tc, &fore_tc, &st));
   const double t3 = Now();
-  std::fprintf(stderr, "trunk %.2f s\n", t3 - t2);
+  std::fprintf(stderr, "trunk %.2f s (hind %lld -> %lld, fore %lld -> %lld)\n", t3 - t2, (long long)st.hind_before,
+               (long long)st.hind_after, (long long)st.fore_before, (long long)st.fore_after);
   absl::StatusOr<QuadPathResult> path = RunFindQuadPathStage(hind, hind_tc, fore, fore_tc, trunk, spec, {});
   check(path.status());
   const double t4 = Now();

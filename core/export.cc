@@ -188,59 +188,104 @@ std::string AnimationJson(const std::string& model, const std::string& kind, dou
   return s;
 }
 
+namespace {
+
+// BVH pieces shared by the bipedal and quadrupedal files: a limb chain's
+// hierarchy below a body frame, and its channels for one frame.
+void BvhChain(const Limb& limb, const std::string& suffix, const Mat3& R_Broot, std::string indent, std::string* s) {
+  bool first = true;
+  for (const Joint& j : limb.joints) {
+    absl::StrAppendFormat(s, "%sJOINT %s_%s\n%s{\n", indent, j.name, suffix, indent);
+    indent += "  ";
+    // The first joint hangs from the body frame through the limb root's
+    // fixed orientation R_Broot.
+    const Vec3 off = (first ? R_Broot : Mat3::Identity()) * Vec3{j.base.t_cm[0], j.base.t_cm[1], j.base.t_cm[2]};
+    first = false;
+    absl::StrAppendFormat(s, "%sOFFSET %.6f %.6f %.6f\n", indent, off.x, off.y, off.z);
+    absl::StrAppendFormat(s, "%sCHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation\n", indent);
+  }
+  absl::StrAppendFormat(s, "%sEnd Site\n%s{\n%s  OFFSET 0 0 0\n%s}\n", indent, indent, indent, indent);
+  for (size_t k = 0; k < limb.joints.size(); ++k) {
+    indent.resize(indent.size() - 2);
+    absl::StrAppendFormat(s, "%s}\n", indent);
+  }
+}
+
+void BvhChainMotion(const Limb& limb, const double* values, const Mat3& R_Broot, std::string* s) {
+  bool first = true;
+  for (const Joint& j : limb.joints) {
+    const Pose6 c = RomConfiguration(j, std::span<const double>(values, j.fdofs.size()));
+    values += j.fdofs.size();
+    // Local = Tr(base.t) R(base.r) Tr(rom.t) R(rom.r) = Tr(base.t + Rb rom.t) (Rb Rr).
+    Transform Rb = PoseTransform({j.base.r_deg, {0, 0, 0}});
+    if (first) Rb.R = R_Broot * Rb.R;
+    first = false;
+    const Transform Rr = PoseTransform({c.r_deg, {0, 0, 0}});
+    const Vec3 dp = Rb.R * Vec3{c.t_cm[0], c.t_cm[1], c.t_cm[2]};
+    const Vec3 e = EulerFromRotation(Rb.R * Rr.R);
+    absl::StrAppendFormat(s, " %.6f %.6f %.6f %.6f %.6f %.6f", dp.x, dp.y, dp.z, e.z * kRadToDeg, e.y * kRadToDeg,
+                          e.x * kRadToDeg);
+  }
+}
+
+void BvhPose(const Transform& X, std::string* s) {
+  const Vec3 e = EulerFromRotation(X.R);
+  absl::StrAppendFormat(s, "%.6f %.6f %.6f %.6f %.6f %.6f", X.p.x, X.p.y, X.p.z, e.z * kRadToDeg, e.y * kRadToDeg,
+                        e.x * kRadToDeg);
+}
+
+const Mat3 kMirrorX{{-1, 0, 0, 0, 1, 0, 0, 0, 1}};
+
+}  // namespace
+
 std::string AnimationBvh(const Limb& right, const GaitAnimation& a, double cycle_seconds) {
   const Limb left = MirrorLimb(right);
   std::string s = "HIERARCHY\nROOT root\n{\n  OFFSET 0 0 0\n"
                   "  CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation\n";
-  const Mat3 S{{-1, 0, 0, 0, 1, 0, 0, 0, 1}};
-  const Mat3 R_BR = a.R_B_right_root, R_BL = S * a.R_B_right_root * S;
-  auto chain = [&](const Limb& limb, const char* side, const Mat3& R_Broot) {
-    std::string indent = "  ";
-    bool first = true;
-    for (const Joint& j : limb.joints) {
-      absl::StrAppendFormat(&s, "%sJOINT %s_%s\n%s{\n", indent, j.name, side, indent);
-      indent += "  ";
-      // The first joint hangs from the body frame through the limb root's
-      // fixed orientation R_Broot.
-      const Vec3 off = (first ? R_Broot : Mat3::Identity()) * Vec3{j.base.t_cm[0], j.base.t_cm[1], j.base.t_cm[2]};
-      first = false;
-      absl::StrAppendFormat(&s, "%sOFFSET %.6f %.6f %.6f\n", indent, off.x, off.y, off.z);
-      absl::StrAppendFormat(&s, "%sCHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation\n", indent);
-    }
-    absl::StrAppendFormat(&s, "%sEnd Site\n%s{\n%s  OFFSET 0 0 0\n%s}\n", indent, indent, indent, indent);
-    for (size_t k = 0; k < limb.joints.size(); ++k) {
-      indent.resize(indent.size() - 2);
-      absl::StrAppendFormat(&s, "%s}\n", indent);
-    }
-  };
-  chain(right, "r", R_BR);
-  chain(left, "l", R_BL);
+  const Mat3 R_BR = a.R_B_right_root, R_BL = kMirrorX * a.R_B_right_root * kMirrorX;
+  BvhChain(right, "r", R_BR, "  ", &s);
+  BvhChain(left, "l", R_BL, "  ", &s);
   s += "}\nMOTION\n";
   absl::StrAppendFormat(&s, "Frames: %d\nFrame Time: %.6f\n", a.frames, cycle_seconds / a.frames);
-  const int nf = a.fdofs;
+  const size_t nf = a.fdofs;
   for (int f = 0; f < a.frames; ++f) {
-    const Transform& root = a.root_pose[f];
-    const Vec3 re = EulerFromRotation(root.R);
-    absl::StrAppendFormat(&s, "%.6f %.6f %.6f %.6f %.6f %.6f", root.p.x, root.p.y, root.p.z, re.z * kRadToDeg,
-                          re.y * kRadToDeg, re.x * kRadToDeg);
-    for (const auto& [limb, values, R_Broot] :
-         {std::tuple{&right, &a.right_values, R_BR}, std::tuple{&left, &a.left_values, R_BL}}) {
-      size_t off = static_cast<size_t>(f) * nf;
-      bool first = true;
-      for (const Joint& j : limb->joints) {
-        const Pose6 c = RomConfiguration(j, std::span<const double>(values->data() + off, j.fdofs.size()));
-        off += j.fdofs.size();
-        // Local = Tr(base.t) R(base.r) Tr(rom.t) R(rom.r) = Tr(base.t + Rb rom.t) (Rb Rr).
-        Transform Rb = PoseTransform({j.base.r_deg, {0, 0, 0}});
-        if (first) Rb.R = R_Broot * Rb.R;
-        first = false;
-        const Transform Rr = PoseTransform({c.r_deg, {0, 0, 0}});
-        const Vec3 dp = Rb.R * Vec3{c.t_cm[0], c.t_cm[1], c.t_cm[2]};
-        const Vec3 e = EulerFromRotation(Rb.R * Rr.R);
-        absl::StrAppendFormat(&s, " %.6f %.6f %.6f %.6f %.6f %.6f", dp.x, dp.y, dp.z, e.z * kRadToDeg, e.y * kRadToDeg,
-                              e.x * kRadToDeg);
-      }
-    }
+    BvhPose(a.root_pose[f], &s);
+    BvhChainMotion(right, a.right_values.data() + f * nf, R_BR, &s);
+    BvhChainMotion(left, a.left_values.data() + f * nf, R_BL, &s);
+    s += "\n";
+  }
+  return s;
+}
+
+std::string QuadAnimationBvh(const Limb& hind_right, const Limb& fore_right, const QuadAnimationFrames& q,
+                             double cycle_seconds) {
+  const Limb hind_left = MirrorLimb(hind_right), fore_left = MirrorLimb(fore_right);
+  const GaitAnimation& h = *q.hind;
+  const GaitAnimation& fa = *q.fore;
+  std::string s = "HIERARCHY\nROOT hind_root\n{\n  OFFSET 0 0 0\n"
+                  "  CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation\n";
+  const Mat3 R_HR = h.R_B_right_root, R_HL = kMirrorX * h.R_B_right_root * kMirrorX;
+  const Mat3 R_FR = fa.R_B_right_root, R_FL = kMirrorX * fa.R_B_right_root * kMirrorX;
+  BvhChain(hind_right, "hr", R_HR, "  ", &s);
+  BvhChain(hind_left, "hl", R_HL, "  ", &s);
+  // The fore body frame hangs from the hind one with its own 6 channels (the
+  // trunk is not rigid).
+  s += "  JOINT fore_root\n  {\n    OFFSET 0 0 0\n"
+       "    CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation\n";
+  BvhChain(fore_right, "fr", R_FR, "    ", &s);
+  BvhChain(fore_left, "fl", R_FL, "    ", &s);
+  s += "  }\n}\nMOTION\n";
+  absl::StrAppendFormat(&s, "Frames: %d\nFrame Time: %.6f\n", h.frames, cycle_seconds / h.frames);
+  const size_t nh = h.fdofs, nfo = fa.fdofs;
+  for (int w = 0; w < h.frames; ++w) {
+    const int g = q.fore_frame[w];
+    BvhPose(h.root_pose[w], &s);
+    BvhChainMotion(hind_right, h.right_values.data() + w * nh, R_HR, &s);
+    BvhChainMotion(hind_left, h.left_values.data() + w * nh, R_HL, &s);
+    s += " ";
+    BvhPose(h.root_pose[w].Inverse() * q.X_WF[w], &s);
+    BvhChainMotion(fore_right, fa.right_values.data() + g * nfo, R_FR, &s);
+    BvhChainMotion(fore_left, fa.left_values.data() + g * nfo, R_FL, &s);
     s += "\n";
   }
   return s;
@@ -397,6 +442,120 @@ std::string SpaceSvg(const std::string& title, const LimbSpace& space, const Con
                           40 + k * 110, H - 30, RmsColour(mids[k]), 56 + k * 110, H - 20, labels[k]);
   }
   return s + "</svg>\n";
+}
+
+std::string SkeletonTrackCsv(const SkeletonTrack& t) {
+  std::string s = "frame,t";
+  for (const ChainTrack& c : t.chains)
+    for (const std::string& p : c.point_names)
+      absl::StrAppend(&s, ",", c.name, "_", p, "_x_cm,", c.name, "_", p, "_y_cm,", c.name, "_", p, "_z_cm");
+  for (const ChainTrack& c : t.chains)
+    if (!c.stance.empty()) absl::StrAppend(&s, ",", c.name, "_stance");
+  s += "\n";
+  for (int f = 0; f < t.frames; ++f) {
+    absl::StrAppendFormat(&s, "%d,%.6f", f, t.time[f]);
+    for (const ChainTrack& c : t.chains) {
+      const size_t n = c.point_names.size() * 3;
+      for (size_t k = 0; k < n; ++k) absl::StrAppendFormat(&s, ",%.4f", c.positions_cm[f * n + k]);
+    }
+    for (const ChainTrack& c : t.chains)
+      if (!c.stance.empty()) absl::StrAppend(&s, ",", c.stance[f] ? 1 : 0);
+    s += "\n";
+  }
+  return s;
+}
+
+std::string SkeletonKeyPosesSvg(const std::string& title, const SkeletonTrack& t) {
+  const int W = 1000, H = 560, panels = 4, panel = W / panels;
+  const size_t n_events = std::min<size_t>(4, t.events.size());
+  if (t.chains.empty() || t.frames == 0) return SvgHeader(W, H, title) + "</svg>\n";
+  // One scale for both views: extents relative to the first chain's root.
+  auto root_z = [&](int f) { return t.chains[0].positions_cm[static_cast<size_t>(f) * t.chains[0].point_names.size() * 3 + 2]; };
+  double zmin = 1e300, zmax = -1e300, ymax = 1, xmax = 1;
+  for (int f = 0; f < t.frames; ++f) {
+    for (const ChainTrack& c : t.chains) {
+      for (size_t k = 0; k < c.point_names.size(); ++k) {
+        const double* p = &c.positions_cm[(static_cast<size_t>(f) * c.point_names.size() + k) * 3];
+        zmin = std::min(zmin, p[2] - root_z(f));
+        zmax = std::max(zmax, p[2] - root_z(f));
+        ymax = std::max(ymax, p[1]);
+        xmax = std::max(xmax, std::fabs(p[0]));
+      }
+    }
+  }
+  const double span = std::max({zmax - zmin, ymax, 2 * xmax, 1.0}) * 1.1;
+  const double zc = (zmin + zmax) / 2;
+  std::string s = SvgHeader(W, H, title);
+  const char* colours[] = {"#d62728", "#1f77b4", "#ff7f0e", "#17becf", "#7f7f7f"};
+  for (size_t e = 0; e < n_events; ++e) {
+    const int f = static_cast<int>(std::lround(t.events[e].time * t.frames)) % t.frames;
+    const double rz = root_z(f);
+    const Frame2 side{zc - span / 2, zc + span / 2, 0, span, static_cast<double>(e * panel + 10), 40.0, panel - 20.0, 230.0};
+    const Frame2 top{zc - span / 2, zc + span / 2, -span / 2, span / 2, static_cast<double>(e * panel + 10), 290.0,
+                     panel - 20.0, 230.0};
+    absl::StrAppendFormat(&s, "<g><title>%s</title>\n", t.events[e].name);
+    absl::StrAppendFormat(&s, "<line x1=\"%.1f\" y1=\"%.1f\" x2=\"%.1f\" y2=\"%.1f\" stroke=\"#8b6d4c\" stroke-width=\"2\"/>\n",
+                          side.X(zc - span / 2), side.Y(0), side.X(zc + span / 2), side.Y(0));
+    for (size_t ci = 0; ci < t.chains.size(); ++ci) {
+      const ChainTrack& c = t.chains[ci];
+      const char* colour = c.kind == "trunk" ? "#2ca02c" : colours[ci % 5];
+      std::vector<std::pair<double, double>> a, b;
+      for (size_t k = 0; k < c.point_names.size(); ++k) {
+        const double* p = &c.positions_cm[(static_cast<size_t>(f) * c.point_names.size() + k) * 3];
+        a.push_back({side.X(p[2] - rz), side.Y(p[1])});
+        b.push_back({top.X(p[2] - rz), top.Y(p[0])});
+      }
+      const char* style = c.kind == "trunk" ? "stroke-width=\"5\" stroke-opacity=\"0.5\"" : "stroke-width=\"2\"";
+      s += Polyline(a, colour, style);
+      s += Polyline(b, colour, style);
+    }
+    absl::StrAppendFormat(&s, "<text x=\"%d\" y=\"%d\" text-anchor=\"middle\">%s (t = %.2f)</text></g>\n",
+                          static_cast<int>(e) * panel + panel / 2, H - 12, t.events[e].name, t.events[e].time);
+  }
+  s += "<text x=\"10\" y=\"36\" fill=\"#555\">side view (travel to the right)</text>\n"
+       "<text x=\"10\" y=\"286\" fill=\"#555\">top view (the animal's left up)</text>\n</svg>\n";
+  return s;
+}
+
+std::string QuadTrackwaySvg(const std::string& title, const Trackway& pes, const Trackway& manus) {
+  const int W = 1000, H = 400;
+  double zmin = 1e300, zmax = -1e300, xmax = 1;
+  for (const Trackway* t : {&pes, &manus})
+    for (const auto* v : {&t->right_prints_cm, &t->left_prints_cm})
+      for (const Vec3& p : *v) {
+        zmin = std::min(zmin, p.z);
+        zmax = std::max(zmax, p.z);
+        xmax = std::max(xmax, std::fabs(p.x));
+      }
+  const double pad = 0.1 * (zmax - zmin + 1);
+  const double half = std::max(xmax * 1.6, (zmax - zmin + 2 * pad) * (H - 140.0) / (W - 40.0) / 2);
+  const Frame2 fr{zmin - pad, zmax + pad, -half, half, 20, 40, W - 40.0, H - 140.0};
+  std::string s = SvgHeader(W, H, title);
+  absl::StrAppendFormat(&s, "<line x1=\"20\" y1=\"%.1f\" x2=\"%d\" y2=\"%.1f\" stroke=\"#bbb\" stroke-dasharray=\"4,4\"/>\n",
+                        fr.Y(0), W - 20, fr.Y(0));
+  const double r = 6;
+  for (const auto& [t, manus_prints] : {std::pair{&pes, false}, std::pair{&manus, true}}) {
+    for (const auto& [v, colour, label] :
+         {std::tuple{&t->right_prints_cm, "#d62728", "R"}, std::tuple{&t->left_prints_cm, "#1f77b4", "L"}}) {
+      for (size_t i = 0; i < v->size(); ++i) {
+        const double cx = fr.X((*v)[i].z), cy = fr.Y((*v)[i].x);
+        if (manus_prints) {
+          absl::StrAppendFormat(&s, "<ellipse cx=\"%.1f\" cy=\"%.1f\" rx=\"%.1f\" ry=\"%.1f\" fill=\"%s\" fill-opacity=\"0.6\"><title>manus %s%zu</title></ellipse>\n",
+                                cx, cy, r, r * 0.7, colour, label, i);
+        } else {
+          absl::StrAppendFormat(&s, "<rect x=\"%.1f\" y=\"%.1f\" width=\"%.1f\" height=\"%.1f\" fill=\"%s\"><title>pes %s%zu</title></rect>\n",
+                                cx - r, cy - r * 0.7, 2 * r, 1.4 * r, colour, label, i);
+        }
+      }
+    }
+  }
+  absl::StrAppendFormat(&s, "<text x=\"20\" y=\"%d\">pes: stride %.1f cm, pace %.1f cm, gauge %.1f cm, pace angle %.1f deg</text>\n",
+                        H - 70, pes.stride_cm, pes.pace_cm, pes.gauge_cm, pes.pace_angle_deg);
+  absl::StrAppendFormat(&s, "<text x=\"20\" y=\"%d\">manus: stride %.1f cm, pace %.1f cm, gauge %.1f cm, pace angle %.1f deg</text>\n",
+                        H - 48, manus.stride_cm, manus.pace_cm, manus.gauge_cm, manus.pace_angle_deg);
+  absl::StrAppendFormat(&s, "<text x=\"20\" y=\"%d\" fill=\"#555\">top view, travel to the right; squares pes, ellipses manus; red right, blue left</text>\n</svg>\n",
+                        H - 20);
+  return s;
 }
 
 }  // namespace gaga

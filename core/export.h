@@ -72,6 +72,34 @@ SkeletonTrack BipedSkeletonTrack(const Limb& right, const GaitAnimation& anim, c
 std::string AnimationJson(const std::string& model, const std::string& kind, double cycle_seconds,
                           const SkeletonTrack& track);
 
+// One row per frame: frame, t, then every chain's points (x, y, z cm, named
+// <chain>_<point>_x_cm ...), then each limb chain's stance flag.
+std::string SkeletonTrackCsv(const SkeletonTrack& track);
+
+// The frames of a four-limb cycle for the BVH: both systems' animations, the
+// fore frame shown at each world frame, and the fore body frame in the world.
+struct QuadAnimationFrames {
+  const GaitAnimation* hind = nullptr;
+  const GaitAnimation* fore = nullptr;
+  std::vector<int> fore_frame;  // (frames) fore animation frame at world frame w
+  std::vector<Transform> X_WF;  // (frames) fore body frame in the world, cm
+};
+// BVH of the whole skeleton: ROOT hind_root (the hind body frame) with the
+// hind chains (_hr, _hl) and a 6-channel JOINT fore_root (the fore body frame
+// relative to the hind one; the trunk is not rigid) with the fore chains
+// (_fr, _fl). Conventions as AnimationBvh.
+std::string QuadAnimationBvh(const Limb& hind_right, const Limb& fore_right, const QuadAnimationFrames& frames,
+                             double cycle_seconds = 1.0);
+
+// Side view (z forward, y up) and top view (z forward, x lateral) of every
+// chain at the frames of the track's first four events (RD, RLU, RLD, RU of
+// its first chain), each pose drawn relative to its first chain's root.
+std::string SkeletonKeyPosesSvg(const std::string& title, const SkeletonTrack& track);
+
+// Top view of a quadruped's trackway: pes prints (squares) and manus prints
+// (ellipses), with stride, pace, gauge and pace angle of each pair.
+std::string QuadTrackwaySvg(const std::string& title, const Trackway& pes, const Trackway& manus);
+
 // Side view (z forward, y up) of the key poses RD, RLU, RLD, RU and mid-swing
 // as stick skeletons over the ground line.
 std::string KeyPosesSvg(const std::string& title, const GaitAnimation& anim);

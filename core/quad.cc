@@ -340,10 +340,14 @@ absl::StatusOr<QuadAnimation> AnimateQuadGait(const Limb& hind_right, const Limb
   trunk_chain.positions_cm.reserve(static_cast<size_t>(F) * points * 3);
   q.trunk_angles_rad.resize(3 * static_cast<size_t>(F));
   q.trunk_length_cm.resize(F);
+  q.fore_frame.resize(F);
+  q.X_WF.resize(F);
   for (int w = 0; w < F; ++w) {
     const Transform& X_WH = q.hind.root_pose[w];
     Transform X_WF = q.fore.root_pose[fore_frame(w)];
     X_WF.p.z += q.fore_offset_z_cm + fore_shift(w);
+    q.fore_frame[w] = fore_frame(w);
+    q.X_WF[w] = X_WF;
     const double len = Norm(X_WF.p - X_WH.p);
     const Vec3 t0 = len * (X_WH.R * Vec3{0, 0, 1}), t1 = len * (X_WF.R * Vec3{0, 0, 1});
     for (int k = 0; k < points; ++k) {

@@ -131,6 +131,9 @@ struct QuadAnimation {
   int phase_frames = 0;          // round(p * F)
   double fore_offset_z_cm = 0;   // added to the fore system's z (plus -stride before p)
   SkeletonTrack track;           // hind_right, hind_left, fore_right, fore_left, trunk
+  std::vector<int> fore_frame;   // (frames) the fore animation's frame shown at world frame w
+  std::vector<Transform> X_WF;   // (frames) the fore body frame in the world
+  QuadAnimationFrames Frames() const { return {&hind, &fore, fore_frame, X_WF}; }
   // Trunk bending per frame: the fore body frame relative to the hind one.
   std::vector<double> trunk_angles_rad;  // (frames x 3) pitch (dorsoventral), yaw (mediolateral), roll
   std::vector<double> trunk_length_cm;   // (frames) root-to-root distance

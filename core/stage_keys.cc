@@ -74,4 +74,29 @@ std::string CanonicalOrganizeInputs(const OrganizeParams& p, const std::string& 
   return e.Take();
 }
 
+std::string CanonicalTrunkInputs(const Trunk& trunk, double hind_height_cm, double fore_height_cm,
+                                 const TrunkSamplingParams& sampling) {
+  Encoder e("trunk");
+  e.U64(static_cast<uint64_t>(trunk.vertebra_count));
+  e.F64(trunk.length_cm);
+  e.F64(trunk.mediolateral_deg);
+  e.F64(trunk.dorsoventral_deg);
+  e.F64(hind_height_cm);
+  e.F64(fore_height_cm);
+  e.U64(static_cast<uint64_t>(sampling.mediolateral_samples));
+  e.U64(static_cast<uint64_t>(sampling.dorsoventral_samples));
+  return e.Take();
+}
+
+std::string CanonicalTrunkConstraintInputs(const TrunkMatch& match, const std::string& hind_organize_key,
+                                           const std::string& fore_organize_key, const std::string& trunk_key) {
+  Encoder e("trunk_constraint");
+  e.Str(hind_organize_key);
+  e.Str(fore_organize_key);
+  e.Str(trunk_key);
+  e.F64(match.tolerance_rad);
+  e.F64(match.box_cm);
+  return e.Take();
+}
+
 }  // namespace gaga

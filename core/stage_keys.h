@@ -11,6 +11,7 @@
 #include "core/explore.h"
 #include "core/model.h"
 #include "core/organize.h"
+#include "core/trunk.h"
 
 namespace gaga {
 
@@ -25,6 +26,16 @@ std::string CanonicalExploreInputs(const Limb& limb, const SamplingParams& sampl
 // Organize Space: the resolved parameters (step length in cm, tolerance in
 // degrees, step width, duty factor, box count) and the explore key it consumes.
 std::string CanonicalOrganizeInputs(const OrganizeParams& params, const std::string& explore_key);
+
+// Explore Trunk Space: the trunk (vertebrae, length, bending ranges), the two
+// neutral root heights it joins and the trunk sampling.
+std::string CanonicalTrunkInputs(const Trunk& trunk, double hind_height_cm, double fore_height_cm,
+                                 const TrunkSamplingParams& sampling);
+
+// The trunk constraint: the rule (tolerance, box) and the keys of the hind and
+// fore organized spaces and of the trunk space it consumes.
+std::string CanonicalTrunkConstraintInputs(const TrunkMatch& match, const std::string& hind_organize_key,
+                                           const std::string& fore_organize_key, const std::string& trunk_key);
 
 }  // namespace gaga
 

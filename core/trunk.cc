@@ -160,12 +160,13 @@ void PoseIndex::BuildFromPoses(const std::vector<Transform>& poses, const std::v
   entries_.resize(raw.size());
   std::vector<uint32_t> fill(cell_start_.begin(), cell_start_.end() - 1);
   for (size_t i = 0; i < raw.size(); ++i) entries_[fill[cell_of_entry[i]]++] = raw[i];
-  // Order within each cell by (rank, item).
-  for (int64_t c = 0; c < cells; ++c) {
+  // Order within each cell by (rank, item); the counting sort already left
+  // each cell in input order.
+  for (int64_t c = 0; c < cells && rank; ++c) {
     auto first = entries_.begin() + cell_start_[c], last = entries_.begin() + cell_start_[c + 1];
     if (last - first < 2) continue;
     std::sort(first, last, [rank](const Entry& a, const Entry& b) {
-      if (rank && (*rank)[a.item] != (*rank)[b.item]) return (*rank)[a.item] < (*rank)[b.item];
+      if ((*rank)[a.item] != (*rank)[b.item]) return (*rank)[a.item] < (*rank)[b.item];
       return a.item < b.item;
     });
   }
@@ -273,49 +274,73 @@ absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace&
     }
     progress(end - begin);
   });
-  // Fore: the rule is a distance between the prediction X_h * X_HF(s) and the
-  // fore pose, so index the kept hind samples' predictions (a batch of trunk
-  // samples at a time, bounding memory) and look each unreached fore sample
-  // up, stopping at its first match.
+  // Fore: each kept hind sample's predictions mark the fore samples they
+  // match, in rounds over the trunk samples (least bent first); between
+  // rounds the index is rebuilt over the fore samples not yet reached, so a
+  // query scans only those.
   std::vector<uint32_t> kept_h;
   for (int64_t i = 0; i < nh; ++i)
     if (keep_h[i]) kept_h.push_back(static_cast<uint32_t>(i));
-  std::vector<uint8_t> keep_f(nf, 0);
-  std::vector<uint32_t> open(all_f);
-  const int64_t batch =
-      kept_h.empty() ? trunk.size() : std::max<int64_t>(1, (int64_t{4} << 20) / static_cast<int64_t>(kept_h.size()));
   std::vector<Transform> X_h(kept_h.size());
   for (size_t k = 0; k < kept_h.size(); ++k) X_h[k] = BodyPose(hind, hind_cs, hind_cs.samples[kept_h[k]]);
-  for (int64_t s0 = 0; s0 < trunk.size() && !open.empty() && !kept_h.empty() && !cancelled; s0 += batch) {
-    const int64_t s1 = std::min<int64_t>(trunk.size(), s0 + batch);
+  std::vector<Transform> X_f(nf);
+  for (int64_t i = 0; i < nf; ++i) X_f[i] = BodyPose(fore, fore_cs, fore_cs.samples[i]);
+  std::vector<std::atomic<uint8_t>> reached(nf);
+  for (auto& r : reached) r.store(0, std::memory_order_relaxed);
+  std::vector<uint32_t> open(all_f);
+  // Few predictions: index them all once and look every fore sample up
+  // (stopping at its first match); the rule is a symmetric distance.
+  if (!kept_h.empty() && kept_h.size() * static_cast<size_t>(trunk.size()) <= (size_t{4} << 20)) {
     std::vector<Transform> preds;
     std::vector<uint32_t> ids;
-    preds.reserve(kept_h.size() * (s1 - s0));
-    ids.reserve(preds.capacity());
-    for (int64_t s = s0; s < s1; ++s) {
-      for (size_t k = 0; k < kept_h.size(); ++k) {
-        preds.push_back(X_h[k] * trunk.X_HF[order[s]]);
-        ids.push_back(static_cast<uint32_t>(preds.size() - 1));
-      }
-    }
+    preds.reserve(kept_h.size() * trunk.size());
+    for (const Transform& X_HF : trunk.X_HF)
+      for (const Transform& X : X_h) preds.push_back(X * X_HF);
+    ids.resize(preds.size());
+    std::iota(ids.begin(), ids.end(), 0u);
     PoseIndex pred_index;
     pred_index.BuildFromPoses(preds, ids, box, tol);
-    ParallelFor(threads, static_cast<int64_t>(open.size()), 256, control, &cancelled, [&](int64_t begin, int64_t end) {
+    ParallelFor(threads, nf, 256, control, &cancelled, [&](int64_t begin, int64_t end) {
       for (int64_t i = begin; i < end; ++i) {
-        const uint32_t f = open[i];
-        const Transform X_f = BodyPose(fore, fore_cs, fore_cs.samples[f]);
-        const bool none = pred_index.ForEachMatch(X_f, box, tol, [&](const PoseIndex::Entry& e) {
-          return !TrunkPosesMatch(preds[e.item], X_f, match);
+        const bool none = pred_index.ForEachMatch(X_f[i], box, tol, [&](const PoseIndex::Entry& e) {
+          return !TrunkPosesMatch(preds[e.item], X_f[i], match);
         });
-        if (!none) keep_f[f] = 1;
+        if (!none) reached[i].store(1, std::memory_order_relaxed);
+      }
+      progress(end - begin);
+    });
+    open.clear();
+  }
+  const int64_t round = std::max(1, trunk.dv_samples);
+  PoseIndex open_index;
+  size_t indexed = 0;
+  for (int64_t s0 = 0; s0 < trunk.size() && !open.empty() && !kept_h.empty() && !cancelled; s0 += round) {
+    if (indexed == 0 || open.size() < indexed * 8 / 10) {
+      open_index.Build(fore, fore_cs, open, box, tol);
+      indexed = open.size();
+    }
+    const int64_t s1 = std::min<int64_t>(trunk.size(), s0 + round);
+    ParallelFor(threads, static_cast<int64_t>(kept_h.size()), 64, control, &cancelled, [&](int64_t begin, int64_t end) {
+      for (int64_t k = begin; k < end; ++k) {
+        for (int64_t s = s0; s < s1; ++s) {
+          const Transform X = X_h[k] * trunk.X_HF[order[s]];
+          open_index.ForEachMatch(X, box, tol, [&](const PoseIndex::Entry& e) {
+            if (!reached[e.item].load(std::memory_order_relaxed) && TrunkPosesMatch(X, X_f[e.item], match)) {
+              reached[e.item].store(1, std::memory_order_relaxed);
+            }
+            return true;
+          });
+        }
       }
     });
     std::vector<uint32_t> still;
     for (uint32_t f : open)
-      if (!keep_f[f]) still.push_back(f);
+      if (!reached[f].load(std::memory_order_relaxed)) still.push_back(f);
     progress(static_cast<int64_t>(open.size() - still.size()));
     open.swap(still);
   }
+  std::vector<uint8_t> keep_f(nf, 0);
+  for (int64_t i = 0; i < nf; ++i) keep_f[i] = reached[i].load(std::memory_order_relaxed);
   if (cancelled || control.IsCancelled()) return absl::CancelledError("trunk constraint cancelled");
   TrunkConstraintStats st;
   st.hind_before = nh;

@@ -1,6 +1,7 @@
 #include "server/job_runner.h"
 
 #include <chrono>
+#include <functional>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
@@ -66,18 +67,19 @@ void FillOrganize(const LimbSpace& space, const ConstrainedSpace& cs, double sec
   o->set_seconds(seconds);
 }
 
-void FillGait(const Limb& limb, const PathResult& path, const AnimationResult& anim, const Trackway& tw,
-              v1::GaitResult* g) {
-  g->set_fitness(path.ga.best_fitness);
+// One system's gait: the GA run (convergence, evaluations), its error terms
+// and candidate size, its animation, observables and trackway.
+void FillGait(const Limb& limb, const GaResult& ga, const ErrorTerms& terms, int bits, const GaitAnimation& a,
+              const GaitObservables& ob, const Trackway& tw, v1::GaitResult* g) {
+  g->set_fitness(ga.best_fitness);
   v1::ErrorTerms* e = g->mutable_error_terms();
-  e->set_pitch(path.terms.pitch);
-  e->set_yaw(path.terms.yaw);
-  e->set_roll(path.terms.roll);
-  e->set_vertical(path.terms.vertical);
-  e->set_lateral(path.terms.lateral);
-  e->set_fdof(path.terms.fdof);
-  e->set_total(path.terms.Total());
-  const GaitObservables& ob = anim.observables;
+  e->set_pitch(terms.pitch);
+  e->set_yaw(terms.yaw);
+  e->set_roll(terms.roll);
+  e->set_vertical(terms.vertical);
+  e->set_lateral(terms.lateral);
+  e->set_fdof(terms.fdof);
+  e->set_total(terms.Total());
   v1::Observables* o = g->mutable_observables();
   o->set_pitch_deg(ob.pitch_deg);
   o->set_yaw_deg(ob.yaw_deg);
@@ -93,7 +95,6 @@ void FillGait(const Limb& limb, const PathResult& path, const AnimationResult& a
       x->set_unit(ComputeExcursion(fd).translational ? "cm" : "deg");
     }
   }
-  const GaitAnimation& a = anim.animation;
   const char* events[5] = {"RD", "RLU", "RLD", "RU", "MID_SWING"};
   const uint32_t samples[4] = {a.rd_sample, a.rlu_sample, a.rld_sample, a.ru_sample};
   for (int k = 0; k < 5; ++k) {
@@ -104,14 +105,14 @@ void FillGait(const Limb& limb, const PathResult& path, const AnimationResult& a
     if (k < 4) kf->set_sample(samples[k]);
   }
   v1::Convergence* c = g->mutable_convergence();
-  for (size_t i = 0; i < path.ga.trace.iteration.size(); ++i) {
-    c->add_iteration(static_cast<uint32_t>(path.ga.trace.iteration[i]));
-    c->add_best_fitness(path.ga.trace.best[i]);
-    c->add_mean_fitness(path.ga.trace.mean[i]);
+  for (size_t i = 0; i < ga.trace.iteration.size(); ++i) {
+    c->add_iteration(static_cast<uint32_t>(ga.trace.iteration[i]));
+    c->add_best_fitness(ga.trace.best[i]);
+    c->add_mean_fitness(ga.trace.mean[i]);
   }
-  g->set_candidate_bits(static_cast<uint32_t>(path.bits_rd + path.bits_rlu));
-  g->set_evaluations(static_cast<uint64_t>(path.ga.evaluations));
-  g->set_best_iteration(static_cast<uint32_t>(path.ga.best_iteration));
+  g->set_candidate_bits(static_cast<uint32_t>(bits));
+  g->set_evaluations(static_cast<uint64_t>(ga.evaluations));
+  g->set_best_iteration(static_cast<uint32_t>(ga.best_iteration));
   v1::TrackwayResult* t = g->mutable_trackway();
   for (const Vec3& p : tw.right_prints_cm) {
     v1::Vec3* q = t->add_right_prints_cm();
@@ -149,9 +150,230 @@ absl::StatusOr<SingleFlight::Lease> LeaseFor(const RunOptions& o, const char* st
   return lease;
 }
 
+// One cached stage: under a single-flight lease on `key`, a cache hit is
+// decoded with `decode` (an undecodable entry is dropped, with a warning, and
+// recomputed); a miss runs `compute` and stores `encode()` under `key` with
+// `parent` as the entry it derives from.
+absl::Status CachedStage(const RunOptions& o, const char* kind, const std::string& key, const std::string& parent,
+                         const std::function<absl::Status(std::string_view)>& decode,
+                         const std::function<absl::Status()>& compute, const std::function<std::string()>& encode,
+                         bool* cached) {
+  *cached = false;
+  absl::StatusOr<SingleFlight::Lease> lease = LeaseFor(o, kind, key);
+  if (!lease.ok()) return lease.status();
+  if (o.cache) {
+    absl::StatusOr<std::optional<std::string>> blob = o.cache->Get(kind, key);
+    if (!blob.ok()) return blob.status();
+    if (*blob) {
+      if (absl::Status s = decode(**blob); s.ok()) {
+        *cached = true;
+      } else {
+        spdlog::warn("cache: {} entry {} undecodable ({}); recomputing", kind, key.substr(0, 12),
+                     std::string(s.message()));
+        (void)o.cache->Erase(key);
+      }
+    }
+  }
+  if (!*cached) {
+    if (absl::Status s = compute(); !s.ok()) return s;
+    if (o.control.IsCancelled()) return absl::CancelledError(absl::StrCat(kind, ": cancelled"));
+    if (o.cache) {
+      if (absl::Status s = o.cache->Put(kind, key, parent, encode()); !s.ok()) return s;
+    }
+  }
+  lease->Release();
+  return absl::OkStatus();
+}
+
+// The quadrupedal job (§11): Explore and Organize for both pairs, Explore
+// Trunk Space, the trunk constraint (all four cached), Find Quad Path,
+// Animate and the exports.
+absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& options, int threads) {
+  const Model& model = job.model;
+  if (!model.fore || !model.trunk) return absl::FailedPreconditionError("quad: the model is not a quadruped");
+  const QuadSpec& spec = job.quad;
+  JobOutput out;
+  v1::JobResult& r = out.result;
+  r.set_model(model.name);
+  r.set_kind("quad");
+  v1::QuadResult* qr = r.mutable_quad();
+  Stopwatch clock;
+  auto stage_control = [&](const char* stage) {
+    StageControl c = options.control;
+    if (options.on_stage) {
+      options.on_stage(stage, 0.0);
+      c.on_progress = [cb = options.on_stage, stage](double f) { cb(stage, f); };
+    }
+    return c;
+  };
+  // Explore and Organize, per pair.
+  LimbSpace space[2];
+  ConstrainedSpace organized[2];
+  std::string explore_key[2], organize_key[2];
+  absl::StatusOr<OrganizeParams> hind_params = ResolveOrganizeParams(model.hind, spec.sampling, spec.hind_organize);
+  if (!hind_params.ok()) return hind_params.status();
+  const OrganizeSpec organize_spec[2] = {spec.hind_organize, ResolveForeOrganizeSpec(spec, *hind_params)};
+  const Limb* limbs[2] = {&model.hind, &*model.fore};
+  const char* explore_stage[2] = {"explore", "explore_fore"};
+  const char* organize_stage[2] = {"organize", "organize_fore"};
+  for (int k = 0; k < 2; ++k) {
+    const Limb& limb = *limbs[k];
+    explore_key[k] = Sha256Hex(CanonicalExploreInputs(limb, spec.sampling));
+    bool cached = false;
+    if (options.on_stage) options.on_stage(explore_stage[k], 0.0);
+    absl::Status s = CachedStage(
+        options, "explore", explore_key[k], "", [&](std::string_view b) { return DecodeLimbSpace(b, &space[k]); },
+        [&] { return RunExploreStage(limb, spec.sampling, threads, stage_control(explore_stage[k]), &space[k]); },
+        [&] { return EncodeLimbSpace(space[k]); }, &cached);
+    if (!s.ok()) return s;
+    const double t = clock.Lap();
+    FillExplore(limb, space[k], t, threads, k == 0 ? r.mutable_explore() : qr->mutable_fore_explore());
+    (k == 0 ? r.mutable_explore() : qr->mutable_fore_explore())->set_cache_key(explore_key[k]);
+    AddStage(&r, explore_stage[k], t, cached);
+  }
+  for (int k = 0; k < 2; ++k) {
+    const Limb& limb = *limbs[k];
+    absl::StatusOr<OrganizeParams> params = ResolveOrganizeParams(limb, spec.sampling, organize_spec[k]);
+    if (!params.ok()) return params.status();
+    organize_key[k] = Sha256Hex(CanonicalOrganizeInputs(*params, explore_key[k]));
+    bool cached = false;
+    if (options.on_stage) options.on_stage(organize_stage[k], 0.0);
+    absl::Status s = CachedStage(
+        options, "organize", organize_key[k], explore_key[k],
+        [&](std::string_view b) {
+          absl::Status d = DecodeConstrainedSpace(b, &organized[k]);
+          if (d.ok() && organized[k].explored_count != space[k].size()) return absl::DataLossError("size mismatch");
+          return d;
+        },
+        [&] {
+          OrganizeParams p = *params;
+          p.threads = threads;
+          p.control = stage_control(organize_stage[k]);
+          absl::Status o = OrganizeSpace(space[k], p, &organized[k]);
+          if (!o.ok() && k == 1) {
+            return absl::Status(o.code(), absl::StrCat("fore pair: ", std::string(o.message()),
+                                                       " (the fore parameters are quad.fore.*)"));
+          }
+          return o;
+        },
+        [&] { return EncodeConstrainedSpace(organized[k]); }, &cached);
+    if (!s.ok()) return s;
+    const double t = clock.Lap();
+    FillOrganize(space[k], organized[k], t, k == 0 ? r.mutable_organize() : qr->mutable_fore_organize());
+    (k == 0 ? r.mutable_organize() : qr->mutable_fore_organize())->set_cache_key(organize_key[k]);
+    AddStage(&r, organize_stage[k], t, cached);
+  }
+  // Explore Trunk Space.
+  TrunkSpace trunk;
+  const std::string trunk_key = Sha256Hex(CanonicalTrunkInputs(*model.trunk, space[0].hip_height_cm,
+                                                               space[1].hip_height_cm, spec.trunk_sampling));
+  {
+    bool cached = false;
+    if (options.on_stage) options.on_stage("explore_trunk", 0.0);
+    absl::Status s = CachedStage(
+        options, "trunk", trunk_key, "", [&](std::string_view b) { return DecodeTrunkSpace(b, &trunk); },
+        [&] { return RunExploreTrunkStage(model, space[0], space[1], spec.trunk_sampling, &trunk); },
+        [&] { return EncodeTrunkSpace(trunk); }, &cached);
+    if (!s.ok()) return s;
+    AddStage(&r, "explore_trunk", clock.Lap(), cached);
+  }
+  // The trunk constraint.
+  ConstrainedSpace pruned[2];
+  const TrunkMatch match = ResolveTrunkMatch(spec, organized[0], organized[1]);
+  const std::string tc_key =
+      Sha256Hex(CanonicalTrunkConstraintInputs(match, organize_key[0], organize_key[1], trunk_key));
+  TrunkConstraintStats stats;
+  {
+    bool cached = false;
+    if (options.on_stage) options.on_stage("trunk_constraint", 0.0);
+    absl::Status s = CachedStage(
+        options, "trunk_constraint", tc_key, organize_key[0],
+        [&](std::string_view b) { return DecodeConstrainedPair(b, &pruned[0], &pruned[1]); },
+        [&] {
+          return ApplyTrunkConstraint(space[0], organized[0], space[1], organized[1], trunk, match, threads,
+                                      stage_control("trunk_constraint"), &pruned[0], &pruned[1], &stats);
+        },
+        [&] { return EncodeConstrainedPair(pruned[0], pruned[1]); }, &cached);
+    if (!s.ok()) return s;
+    if (cached) {
+      stats.hind_before = organized[0].ConstrainedCount();
+      stats.fore_before = organized[1].ConstrainedCount();
+      stats.hind_after = pruned[0].ConstrainedCount();
+      stats.fore_after = pruned[1].ConstrainedCount();
+    }
+    const double t = clock.Lap();
+    v1::TrunkResult* tr = qr->mutable_trunk();
+    tr->set_samples(static_cast<uint32_t>(trunk.size()));
+    tr->set_tolerance_deg(match.tolerance_rad * kRadToDeg);
+    tr->set_box_cm(match.box_cm);
+    tr->set_hind_before(static_cast<uint64_t>(stats.hind_before));
+    tr->set_hind_after(static_cast<uint64_t>(stats.hind_after));
+    tr->set_fore_before(static_cast<uint64_t>(stats.fore_before));
+    tr->set_fore_after(static_cast<uint64_t>(stats.fore_after));
+    tr->set_seconds(t);
+    tr->set_cache_key(tc_key);
+    AddStage(&r, "trunk_constraint", t, cached);
+  }
+  // Find Quad Path.
+  absl::StatusOr<QuadPathResult> path =
+      RunFindQuadPathStage(space[0], pruned[0], space[1], pruned[1], trunk, spec, stage_control("find_path"));
+  if (!path.ok()) return path.status();
+  const double t_path = clock.Lap();
+  AddStage(&r, "find_path", t_path, false);
+  // Animate.
+  if (options.on_stage) options.on_stage("animate", 0.0);
+  if (options.control.IsCancelled()) return absl::CancelledError("animate: cancelled");
+  absl::StatusOr<QuadAnimationResult> anim =
+      RunAnimateQuadStage(model, space[0], pruned[0], space[1], pruned[1], trunk, *path, spec);
+  if (!anim.ok()) return anim.status();
+  const QuadAnimation& qa = anim->animation;
+  const Trackway pes = ComputeTrackway(qa.hind);
+  Trackway manus = ComputeTrackway(qa.fore);
+  // Manus prints in the world: the fore system's placement (its right print
+  // lands at p, so no stride shift for it; a left print before p moves back).
+  for (Vec3& p : manus.right_prints_cm) p.z += qa.fore_offset_z_cm;
+  for (Vec3& p : manus.left_prints_cm) {
+    p.z += qa.fore_offset_z_cm;
+    if (qa.phase_frames + qa.fore.frames / 2 >= qa.fore.frames) p.z -= qa.fore.timing.stride_cm;
+  }
+  const double t_anim = clock.Lap();
+  AddStage(&r, "animate", t_anim, false);
+  FillGait(model.hind, path->ga, path->hind_terms, path->bits, qa.hind, anim->hind_observables, pes, r.mutable_gait());
+  r.mutable_gait()->set_find_path_seconds(t_path);
+  r.mutable_gait()->set_animate_seconds(t_anim);
+  FillGait(*model.fore, path->ga, path->fore_terms, path->bits, qa.fore, anim->fore_observables, manus,
+           qr->mutable_fore_gait());
+  v1::TrunkObservables* to = qr->mutable_trunk_observables();
+  to->set_dorsoventral_deg(anim->trunk_observables.dorsoventral_deg);
+  to->set_mediolateral_deg(anim->trunk_observables.mediolateral_deg);
+  to->set_roll_deg(anim->trunk_observables.roll_deg);
+  to->set_length_change_cm(anim->trunk_observables.length_change_cm);
+  qr->set_ipsilateral_phase(qa.ipsilateral_phase);
+  qr->set_memoised_lists(path->memoised_lists);
+
+  const std::string title = absl::StrCat(model.display_name.empty() ? model.name : model.display_name, ", quadrupedal walk");
+  out.exports = {
+      {"animation.json", AnimationJson(model.name, "quad", job.cycle_seconds, qa.track)},
+      {"animation.csv", SkeletonTrackCsv(qa.track)},
+      {"animation.bvh", QuadAnimationBvh(model.hind, *model.fore, qa.Frames(), job.cycle_seconds)},
+      {"key_poses.svg", SkeletonKeyPosesSvg(absl::StrCat(title, ": key poses"), qa.track)},
+      {"trackway.svg", QuadTrackwaySvg(absl::StrCat(title, ": trackway"), pes, manus)},
+      {"convergence.svg", ConvergenceSvg(absl::StrCat(title, ": GA convergence"), path->ga.trace)},
+      {"space.svg", SpaceSvg(absl::StrCat(title, ": hind constrained LROM space"), space[0], pruned[0])},
+      {"space_fore.svg", SpaceSvg(absl::StrCat(title, ": fore constrained LROM space"), space[1], pruned[1])},
+  };
+  for (const auto& [name, text] : out.exports) r.add_exports(name);
+  AddStage(&r, "export", clock.Lap(), false);
+  return out;
+}
+
 }  // namespace
 
 absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& options) {
+  if (job.is_quad) {
+    return RunQuadJob(job, options,
+                      options.threads > 0 ? options.threads : static_cast<int>(std::thread::hardware_concurrency()));
+  }
   absl::StatusOr<const Limb*> limb_or = job.model.GetLimb(job.limb);
   if (!limb_or.ok()) return limb_or.status();
   const Limb& limb = **limb_or;
@@ -160,6 +382,7 @@ absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& optio
   v1::JobResult& r = out.result;
   r.set_model(job.model.name);
   r.set_limb(std::string(LimbKindName(job.limb)));
+  r.set_kind("biped");
   Stopwatch clock;
   // A copy of the control per stage whose progress names the stage.
   auto stage_control = [&](const char* stage) {
@@ -258,7 +481,8 @@ absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& optio
   const Trackway tw = ComputeTrackway(anim->animation);
   const double t_anim = clock.Lap();
   AddStage(&r, "animate", t_anim, false);
-  FillGait(limb, *path, *anim, tw, r.mutable_gait());
+  FillGait(limb, path->ga, path->terms, path->bits_rd + path->bits_rlu, anim->animation, anim->observables, tw,
+           r.mutable_gait());
   r.mutable_gait()->set_find_path_seconds(t_path);
   r.mutable_gait()->set_animate_seconds(t_anim);
 

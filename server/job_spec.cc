@@ -43,7 +43,7 @@ v1::FieldViolation Violation(std::string field, std::string description) {
   return v;
 }
 
-void CheckRange(bool has, double value, double lo_exclusive, double hi_inclusive, const char* field,
+void CheckRange(bool has, double value, double lo_exclusive, double hi_inclusive, const std::string& field,
                 std::vector<v1::FieldViolation>* out) {
   if (!has) return;
   if (!std::isfinite(value) || !(value > lo_exclusive) || value > hi_inclusive) {
@@ -52,7 +52,7 @@ void CheckRange(bool has, double value, double lo_exclusive, double hi_inclusive
 }
 
 // Range check with both ends inclusive ([lo, hi]) or exclusive ((lo, hi)).
-void CheckClosed(bool has, double value, double lo, double hi, bool open, const char* field,
+void CheckClosed(bool has, double value, double lo, double hi, bool open, const std::string& field,
                  std::vector<v1::FieldViolation>* out) {
   if (!has) return;
   const bool ok = std::isfinite(value) && (open ? (value > lo && value < hi) : (value >= lo && value <= hi));
@@ -67,21 +67,28 @@ void Set(bool has, T value, T* out) {
   if (has) *out = value;
 }
 
-void ResolveBiped(const v1::JobSpec& spec, ResolvedJob* job, std::vector<v1::FieldViolation>* v) {
-  const v1::OrganizeParams& o = spec.organize();
-  OrganizeSpec& os = job->biped.organize;
-  CheckClosed(o.has_duty_factor(), o.duty_factor(), 0.5, 1.0, true, "organize.duty_factor", v);
-  CheckRange(o.has_tolerance_deg(), o.tolerance_deg(), 0, 45, "organize.tolerance_deg", v);
-  CheckRange(o.has_step_length_hip_heights(), o.step_length_hip_heights(), 0, 10, "organize.step_length_hip_heights", v);
-  CheckRange(o.has_step_length_cm(), o.step_length_cm(), 0, 10000, "organize.step_length_cm", v);
-  CheckClosed(o.has_step_width_cm(), o.step_width_cm(), 0, 10000, false, "organize.step_width_cm", v);
-  CheckClosed(o.has_box_count(), o.box_count(), 2, 1000, false, "organize.box_count", v);
+// Checks and applies one OrganizeParams message; `prefix` names it in the
+// violations ("organize", "quad.hind", "quad.fore").
+void ResolveOrganize(const v1::OrganizeParams& o, const std::string& prefix, OrganizeSpec* out,
+                     std::vector<v1::FieldViolation>* v) {
+  OrganizeSpec& os = *out;
+  const std::string p = prefix + ".";
+  CheckClosed(o.has_duty_factor(), o.duty_factor(), 0.5, 1.0, true, p + "duty_factor", v);
+  CheckRange(o.has_tolerance_deg(), o.tolerance_deg(), 0, 45, p + "tolerance_deg", v);
+  CheckRange(o.has_step_length_hip_heights(), o.step_length_hip_heights(), 0, 10, p + "step_length_hip_heights", v);
+  CheckRange(o.has_step_length_cm(), o.step_length_cm(), 0, 10000, p + "step_length_cm", v);
+  CheckClosed(o.has_step_width_cm(), o.step_width_cm(), 0, 10000, false, p + "step_width_cm", v);
+  CheckClosed(o.has_box_count(), o.box_count(), 2, 1000, false, p + "box_count", v);
   Set(o.has_duty_factor(), o.duty_factor(), &os.duty_factor);
   if (o.has_tolerance_deg()) os.tolerance_deg = o.tolerance_deg();
   if (o.has_step_length_hip_heights()) os.step_length_hip_heights = o.step_length_hip_heights();
   if (o.has_step_length_cm()) os.step_length_cm = o.step_length_cm();
   if (o.has_step_width_cm()) os.step_width_cm = o.step_width_cm();
   Set(o.has_box_count(), static_cast<int>(o.box_count()), &os.box_count);
+}
+
+void ResolveBiped(const v1::JobSpec& spec, ResolvedJob* job, std::vector<v1::FieldViolation>* v) {
+  ResolveOrganize(spec.organize(), "organize", &job->biped.organize, v);
 
   const v1::GaParams& g = spec.ga();
   GaParams& gp = job->biped.find_path.ga;
@@ -149,6 +156,42 @@ absl::StatusOr<v1::JobSpec> ParseJobSpecJson(std::string_view json) {
   return InvalidArgumentWithViolations({Violation(field, description)});
 }
 
+// The quadrupedal spec: the top-level explore, organize (hind default), ga
+// and animate, with quad.* on top.
+void ResolveQuad(const v1::JobSpec& spec, ResolvedJob* job, std::vector<v1::FieldViolation>* v) {
+  const v1::QuadParams& q = spec.quad();
+  QuadSpec& qs = job->quad;
+  job->is_quad = true;
+  if (!spec.limb().empty()) v->push_back(Violation("limb", "must be empty for a quadrupedal job (quad is set)"));
+  if (spec.explore_only()) v->push_back(Violation("explore_only", "not available for a quadrupedal job"));
+  qs.sampling = job->sampling;
+  qs.hind_organize = job->biped.organize;
+  ResolveOrganize(q.hind(), "quad.hind", &qs.hind_organize, v);
+  ResolveOrganize(q.fore(), "quad.fore", &qs.fore_organize, v);
+  qs.find_path = job->biped.find_path;
+  qs.animate = job->biped.animate;
+  if (q.has_ipsilateral_phase()) {
+    if (!(q.ipsilateral_phase() >= 0 && q.ipsilateral_phase() < 1)) {
+      v->push_back(Violation("quad.ipsilateral_phase", absl::StrCat("must be in [0, 1), got ", q.ipsilateral_phase())));
+    }
+    qs.ipsilateral_phase = q.ipsilateral_phase();
+  }
+  CheckRange(q.has_trunk_tolerance_deg(), q.trunk_tolerance_deg(), 0, 45, "quad.trunk_tolerance_deg", v);
+  if (q.has_trunk_tolerance_deg()) qs.trunk_tolerance_deg = q.trunk_tolerance_deg();
+  CheckRange(q.has_trunk_box_cm(), q.trunk_box_cm(), 0, 10000, "quad.trunk_box_cm", v);
+  if (q.has_trunk_box_cm()) qs.trunk_box_cm = q.trunk_box_cm();
+  CheckClosed(q.has_trunk_mediolateral_samples(), q.trunk_mediolateral_samples(), 1, 201, false,
+              "quad.trunk_mediolateral_samples", v);
+  CheckClosed(q.has_trunk_dorsoventral_samples(), q.trunk_dorsoventral_samples(), 1, 201, false,
+              "quad.trunk_dorsoventral_samples", v);
+  Set(q.has_trunk_mediolateral_samples(), static_cast<int>(q.trunk_mediolateral_samples()),
+      &qs.trunk_sampling.mediolateral_samples);
+  Set(q.has_trunk_dorsoventral_samples(), static_cast<int>(q.trunk_dorsoventral_samples()),
+      &qs.trunk_sampling.dorsoventral_samples);
+  CheckRange(q.has_fore_target_height_cm(), q.fore_target_height_cm(), 0, 100000, "quad.fore_target_height_cm", v);
+  if (q.has_fore_target_height_cm()) qs.fore_target_height_cm = q.fore_target_height_cm();
+}
+
 absl::StatusOr<ResolvedJob> ResolveJobSpec(const v1::JobSpec& spec, bool allow_model_paths,
                                            const ModelRegistry* models) {
   std::vector<v1::FieldViolation> violations;
@@ -180,6 +223,7 @@ absl::StatusOr<ResolvedJob> ResolveJobSpec(const v1::JobSpec& spec, bool allow_m
 
   ResolveBiped(spec, &job, &violations);
   job.biped.sampling = job.sampling;
+  if (spec.has_quad()) ResolveQuad(spec, &job, &violations);
 
   if (spec.model().empty()) {
     violations.push_back(Violation("model", "required: a built-in or uploaded model name (or sha256)"));
@@ -196,6 +240,10 @@ absl::StatusOr<ResolvedJob> ResolveJobSpec(const v1::JobSpec& spec, bool allow_m
         violations.push_back(Violation("model", std::string(model.status().message())));
       } else {
         job.model = *std::move(model);
+        if (job.is_quad && !job.model.IsQuadruped()) {
+          violations.push_back(Violation("quad", absl::StrCat("model '", job.model.name,
+                                                              "' is a biped: a quadrupedal job needs fore limbs and a trunk")));
+        }
         if (job.limb == LimbKind::kFore && !job.model.IsQuadruped()) {
           violations.push_back(Violation("limb", absl::StrCat("model '", job.model.name, "' is a biped: it has no fore limb")));
         }

@@ -37,6 +37,10 @@ struct ResolvedJob {
   BipedSpec biped;             // organize, find path and animate (sampling duplicated above)
   bool explore_only = false;
   double cycle_seconds = 1.0;  // BVH playback
+  // A quadrupedal job (spec.quad present): both pairs and the trunk; `biped`
+  // then holds nothing the job uses, `quad` everything.
+  bool is_quad = false;
+  QuadSpec quad;
 };
 
 class ModelRegistry;

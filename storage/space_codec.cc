@@ -9,6 +9,8 @@ namespace {
 
 constexpr uint32_t kLimbSpaceMagic = 0x31534c47;        // "GLS1"
 constexpr uint32_t kConstrainedSpaceMagic = 0x31534347;  // "GCS1"
+constexpr uint32_t kTrunkSpaceMagic = 0x31535447;        // "GTS1"
+constexpr uint32_t kConstrainedPairMagic = 0x31504347;   // "GCP1"
 
 class Writer {
  public:
@@ -146,6 +148,65 @@ absl::Status DecodeConstrainedSpace(std::string_view bytes, ConstrainedSpace* ou
   c.dual_support_slices = ds;
   *out = std::move(c);
   return absl::OkStatus();
+}
+
+std::string EncodeTrunkSpace(const TrunkSpace& t) {
+  Writer w;
+  w.Put(kTrunkSpaceMagic);
+  w.Put<int32_t>(t.ml_samples), w.Put<int32_t>(t.dv_samples), w.Put<int32_t>(t.vertebra_count);
+  w.Put(t.length_cm), w.Put(t.p_HF0_cm.x), w.Put(t.p_HF0_cm.y), w.Put(t.p_HF0_cm.z), w.Put(t.max_reach_cm);
+  w.PutVec(t.ml_value), w.PutVec(t.dv_value);
+  std::vector<double> m;
+  m.reserve(t.X_HF.size() * 12);
+  for (const Transform& X : t.X_HF) {
+    m.insert(m.end(), X.R.m.begin(), X.R.m.end());
+    m.insert(m.end(), {X.p.x, X.p.y, X.p.z});
+  }
+  w.PutVec(m);
+  return w.Take();
+}
+
+absl::Status DecodeTrunkSpace(std::string_view bytes, TrunkSpace* out) {
+  Reader r(bytes);
+  TrunkSpace t;
+  uint32_t magic = 0;
+  std::vector<double> m;
+  bool ok = r.Get(&magic) && magic == kTrunkSpaceMagic && r.Get(&t.ml_samples) && r.Get(&t.dv_samples) &&
+            r.Get(&t.vertebra_count) && r.Get(&t.length_cm) && r.Get(&t.p_HF0_cm.x) && r.Get(&t.p_HF0_cm.y) &&
+            r.Get(&t.p_HF0_cm.z) && r.Get(&t.max_reach_cm) && r.GetVec(&t.ml_value) && r.GetVec(&t.dv_value) &&
+            r.GetVec(&m) && r.Done();
+  ok = ok && t.ml_samples > 0 && t.dv_samples > 0 && t.ml_value.size() == static_cast<size_t>(t.ml_samples) &&
+       t.dv_value.size() == static_cast<size_t>(t.dv_samples) &&
+       m.size() == static_cast<size_t>(t.ml_samples) * t.dv_samples * 12;
+  if (!ok) return absl::DataLossError("cache: malformed trunk-space blob");
+  t.X_HF.resize(m.size() / 12);
+  for (size_t k = 0; k < t.X_HF.size(); ++k) {
+    std::copy(m.begin() + 12 * k, m.begin() + 12 * k + 9, t.X_HF[k].R.m.begin());
+    t.X_HF[k].p = {m[12 * k + 9], m[12 * k + 10], m[12 * k + 11]};
+  }
+  *out = std::move(t);
+  return absl::OkStatus();
+}
+
+std::string EncodeConstrainedPair(const ConstrainedSpace& hind, const ConstrainedSpace& fore) {
+  const std::string a = EncodeConstrainedSpace(hind), b = EncodeConstrainedSpace(fore);
+  Writer w;
+  w.Put(kConstrainedPairMagic);
+  w.Put<uint64_t>(a.size());
+  std::string out = w.Take();
+  return out + a + b;
+}
+
+absl::Status DecodeConstrainedPair(std::string_view bytes, ConstrainedSpace* hind, ConstrainedSpace* fore) {
+  Reader r(bytes);
+  uint32_t magic = 0;
+  uint64_t n = 0;
+  constexpr size_t kHeader = sizeof(uint32_t) + sizeof(uint64_t);
+  if (!(r.Get(&magic) && magic == kConstrainedPairMagic && r.Get(&n)) || n > bytes.size() - kHeader) {
+    return absl::DataLossError("cache: malformed constrained-pair blob");
+  }
+  if (absl::Status s = DecodeConstrainedSpace(bytes.substr(kHeader, n), hind); !s.ok()) return s;
+  return DecodeConstrainedSpace(bytes.substr(kHeader + n), fore);
 }
 
 }  // namespace gaga

@@ -11,6 +11,7 @@
 #include "absl/status/status.h"
 #include "core/explore.h"
 #include "core/organize.h"
+#include "core/trunk.h"
 
 namespace gaga {
 
@@ -19,6 +20,14 @@ absl::Status DecodeLimbSpace(std::string_view bytes, LimbSpace* out);
 
 std::string EncodeConstrainedSpace(const ConstrainedSpace& cs);
 absl::Status DecodeConstrainedSpace(std::string_view bytes, ConstrainedSpace* out);
+
+// The trunk space (its sample transforms and grid).
+std::string EncodeTrunkSpace(const TrunkSpace& trunk);
+absl::Status DecodeTrunkSpace(std::string_view bytes, TrunkSpace* out);
+
+// The hind and fore constrained spaces after the trunk constraint, one blob.
+std::string EncodeConstrainedPair(const ConstrainedSpace& hind, const ConstrainedSpace& fore);
+absl::Status DecodeConstrainedPair(std::string_view bytes, ConstrainedSpace* hind, ConstrainedSpace* fore);
 
 }  // namespace gaga
 
