@@ -7,7 +7,9 @@
 // scan over every fore sample, measured in the same run.
 #include <chrono>
 #include <cstdio>
+#include <algorithm>
 #include <string>
+#include <vector>
 
 #include "core/pipeline.h"
 #include "server/model_io.h"
@@ -76,5 +78,60 @@ int main(int argc, char** argv) {
               anim->animation.hind.max_stance_slip_cm, anim->animation.fore.max_stance_slip_cm,
               anim->trunk_observables.length_change_cm, anim->trunk_observables.dorsoventral_deg,
               anim->trunk_observables.mediolateral_deg);
+  // Fore candidate lists for a subsample of hind pairs: the PoseIndex lists
+  // of a fresh problem against a brute-force scan of every fore back sample
+  // for every trunk sample (the same rule and choice).
+  {
+    QuadProblemParams qp;
+    qp.weights = spec.find_path.weights;
+    qp.hind_target_height_cm = hind.hip_height_cm;
+    qp.fore_target_height_cm = fore.hip_height_cm;
+    qp.ipsilateral_phase = spec.ipsilateral_phase;
+    qp.match = ResolveTrunkMatch(spec, hind_cs, fore_cs);
+    absl::StatusOr<QuadProblem> fresh = QuadProblem::Build(hind, hind_tc, fore, fore_tc, trunk, qp);
+    check(fresh.status());
+    absl::StatusOr<BipedProblem> fore_problem =
+        BipedProblem::Build(fore, fore_tc, qp.weights, qp.fore_target_height_cm);
+    check(fore_problem.status());
+    Rng rng(7);
+    const int n = 20;
+    std::vector<BipedProblem::Pair> pairs;
+    absl::StatusOr<BipedProblem> hind_problem = BipedProblem::Build(hind, hind_tc, qp.weights, qp.hind_target_height_cm);
+    check(hind_problem.status());
+    while (static_cast<int>(pairs.size()) < n) {
+      const BipedProblem::Pair p = hind_problem->Decode(rng.Next() & ((uint64_t{1} << hind_problem->bits()) - 1));
+      if (p.rlu != kNoSample) pairs.push_back(p);
+    }
+    const double a0 = Now();
+    size_t indexed = 0;
+    for (const auto& p : pairs) indexed += fresh->ForeRdList(p).size();
+    const double a1 = Now();
+    size_t brute = 0;
+    std::vector<Transform> poses(fore_tc.samples.size());
+    for (size_t i = 0; i < poses.size(); ++i) poses[i] = BodyPose(fore, fore_tc, fore_tc.samples[i]);
+    for (const auto& p : pairs) {
+      const Transform H = HindBodyPoseAt(hind, hind_tc, p, spec.ipsilateral_phase);
+      std::vector<uint32_t> list;
+      for (const Transform& X_HF : trunk.X_HF) {
+        const Transform X = H * X_HF;
+        uint32_t best = kNoSample;
+        for (uint32_t b : fore_tc.back) {
+          if (!TrunkPosesMatch(X, poses[b], qp.match)) continue;
+          if (best == kNoSample || fore_problem->SampleError(b) < fore_problem->SampleError(best) ||
+              (fore_problem->SampleError(b) == fore_problem->SampleError(best) && b < best))
+            best = b;
+        }
+        if (best != kNoSample) list.push_back(best);
+      }
+      std::sort(list.begin(), list.end());
+      list.erase(std::unique(list.begin(), list.end()), list.end());
+      brute += list.size();
+    }
+    const double a2 = Now();
+    std::printf("  fore RD lists, %d hind pairs: indexed %.4f s (%.2f ms/list), brute force %.3f s (%.1f ms/list): "
+                "%.0fx; list entries %zu vs %zu%s\n",
+                n, a1 - a0, 1e3 * (a1 - a0) / n, a2 - a1, 1e3 * (a2 - a1) / n, (a2 - a1) / (a1 - a0), indexed, brute,
+                indexed == brute ? " (equal)" : " (DIFFER)");
+  }
   return 0;
 }

@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <random>
+#include <span>
 
 #include "absl/strings/str_cat.h"
 #include "server/job_runner.h"
@@ -36,6 +37,11 @@ struct StageSpan {
 };
 constexpr StageSpan kSpans[] = {
     {"explore", 0.0, 0.15}, {"organize", 0.15, 0.25}, {"find_path", 0.40, 0.55}, {"animate", 0.95, 0.05}};
+// A quadrupedal job: both pairs' spaces, the trunk constraint, Find Quad Path.
+constexpr StageSpan kQuadSpans[] = {{"explore", 0.0, 0.03},         {"explore_fore", 0.03, 0.07},
+                                    {"organize", 0.10, 0.03},       {"organize_fore", 0.13, 0.07},
+                                    {"explore_trunk", 0.20, 0.0},   {"trunk_constraint", 0.20, 0.35},
+                                    {"find_path", 0.55, 0.43},      {"animate", 0.98, 0.02}};
 
 absl::StatusOr<v1::Job> ParseJob(const JobRow& row) {
   v1::Job job;
@@ -222,7 +228,8 @@ void JobManager::RunOne(const std::string& id) {
     opts.on_stage = [this, a](const char* stage, double f) {
       std::lock_guard lock(mu_);
       double begin = 0, weight = 0;
-      for (const StageSpan& s : kSpans) {
+      const bool quad = a->job.spec().has_quad();
+      for (const StageSpan& s : quad ? std::span<const StageSpan>(kQuadSpans) : std::span<const StageSpan>(kSpans)) {
         if (std::string_view(s.stage) == stage) begin = s.begin, weight = s.weight;
       }
       const double fraction = begin + weight * std::clamp(f, 0.0, 1.0);

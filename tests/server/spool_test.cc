@@ -157,7 +157,8 @@ TEST_F(SpoolTest, AColdTaskComputesAndSharesItsSpacesAndMatchesRunBitForBit) {
   ASSERT_TRUE(task_result.ok()) << task_result.status();
   ASSERT_TRUE(task_result->has_gait());
   ExpectSameResult(run_result, *task_result, /*ignore_cached=*/false);
-  ASSERT_EQ(o.exports.size(), 6u);
+  ASSERT_EQ(o.exports.size(), static_cast<size_t>(run_result.exports_size()));
+  ASSERT_GE(o.exports.size(), 6u);
   for (const std::string& name : o.exports) {
     absl::StatusOr<std::string> exported = spool_->ReadExport("cold", name);
     ASSERT_TRUE(exported.ok()) << exported.status();

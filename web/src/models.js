@@ -120,7 +120,9 @@ export async function renderModels(name) {
   if (name) {
     el.append(h('p', {}, h('a', { href: '#/models' }, '\u2190 All models')));
     try {
-      const m = await modelsApi.get(name);
+      // GetModel returns a ModelResource: {summary, model}.
+      const res = await modelsApi.get(name);
+      const m = res.model || res;
       el.append(h('h1', {}, m.display_name || m.name), h('p', { class: 'muted' }, `${m.name}${m.source ? ` \u2014 ${m.source}` : ''}`),
         limbView('Hind', m.hind), limbView('Fore', m.fore),
         m.trunk ? h('section', { class: 'card' }, h('h2', {}, 'Trunk'), h('p', {},
