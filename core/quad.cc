@@ -144,7 +144,7 @@ void BestMatches(const PoseIndex& index, const std::vector<Transform>& poses, co
                  const TrunkSpace& trunk, const Transform& H, const TrunkMatch& match, std::vector<uint32_t>* out) {
   const size_t begin = out->size();
   const double r_pre = match.box_cm + 1e-3, tol_pre = match.tolerance_rad + 1e-5;
-  const double min_trace = 1 + 2 * std::cos(tol_pre);
+  const double min_trace = 1 + 2 * std::cos(tol_pre) - kPreMatchTraceSlack;
   const std::vector<PoseIndex::Entry>& entries = index.entries();
   for (const Transform& X_HF : trunk.X_HF) {
     const Transform X = H * X_HF;

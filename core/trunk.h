@@ -164,6 +164,13 @@ absl::Status PruneConstrainedSpace(const LimbSpace& space, const ConstrainedSpac
 
 // ---- implementation of the template
 
+// Slack of the float pre-test on the trace of Ra^T Rb: each float entry of R
+// is off by at most 2^-24 relative, so the trace by at most 3 * 2^-24 (about
+// 1.8e-7). Widening the angle by 1e-5 rad moves the threshold by only
+// 2 sin(tol) * 1e-5, too little below about 1 degree (an exact match could be
+// skipped at tol = 0.01 deg), hence this fixed margin.
+inline constexpr double kPreMatchTraceSlack = 1e-6;
+
 inline void PoseIndex::QueryVector(const Transform& X, double q[5], double Rq[9]) {
   q[0] = X.p.x;
   q[1] = X.p.y;
@@ -214,7 +221,7 @@ bool PoseIndex::ForEachMatch(const Transform& X, double r_cm, double tol, Visit&
   tol += 1e-5;
   double q[5], Rq[9];
   QueryVector(X, q, Rq);
-  const double min_trace = 1 + 2 * std::cos(tol);
+  const double min_trace = 1 + 2 * std::cos(tol) - kPreMatchTraceSlack;
   return ForEachCell(X, r_cm, tol, [&](int64_t, uint32_t begin, uint32_t end) {
     for (uint32_t k = begin; k < end; ++k) {
       if (PreMatch(entries_[k], q, Rq, r_cm, min_trace) && !visit(entries_[k])) return false;
