@@ -5,19 +5,19 @@
 // synthetic quadruped.
 #include "core/trunk.h"
 
+#include <gtest/gtest.h>
+
 #include <algorithm>
 #include <array>
 #include <atomic>
 #include <cmath>
 #include <cstdint>
-#include <numeric>
 #include <numbers>
+#include <numeric>
 #include <random>
 #include <set>
 #include <string>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 #include "core/pipeline.h"
 #include "tests/core/quad_fixture.h"
@@ -354,7 +354,7 @@ TEST(PoseIndex, ForEachMatchFindsExactlyTheBruteForceMatches) {
   ASSERT_EQ(index.size(), rp.items.size());
   // Query radii below, at and above the build radii (up to ten times), and
   // tolerances down to a fraction of a degree.
-  const std::vector<std::pair<double, double>> radii = {{build_r, build_tol}, {0.4, 0.01},  {2.5, 0.08}, {10.0, 0.3},
+  const std::vector<std::pair<double, double>> radii = {{build_r, build_tol}, {0.4, 0.01}, {2.5, 0.08}, {10.0, 0.3},
                                                         {0.3, 0.2},           {4.0, 0.02}, {0.5, 2e-3}, {0.5, 2e-4}};
   int64_t all_with = 0, all_without = 0;
   for (const auto& [r, tol] : radii) {
@@ -397,7 +397,7 @@ TEST(PoseIndex, ForEachMatchFindsExactlyTheBruteForceMatches) {
 TEST(PoseIndex, TheMatchRuleIsTheGeodesicAngleAndTheXyBox) {
   const Transform a{RotationFromEuler({0.1, -0.2, 0.05}), {1, 2, 3}};
   const Mat3 turn = RotationFromEuler({0.0, 0.0, 0.02});  // 0.02 rad about z
-  Transform b{a.R * turn, {1.9, 1.2, -400}};                // z far away: ignored
+  Transform b{a.R * turn, {1.9, 1.2, -400}};              // z far away: ignored
   EXPECT_NEAR(AngleBetween(a.R, b.R), 0.02, 1e-12);
   EXPECT_TRUE(TrunkPosesMatch(a, b, {0.021, 1.0}));
   EXPECT_TRUE(TrunkPosesMatch(b, a, {0.021, 1.0}));
@@ -416,7 +416,8 @@ TEST(PoseIndex, VisitStopsWhenTheCallbackReturnsFalse) {
   index.BuildFromPoses(rp.items, items, 2.0, 0.1);
   // A query on an item with wide radii meets many entries; stop at the third.
   int visits = 0;
-  const bool finished = index.ForEachMatch(rp.items[0], 20.0, 1.0, [&](const PoseIndex::Entry&) { return ++visits < 3; });
+  const bool finished =
+      index.ForEachMatch(rp.items[0], 20.0, 1.0, [&](const PoseIndex::Entry&) { return ++visits < 3; });
   EXPECT_FALSE(finished);
   EXPECT_EQ(visits, 3);
   int all = 0;
@@ -556,9 +557,7 @@ void ExpectSameSpace(const ConstrainedSpace& a, const ConstrainedSpace& b) {
 
 class TrunkConstraintTest : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() {
-    q_ = new OrganizedQuadruped(Organize(10));
-  }
+  static void SetUpTestSuite() { q_ = new OrganizedQuadruped(Organize(10)); }
   static void TearDownTestSuite() {
     delete q_;
     q_ = nullptr;
@@ -611,7 +610,8 @@ TEST_F(TrunkConstraintTest, SmallTrunkMatchesTheBruteForcePairing) {
   ASSERT_TRUE(q_->ok);
   TrunkSpace trunk;
   ASSERT_TRUE(RunExploreTrunkStage(q_->model, q_->hind, q_->fore, {5, 5}, &trunk).ok());
-  for (const TrunkMatch& m : {TrunkMatch{2 * kDegToRad, 2.0}, TrunkMatch{4 * kDegToRad, 0.5}, TrunkMatch{1 * kDegToRad, 4.0}}) {
+  for (const TrunkMatch& m :
+       {TrunkMatch{2 * kDegToRad, 2.0}, TrunkMatch{4 * kDegToRad, 0.5}, TrunkMatch{1 * kDegToRad, 4.0}}) {
     SCOPED_TRACE(::testing::Message() << "tolerance " << m.tolerance_rad << " rad, box " << m.box_cm << " cm");
     const int64_t kept = CheckAgainstBruteForce(q_->hind_cs, q_->fore_cs, trunk, m);
     EXPECT_LE(kept * trunk.size(), kFewPredictions);
@@ -639,7 +639,8 @@ TEST_F(TrunkConstraintTest, CancellationReturnsCancelled) {
   std::atomic<bool> cancel{true};
   StageControl control;
   control.cancelled = &cancel;
-  absl::Status s = ApplyTrunkConstraint(q_->hind, q_->hind_cs, q_->fore, q_->fore_cs, trunk, m, 2, control, &h, &f, nullptr);
+  absl::Status s =
+      ApplyTrunkConstraint(q_->hind, q_->hind_cs, q_->fore, q_->fore_cs, trunk, m, 2, control, &h, &f, nullptr);
   EXPECT_EQ(s.code(), absl::StatusCode::kCancelled) << s;
   // Raised from the first progress report, on one and two threads.
   for (int threads : {1, 2}) {
@@ -725,7 +726,8 @@ TEST_F(TrunkConstraintTest, PruneKeepsTheFlaggedSamplesAndRebuildsBackAndSlices)
   EXPECT_EQ(out.grid.box_cm, in.grid.box_cm);
   EXPECT_EQ(out.dual_support_slices, in.dual_support_slices);
   // Keeping nothing fails, naming the caller's prefix and the parameter.
-  const absl::Status s = PruneConstrainedSpace(q_->hind, in, std::vector<uint8_t>(n, 0), "trunk constraint (hind)", &out);
+  const absl::Status s =
+      PruneConstrainedSpace(q_->hind, in, std::vector<uint8_t>(n, 0), "trunk constraint (hind)", &out);
   EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_NE(s.message().find("trunk constraint (hind)"), std::string::npos) << s;
   EXPECT_NE(s.message().find("quad.trunk_tolerance_deg"), std::string::npos) << s;

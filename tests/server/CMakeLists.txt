@@ -46,3 +46,7 @@ target_link_libraries(space_route_test PRIVATE gaga_proto gRPC::grpc++ GTest::gt
 target_compile_definitions(space_route_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>")
 add_dependencies(space_route_test gaga-server)
 gtest_discover_tests(space_route_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)
+# Quadrupedal jobs through the in-process service: result, cache reuse across phases, bad input.
+add_executable(quad_job_test quad_job_test.cc)
+target_link_libraries(quad_job_test PRIVATE gaga_service GTest::gtest_main gaga_warnings)
+gtest_discover_tests(quad_job_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)
