@@ -30,10 +30,12 @@ struct QuadProblemParams {
 };
 
 // The hind body pose at stride time t (cm, rad), from the key poses of a hind
-// RD-RLU pair: RD at 0, RLU at beta - 0.5, RLD (the RD's sibling) at 0.5,
-// linear in x, y and the three body angles in between; for t in [0.5, 1) the
-// mirror image of the pose at t - 0.5 (the left limb's half-cycle). z is the
-// RD's (§11: the forward position at p is replaced by RD's).
+// RD-RLU pair: RD at 0, RLU at beta - 0.5, and (approached from below) RLD,
+// the RD's sibling, at 0.5; linear in x, y and the three body angles in
+// between. For t in [0.5, 1) it is the mirror image of the pose at t - 0.5
+// (the left limb's half-cycle), so at exactly 0.5 the mirrored RD, which the
+// sibling constraint keeps within the organize tolerance and box of RLD. z is
+// the RD's (§11: the forward position at p is replaced by RD's).
 Transform HindBodyPoseAt(const LimbSpace& hind, const ConstrainedSpace& hind_cs, BipedProblem::Pair pair, double t);
 
 // Find Quad Path's problem. Fitness is the §8 error of the hind pair plus that
@@ -123,7 +125,8 @@ absl::StatusOr<QuadPathResult> FindQuadPath(const QuadProblem& problem, const Ga
 
 // The four-limb cycle: the hind and fore bipedal animations (the fore one
 // shifted by p in time, so it loops at p, and moved along z so that its root
-// stays on average the trunk's neutral length ahead of the hind root), and the
+// stays on average the neutral trunk's forward extent, p_HF0.z, ahead of the
+// hind root), and the
 // trunk as a curve between the two roots.
 struct QuadAnimation {
   GaitAnimation hind, fore;

@@ -112,9 +112,9 @@ void PoseIndex::BuildFromPoses(const std::vector<Transform>& poses, const std::v
   raw.reserve(items.size());
   double lo[5], hi[5];
   for (int k = 0; k < 5; ++k) lo[k] = 1e300, hi[k] = -1e300;
-  for (size_t k = 0; k < items.size(); ++k) {
-    const Transform& X = poses[k];
-    const uint32_t item = items[k];
+  for (size_t n = 0; n < items.size(); ++n) {
+    const Transform& X = poses[n];
+    const uint32_t item = items[n];
     double q[5], Rq[9];
     QueryVector(X, q, Rq);
     Entry e;
@@ -127,8 +127,7 @@ void PoseIndex::BuildFromPoses(const std::vector<Transform>& poses, const std::v
     e.item = item;
     raw.push_back(e);
   }
-  // Cells two radii wide (a ball then crosses at most one cell boundary per
-  // axis), coarsened while the grid is too large.
+  // Cells kCellRadii radii wide, coarsened while the grid is too large.
   int64_t cells = 1;
   for (int k = 0; k < 5; ++k) cell_[k] = std::max(kCellRadii * (k < 2 ? r : a), 1e-9);
   for (int round = 0;; ++round) {
@@ -165,9 +164,9 @@ void PoseIndex::BuildFromPoses(const std::vector<Transform>& poses, const std::v
   for (int64_t c = 0; c < cells && rank; ++c) {
     auto first = entries_.begin() + cell_start_[c], last = entries_.begin() + cell_start_[c + 1];
     if (last - first < 2) continue;
-    std::sort(first, last, [rank](const Entry& a, const Entry& b) {
-      if ((*rank)[a.item] != (*rank)[b.item]) return (*rank)[a.item] < (*rank)[b.item];
-      return a.item < b.item;
+    std::sort(first, last, [rank](const Entry& x, const Entry& y) {
+      if ((*rank)[x.item] != (*rank)[y.item]) return (*rank)[x.item] < (*rank)[y.item];
+      return x.item < y.item;
     });
   }
 }
@@ -290,7 +289,7 @@ absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace&
   std::vector<uint32_t> open(all_f);
   // Few predictions: index them all once and look every fore sample up
   // (stopping at its first match); the rule is a symmetric distance.
-  if (!kept_h.empty() && kept_h.size() * static_cast<size_t>(trunk.size()) <= (size_t{4} << 20)) {
+  if (!kept_h.empty() && kept_h.size() * static_cast<size_t>(trunk.size()) <= (size_t{1} << 20)) {
     std::vector<Transform> preds;
     std::vector<uint32_t> ids;
     preds.reserve(kept_h.size() * trunk.size());

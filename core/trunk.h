@@ -75,11 +75,12 @@ struct TrunkMatch {
 
 // An index over some samples of a constrained space by root x and y, the x
 // and y components of the body's forward axis (R_WB e_z) and the x component
-// of its up axis (R_WB e_y): a dense 5-D grid whose cells are twice as wide
-// as the radii given to Build, so a query with those radii meets at most 2
-// cells per axis (32 in all); larger radii meet more cells. A rotation within angle a of another moves each of those unit-vector
-// components by at most a, so the grid never misses a match. Immutable after
-// Build; queries are thread-safe.
+// of its up axis (R_WB e_y): a dense 5-D grid whose cells are as wide as the
+// radii given to Build (measured fastest: narrower cells cost more cell visits,
+// wider ones more entry tests), so a query with those radii meets 2 or 3
+// cells per axis; larger radii meet more. A rotation within angle a of another
+// moves each of those unit-vector components by at most a, so the grid never
+// misses a match. Immutable after Build; queries are thread-safe.
 class PoseIndex {
  public:
   struct Entry {
@@ -87,10 +88,11 @@ class PoseIndex {
     float R[9];       // R_WB, row-major
     uint32_t item;    // position into cs.samples
   };
-  // Indexes cs.samples[items[k]] (poses by BodyPose) with cells twice
-  // position_radius_cm (x, y) and twice tolerance_rad (axis components) wide.
+  // Indexes cs.samples[items[k]] (poses by BodyPose) with cells
+  // position_radius_cm (x, y) and tolerance_rad (axis components) wide.
   // Within a cell, entries are ordered by (rank[item], item) when `rank` is
-  // given (indexed by item), else by item.
+  // given (indexed by item), else in the order of `items` (every caller
+  // passes ascending items).
   void Build(const LimbSpace& space, const ConstrainedSpace& cs, const std::vector<uint32_t>& items,
              double position_radius_cm, double tolerance_rad, const std::vector<float>* rank = nullptr);
   // Indexes arbitrary poses; entry k gets item = items[k].
@@ -194,8 +196,7 @@ bool PoseIndex::ForEachCell(const Transform& X, double r_cm, double tol, Visit&&
   double q[5], Rq[9];
   QueryVector(X, q, Rq);
   const double rad[5] = {r_cm, r_cm, tol, tol, tol};
-  // Per axis: the cells the ball [q - r, q + r] meets (2 at most when the
-  // cells are at least two radii wide).
+  // Per axis: the cells the ball [q - r, q + r] meets.
   int64_t lo[5], hi[5];
   for (int k = 0; k < 5; ++k) {
     lo[k] = std::max<int64_t>(0, static_cast<int64_t>(std::floor((q[k] - rad[k] - min_[k]) / cell_[k])));
