@@ -31,7 +31,7 @@ target_link_libraries(gaga_translate
   PRIVATE spdlog::spdlog gaga_warnings)
 
 # Jobs and the gRPC service.
-add_library(gaga_service job_manager.cc job_log.cc grpc_service.cc http_service.cc catalog.cc job_space.cc)
+add_library(gaga_service job_manager.cc executor.cc job_log.cc grpc_service.cc http_service.cc catalog.cc job_space.cc)
 target_include_directories(gaga_service PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(gaga_service
   PUBLIC gaga_translate gaga_storage gaga_proto gRPC::grpc++
@@ -44,7 +44,15 @@ target_link_libraries(gaga_spool
   PUBLIC gaga_translate gaga_storage gaga_proto
   PRIVATE spdlog::spdlog gaga_warnings)
 
+# The Slurm executor (`serve --executor slurm`): sbatch/squeue/scancel, task
+# records, the poller, and the array API for studies.
+add_library(gaga_slurm slurm_executor.cc slurm_commands.cc)
+target_include_directories(gaga_slurm PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(gaga_slurm
+  PUBLIC gaga_spool gaga_service gaga_storage gaga_proto
+  PRIVATE spdlog::spdlog gaga_warnings)
+
 add_executable(gaga-server main.cc)
 target_compile_definitions(gaga-server PRIVATE GAGA_WEB_DIR="${PROJECT_SOURCE_DIR}/web")
-target_link_libraries(gaga-server PRIVATE gaga_service gaga_translate gaga_spool gaga_summary gRPC::grpc++_reflection CLI11::CLI11
+target_link_libraries(gaga-server PRIVATE gaga_service gaga_translate gaga_spool gaga_slurm gaga_summary gRPC::grpc++_reflection CLI11::CLI11
                       spdlog::spdlog gaga_warnings)

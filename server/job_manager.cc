@@ -4,7 +4,6 @@
 #include <random>
 
 #include "absl/strings/str_cat.h"
-#include "server/job_runner.h"
 #include "server/job_spec.h"
 #include "spdlog/spdlog.h"
 
@@ -96,6 +95,12 @@ void JobManager::Shutdown() {
     std::lock_guard lock(mu_);
     if (stopping_ && workers_.empty()) return;
     stopping_ = true;
+  }
+  // Before the cancel flags: a remote job interrupted by shutdown is left
+  // running (and reattached at the next start), not cancelled.
+  executor_->Detach();
+  {
+    std::lock_guard lock(mu_);
     for (auto& [id, a] : active_) a->cancel = true;
   }
   work_cv_.notify_all();
@@ -207,16 +212,15 @@ void JobManager::RunOne(const std::string& id) {
   if (!resolved.ok()) {
     out = resolved.status();
   } else {
-    RunOptions opts;
+    ExecutionRequest opts;
+    opts.job_id = id;
+    opts.spec = spec;
+    opts.job = &*resolved;
     opts.threads = options_.threads_per_job;
-    opts.control.cancelled = &a->cancel;
-    opts.cache = cache_;
-    opts.single_flight = &single_flight_;
-    opts.holder = id;
-    opts.on_wait = [this, a](const char* stage, const std::string& holder) {
+    opts.cancelled = &a->cancel;
+    opts.on_detail = [this, a](const std::string& detail) {
       std::lock_guard lock(mu_);
-      a->job.mutable_progress()->set_detail(
-          holder.empty() ? "" : absl::StrCat("waiting for job ", holder, " computing the same ", stage, " output"));
+      a->job.mutable_progress()->set_detail(detail);
       Touch(a.get());
     };
     opts.on_stage = [this, a](const char* stage, double f) {
@@ -240,7 +244,7 @@ void JobManager::RunOne(const std::string& id) {
       p->set_eta_seconds(fraction > 0.01 ? elapsed / fraction * (1 - fraction) : 0.0);
       Touch(a.get());
     };
-    out = RunJob(*resolved, opts);
+    out = executor_->Run(opts);
   }
   // The outcome. CANCELLED and FAILED are published at once, so a cancel
   // takes effect for readers even while SQLite is busy with another job's
@@ -286,6 +290,7 @@ void JobManager::RunOne(const std::string& id) {
       out.ok() ? store_->Finish(id, job.state(), serialized, out->result.SerializeAsString(), out->exports)
                : store_->Update(id, job.state(), serialized);
   if (!persisted.ok()) spdlog::error("could not record the outcome: {}", persisted.ToString());
+  if (!requeue && persisted.ok()) executor_->Release(id, /*cancel=*/false);
   a->log.SetStage(requeue ? "pending" : "done");
   if (requeue) {
     spdlog::info("interrupted by shutdown; requeued for the next start");
@@ -372,6 +377,7 @@ absl::StatusOr<v1::Job> JobManager::Cancel(const std::string& id) {
     if (absl::Status s = Persist(a->job); !s.ok()) return s;
     active_.erase(it);
     Touch(a.get());
+    executor_->Release(id, /*cancel=*/true);  // e.g. a Slurm task left from before a restart
     ScopedJobLog scope(&a->log);
     spdlog::info("cancelled while pending");
   }

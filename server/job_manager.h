@@ -6,9 +6,11 @@
 //     honours request_id idempotency, refuses when the queue is full
 //     (RESOURCE_EXHAUSTED), and writes the PENDING record to SQLite before it
 //     returns.
-//   - Workers run jobs off the gRPC/HTTP threads, through the stage cache;
-//     two jobs that need the same stage output at once compute it once
-//     (server/single_flight.h; the waiter's progress.detail says so).
+//   - Workers run jobs off the gRPC/HTTP threads through an Executor
+//     (server/executor.h): in-process through the stage cache by default,
+//     where two jobs that need the same stage output at once compute it once
+//     (server/single_flight.h; the waiter's progress.detail says so), or as
+//     Slurm tasks (server/slurm_executor.h).
 //   - Cancel sets the job's flag; every stage polls it (explore per block,
 //     organize per chunk, the GA every iteration), so it lands within ~200 ms.
 //   - On start, jobs left PENDING or RUNNING by a crash are queued again.
@@ -32,9 +34,9 @@
 
 #include "absl/status/statusor.h"
 #include "gaga/v1/service.pb.h"
+#include "server/executor.h"
 #include "server/job_log.h"
 #include "server/model_registry.h"
-#include "server/single_flight.h"
 #include "storage/job_store.h"
 #include "storage/stage_cache.h"
 
@@ -47,6 +49,9 @@ struct JobManagerOptions {
   // Resolves JobSpec.model at submit and at run time (not owned; must outlive
   // the manager). nullptr: the built-in models only.
   const ModelRegistry* models = nullptr;
+  // Runs the jobs (not owned; must outlive the manager). nullptr: a
+  // LocalExecutor over the stage cache, owned by the manager.
+  Executor* executor = nullptr;
 };
 
 class JobManager {
@@ -90,7 +95,10 @@ class JobManager {
     JobLogContext log;
   };
   JobManager(JobStore* store, StageCache* cache, JobManagerOptions options)
-      : store_(store), cache_(cache), options_(options) {}
+      : store_(store), cache_(cache), options_(options) {
+    if (!options_.executor) own_executor_ = std::make_unique<LocalExecutor>(cache);
+    executor_ = options_.executor ? options_.executor : own_executor_.get();
+  }
   void WorkerLoop();
   void RunOne(const std::string& id);
   absl::Status Persist(const v1::Job& job);
@@ -99,12 +107,13 @@ class JobManager {
   JobStore* store_;
   StageCache* cache_;
   JobManagerOptions options_;
+  std::unique_ptr<Executor> own_executor_;
+  Executor* executor_;
   std::mutex mu_;
   std::condition_variable work_cv_, change_cv_;
   bool stopping_ = false;
   bool draining_ = false;  // no admission, no new starts
   int running_ = 0;
-  SingleFlight single_flight_;
   // Pending queue ordered by (-priority, seq).
   std::map<std::pair<int, int64_t>, std::string> queue_;
   std::map<std::string, std::shared_ptr<Active>> active_;  // pending and running jobs

@@ -40,6 +40,7 @@
 #include "server/job_runner.h"
 #include "server/job_spec.h"
 #include "server/model_io.h"
+#include "server/slurm_executor.h"
 #include "server/spool.h"
 #include "spdlog/sinks/stdout_color_sinks.h"
 #include "spdlog/spdlog.h"
@@ -257,6 +258,8 @@ struct ServeFlags {
   std::string tls_key;
   double drain_seconds = 5;
   std::string log_level = "info";
+  std::string executor = "local";
+  gaga::SlurmSettings slurm;
 };
 
 // Config files: flat keys are serve settings (a [serve] section works too).
@@ -354,8 +357,28 @@ int Serve(const ServeFlags& f) {
   auto model_store = gaga::ModelStore::Open(f.db);
   if (!model_store.ok()) return PrintStatus(model_store.status(), kExitFailed);
   const gaga::ModelRegistry models(model_store->get());
+  // The Slurm executor is made (and its settings checked) before the job
+  // manager, which recovers jobs through it, and destroyed after it.
+  std::unique_ptr<gaga::SlurmExecutor> slurm;
+  if (f.executor == "slurm") {
+    gaga::SlurmSettings settings = f.slurm;
+    if (settings.worker.empty()) {
+      std::error_code ec;
+      settings.worker = std::filesystem::canonical("/proc/self/exe", ec).string();
+    }
+    auto created = gaga::SlurmExecutor::Create(settings, f.db, cache->get(), store->get(), model_store->get());
+    if (!created.ok()) {
+      return PrintStatus(created.status(),
+                         created.status().code() == absl::StatusCode::kUnavailable ? kExitFailed : kExitUsage);
+    }
+    slurm = *std::move(created);
+  }
   gaga::JobManagerOptions jm;
   jm.workers = f.workers;
+  // With Slurm, workers bounds the jobs handed to the cluster at once (each
+  // waits on a thread of its own); 0 means 64.
+  if (slurm && jm.workers == 0) jm.workers = 64;
+  jm.executor = slurm.get();
   jm.threads_per_job = f.threads_per_job > 0 ? f.threads_per_job : 1;
   jm.max_queue = f.max_queue;
   jm.models = &models;
@@ -395,8 +418,8 @@ int Serve(const ServeFlags& f) {
     health->SetServingStatus(name, true);
   }
   (*jobs)->Start();
-  spdlog::info("gaga-server: gRPC on {} (port {}, {}), HTTP on {} (port {}), database {}", f.grpc_listen, port,
-               f.tls_cert.empty() ? "plaintext" : "TLS", f.http_listen, http.port(), f.db);
+  spdlog::info("gaga-server: gRPC on {} (port {}, {}), HTTP on {} (port {}), database {}, executor {}", f.grpc_listen,
+               port, f.tls_cert.empty() ? "plaintext" : "TLS", f.http_listen, http.port(), f.db, f.executor);
   std::printf("listening grpc %d http %d\n", port, http.port());
   std::fflush(stdout);
   int sig = 0;
@@ -502,6 +525,34 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   serve->add_option("--log-level", serve_flags.log_level, "trace, debug, info, warn, error or off")
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "off"}))
+      ->capture_default_str();
+  serve->add_option("--executor", serve_flags.executor,
+                    "Where jobs run: local (the worker pool) or slurm (tasks of a Slurm cluster, see slurm-*)")
+      ->check(CLI::IsMember({"local", "slurm"}))
+      ->capture_default_str();
+  gaga::SlurmSettings& sl = serve_flags.slurm;
+  serve->add_option("--slurm-partition", sl.partition, "Slurm: sbatch --partition (empty: the cluster's default)")
+      ->capture_default_str();
+  serve->add_option("--slurm-account", sl.account, "Slurm: sbatch --account (empty: the user's default)")
+      ->capture_default_str();
+  serve->add_option("--slurm-time", sl.time_limit, "Slurm: sbatch --time, the time limit of one task")
+      ->capture_default_str();
+  serve->add_option("--slurm-cpus-per-task", sl.cpus_per_task, "Slurm: sbatch --cpus-per-task, the task's threads")
+      ->check(CLI::Range(1, 1024))
+      ->capture_default_str();
+  serve->add_option("--slurm-worker", sl.worker,
+                    "Slurm: gaga-server's absolute path on the compute nodes (empty: this binary's path)")
+      ->capture_default_str();
+  serve->add_option("--slurm-spool", sl.spool, "Slurm: the spool directory on the shared filesystem (required)")
+      ->capture_default_str();
+  serve->add_option("--slurm-array-limit", sl.array_limit, "Slurm: array elements of one submission running at once")
+      ->check(CLI::Range(1, 100000))
+      ->capture_default_str();
+  serve->add_option("--slurm-retries", sl.retries, "Slurm: resubmissions of a task that ended without a result")
+      ->check(CLI::Range(0, 100))
+      ->capture_default_str();
+  serve->add_option("--slurm-poll-ms", sl.poll_ms, "Slurm: how often squeue and the spool are polled, milliseconds")
+      ->check(CLI::Range(10, 600000))
       ->capture_default_str();
   serve->add_flag("--print-config", print_config, "Print the effective settings as TOML and exit")
       ->configurable(false);

@@ -319,6 +319,18 @@ absl::StatusOr<fs::path> Spool::WriteTaskList(const std::string& name, const std
   return path;
 }
 
+absl::StatusOr<fs::path> Spool::WriteModel(const std::string& sha256, const std::string& format,
+                                           const std::string& content) const {
+  if (absl::Status s = ValidateCacheKey(sha256, "model sha256"); !s.ok()) return s;
+  std::error_code ec;
+  fs::create_directories(root_ / "models", ec);
+  if (ec) return IoError("cannot create", root_ / "models");
+  const fs::path path = root_ / "models" / (sha256 + (format == "json" ? ".json" : ".textproto"));
+  if (fs::exists(path, ec)) return path;
+  if (absl::Status s = AtomicWrite(path, {content}); !s.ok()) return s;
+  return path;
+}
+
 absl::Status Spool::WriteBlob(const std::string& stage, const std::string& key, const std::string& parent,
                               std::string_view data) const {
   if (absl::Status s = ValidateCacheKey(key, "key"); !s.ok()) return s;

@@ -10,6 +10,7 @@
 //   <spool>/tasks/<task-id>/outcome.json    the commit record, written last (see TaskOutcome)
 //   <spool>/blobs/<cache-key>               stage outputs, content-addressed by their cache keys
 //   <spool>/arrays/<name>.tasks             task ids of one `sbatch --array`, line i for index i
+//   <spool>/models/<sha256>.<format>        an uploaded model a spec names by this path
 //
 // Every file is written to a temporary name in the same directory, fsynced,
 // renamed into place and its directory fsynced, so a reader (the server, or
@@ -96,6 +97,12 @@ class Spool {
   // Server side: writes arrays/<name>.tasks (one id a line) and returns its path.
   absl::StatusOr<std::filesystem::path> WriteTaskList(const std::string& name,
                                                       const std::vector<std::string>& task_ids) const;
+
+  // Server side: writes models/<sha256>.textproto (or .json for format
+  // "json") unless it is there, and returns its path: a spec that names this
+  // path resolves on any node without the server's database.
+  absl::StatusOr<std::filesystem::path> WriteModel(const std::string& sha256, const std::string& format,
+                                                   const std::string& content) const;
 
   // Writes a blob file atomically (the header is computed from `info` and `data`).
   absl::Status WriteBlob(const std::string& stage, const std::string& key, const std::string& parent,

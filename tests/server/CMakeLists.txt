@@ -46,3 +46,7 @@ target_link_libraries(space_route_test PRIVATE gaga_proto gRPC::grpc++ GTest::gt
 target_compile_definitions(space_route_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>")
 add_dependencies(space_route_test gaga-server)
 gtest_discover_tests(space_route_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)
+# The Slurm command helpers (a real child process, parsers), without Slurm.
+add_executable(slurm_commands_test slurm_commands_test.cc)
+target_link_libraries(slurm_commands_test PRIVATE gaga_slurm GTest::gtest_main gaga_warnings)
+gtest_discover_tests(slurm_commands_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS server)
