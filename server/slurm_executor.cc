@@ -686,7 +686,7 @@ void SlurmExecutor::PollOnce() {
       if (s.outcome) {
         t.set_state(s.outcome->succeeded ? SlurmTaskState::kSucceeded : SlurmTaskState::kFailed);
         if (!s.outcome->succeeded) t.error = absl::Status(s.outcome->code, s.outcome->message);
-        t.row.reason = s.outcome->succeeded ? "" : s.outcome->message;
+        if (!s.outcome->succeeded) t.row.reason = s.outcome->message;  // else keep why an earlier attempt was lost
         t.node = s.outcome->host;
         for (auto it = producers_.begin(); it != producers_.end();)
           it = it->second == t.row.task_id ? producers_.erase(it) : std::next(it);
@@ -742,8 +742,9 @@ void SlurmExecutor::Reap(std::vector<std::shared_ptr<TaskRec>> lost) {
     }
     std::string detail = absl::StrCat("Slurm job ", slurm_id, " ended ", what);
     absl::StatusOr<CommandResult> sc = RunCommand({"scontrol", "show", "job", slurm_id}, settings_.command_timeout_ms);
-    if (sc.ok() && sc->exit_code == 0) {
-      const std::map<std::string, std::string> f = ParseScontrolFields(sc->out);
+    const std::map<std::string, std::string> f =
+        sc.ok() && sc->exit_code == 0 ? ParseScontrolFields(sc->out) : std::map<std::string, std::string>{};
+    if (f.contains("JobState")) {  // ("Job 12_3 not found" exits 0 too)
       auto get = [&f](const char* k) { return f.contains(k) ? f.at(k) : std::string("?"); };
       detail = absl::StrCat("Slurm job ", slurm_id, " ended ", get("JobState"), " (reason ", get("Reason"),
                             ", exit code ", get("ExitCode"), ", node ", get("NodeList"), ")");

@@ -31,3 +31,20 @@ add_dependencies(slurm_test gaga-server)
 gtest_discover_tests(slurm_test DISCOVERY_TIMEOUT 60
                      PROPERTIES LABELS slurm FIXTURES_REQUIRED slurm RESOURCE_LOCK gaga_server
                                 ENVIRONMENT "${GAGA_SLURM_ENV}" TIMEOUT 300)
+
+# serve --executor slurm through REST, and the executor's array API directly.
+add_executable(slurm_executor_test slurm_executor_test.cc)
+target_link_libraries(slurm_executor_test PRIVATE gaga_proto GTest::gtest_main Threads::Threads gaga_warnings)
+target_include_directories(slurm_executor_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(slurm_executor_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>")
+add_dependencies(slurm_executor_test gaga-server)
+gtest_discover_tests(slurm_executor_test DISCOVERY_TIMEOUT 60
+                     PROPERTIES LABELS slurm FIXTURES_REQUIRED slurm RESOURCE_LOCK gaga_server
+                                ENVIRONMENT "${GAGA_SLURM_ENV}" TIMEOUT 300)
+add_executable(slurm_array_test slurm_array_test.cc)
+target_link_libraries(slurm_array_test PRIVATE gaga_slurm GTest::gtest_main gaga_warnings)
+target_compile_definitions(slurm_array_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>")
+add_dependencies(slurm_array_test gaga-server)
+gtest_discover_tests(slurm_array_test DISCOVERY_TIMEOUT 60
+                     PROPERTIES LABELS slurm FIXTURES_REQUIRED slurm RESOURCE_LOCK gaga_server
+                                ENVIRONMENT "${GAGA_SLURM_ENV}" TIMEOUT 300)

@@ -1,0 +1,282 @@
+// The Slurm executor's array API (server/slurm_executor.h), the mechanism a
+// study parent uses for its children, driven directly on the real one-node
+// cluster (ctest fixture "slurm"), with the real gaga-server as the worker:
+//   - N tasks go in as one sbatch --array (after a one-element leader that
+//     computes the shared spaces once), each element's state is visible, and
+//     every result matches an in-process run of the same spec and seed;
+//   - cancelling the owner cancels every element in Slurm;
+//   - an element killed with scancel --signal=KILL is submitted again alone
+//     and the array completes;
+//   - a new executor on the same database (a restarted server) reattaches to
+//     a running array without submitting anything, and collects each result
+//     once.
+// Skips when Slurm is not installed.
+#include "server/slurm_executor.h"
+
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <regex>
+#include <set>
+#include <thread>
+
+#include <gtest/gtest.h>
+
+#include "server/job_runner.h"
+#include "server/job_spec.h"
+#include "storage/stage_cache.h"
+#include "tests/server/process_util.h"
+
+namespace gaga {
+namespace {
+
+namespace fs = std::filesystem;
+using gaga::testing::ReadText;
+using gaga::testing::RunProgram;
+
+std::string Spec(int seed, int population = 200, int iterations = 300) {
+  return R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 8}, "ga": {"population": )" +
+         std::to_string(population) + R"(, "iterations": )" + std::to_string(iterations) +
+         R"(, "seed": )" + std::to_string(seed) + "}}";
+}
+
+v1::JobResult Stripped(v1::JobResult r) {
+  r.mutable_explore()->clear_seconds();
+  r.mutable_organize()->clear_seconds();
+  r.mutable_gait()->clear_find_path_seconds();
+  r.mutable_gait()->clear_animate_seconds();
+  for (auto& s : *r.mutable_stages()) s.clear_seconds(), s.clear_cached();
+  return r;
+}
+
+std::string Master(const std::string& slurm_id) { return slurm_id.substr(0, slurm_id.find('_')); }
+
+bool Terminal(SlurmTaskState s) {
+  return s == SlurmTaskState::kSucceeded || s == SlurmTaskState::kFailed || s == SlurmTaskState::kCancelled;
+}
+
+// Specs and their resolutions, kept alive for the requests that point at them.
+struct Batch {
+  std::vector<v1::JobSpec> specs;
+  std::vector<ResolvedJob> jobs;
+  std::vector<SlurmTaskRequest> requests;
+  Batch(const std::string& prefix, const std::vector<std::string>& json) {
+    for (const std::string& j : json) specs.push_back(*ParseJobSpecJson(j));
+    for (const v1::JobSpec& s : specs) jobs.push_back(*ResolveJobSpec(s, false));
+    for (size_t i = 0; i < specs.size(); ++i)
+      requests.push_back({prefix + "-" + std::to_string(i), specs[i], &jobs[i]});
+  }
+};
+
+class SlurmArrayTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    if (!fs::exists("/usr/bin/sbatch") || !fs::exists("/usr/bin/sinfo")) {
+      GTEST_SKIP() << "Slurm is not installed (apt-get install slurm-wlm munge)";
+    }
+    dir_ = fs::temp_directory_path() / ("gaga_slurm_array_" + std::to_string(::getpid()) + "_" +
+                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_ / "spool");
+    ASSERT_EQ(RunProgram({"/usr/bin/sinfo", "-h", "-o", "%T"}, (dir_ / "sinfo.log").string()), 0)
+        << "Slurm is installed but not running: deploy/slurm/start-local.sh (ctest runs it as slurm_start)";
+    auto cache = StageCache::Open(db());
+    ASSERT_TRUE(cache.ok()) << cache.status();
+    cache_ = *std::move(cache);
+    settings_.spool = (dir_ / "spool").string();
+    settings_.worker = GAGA_SERVER_BIN;
+    settings_.cpus_per_task = 1;
+    settings_.poll_ms = 200;
+    settings_.array_limit = 4;
+    settings_.retries = 2;
+  }
+  void TearDown() override {
+    cache_.reset();
+    if (!dir_.empty()) fs::remove_all(dir_);
+  }
+  std::string db() const { return (dir_ / "gaga.db").string(); }
+  std::unique_ptr<SlurmExecutor> Make() {
+    auto e = SlurmExecutor::Create(settings_, db(), cache_.get(), nullptr, nullptr);
+    EXPECT_TRUE(e.ok()) << e.status();
+    return e.ok() ? *std::move(e) : nullptr;
+  }
+  // Waits until `pred(tasks)` holds for `owner`'s tasks; returns them.
+  template <typename P>
+  std::vector<SlurmTaskStatus> WaitFor(SlurmExecutor& e, const std::string& owner, double timeout_s, P pred) {
+    const auto t0 = std::chrono::steady_clock::now();
+    uint64_t v = 0;
+    std::vector<SlurmTaskStatus> tasks = e.Tasks(owner);
+    while (!pred(tasks) && std::chrono::steady_clock::now() - t0 < std::chrono::duration<double>(timeout_s)) {
+      v = e.WaitForChange(owner, v, 500);
+      tasks = e.Tasks(owner);
+    }
+    return tasks;
+  }
+  std::vector<SlurmTaskStatus> WaitAllEnded(SlurmExecutor& e, const std::string& owner, double timeout_s = 180) {
+    return WaitFor(e, owner, timeout_s, [](const std::vector<SlurmTaskStatus>& ts) {
+      for (const auto& t : ts)
+        if (!Terminal(t.state)) return false;
+      return !ts.empty();
+    });
+  }
+  std::string SlurmState(const std::string& slurm_id) {
+    const std::string log = (dir_ / "scontrol.log").string();
+    if (RunProgram({"/usr/bin/scontrol", "show", "job", slurm_id}, log) != 0) return "";
+    std::smatch m;
+    const std::string text = ReadText(log);
+    static const std::regex re("JobState=([A-Z_]+)");
+    return std::regex_search(text, m, re) ? m[1].str() : "";
+  }
+  static v1::JobResult InProcess(const ResolvedJob& job) {
+    absl::StatusOr<JobOutput> out = RunJob(job, {1, {}, nullptr});
+    EXPECT_TRUE(out.ok()) << out.status();
+    return out.ok() ? out->result : v1::JobResult();
+  }
+
+  fs::path dir_;
+  std::unique_ptr<StageCache> cache_;
+  SlurmSettings settings_;
+};
+
+TEST_F(SlurmArrayTest, AnArraySharesItsSpacesComputedOnceAndMatchesInProcessRuns) {
+  std::unique_ptr<SlurmExecutor> e = Make();
+  ASSERT_TRUE(e);
+  Batch b("a", {Spec(1), Spec(2), Spec(3), Spec(4)});
+  ASSERT_TRUE(e->SubmitTasks("study-a", b.requests).ok());
+  // A leader (element 0) computes the spaces; the rest are one array after it.
+  EXPECT_EQ(e->sbatch_count(), 2);
+  std::vector<SlurmTaskStatus> tasks = e->Tasks("study-a");
+  ASSERT_EQ(tasks.size(), 4u);
+  std::set<std::string> follower_masters;
+  for (size_t i = 0; i < tasks.size(); ++i) {
+    EXPECT_EQ(tasks[i].task_id, b.requests[i].task_id);
+    ASSERT_FALSE(tasks[i].slurm_id.empty());
+    EXPECT_EQ(tasks[i].slurm_id.substr(tasks[i].slurm_id.find('_') + 1), std::to_string(i)) << tasks[i].slurm_id;
+    if (i > 0) follower_masters.insert(Master(tasks[i].slurm_id));
+  }
+  ASSERT_EQ(follower_masters.size(), 1u);
+  EXPECT_NE(*follower_masters.begin(), Master(tasks[0].slurm_id));
+
+  tasks = WaitAllEnded(*e, "study-a");
+  for (size_t i = 0; i < tasks.size(); ++i) {
+    ASSERT_EQ(tasks[i].state, SlurmTaskState::kSucceeded) << tasks[i].task_id << ": " << tasks[i].error;
+    EXPECT_EQ(tasks[i].attempts, 1);
+    absl::StatusOr<JobOutput> out = e->Collect(tasks[i].task_id);
+    ASSERT_TRUE(out.ok()) << out.status();
+    EXPECT_EQ(Stripped(out->result).SerializeAsString(), Stripped(InProcess(b.jobs[i])).SerializeAsString())
+        << tasks[i].task_id;
+    EXPECT_FALSE(out->exports.empty());
+    // Computed once: by the leader; the others read them from the spool.
+    for (const auto& st : out->result.stages()) {
+      if (st.stage() == "explore" || st.stage() == "organize") {
+        EXPECT_EQ(st.cached(), i > 0) << i << " " << st.stage();
+      }
+    }
+  }
+  EXPECT_EQ(e->collected_count(), 4);
+  const auto stats = cache_->Stats();
+  ASSERT_TRUE(stats.ok());
+  EXPECT_EQ(stats->at("explore").entries, 1);
+  EXPECT_EQ(stats->at("organize").entries, 1);
+
+  // Submitting the same children again (a restarted parent) submits nothing,
+  // and collecting again ingests nothing more.
+  ASSERT_TRUE(e->SubmitTasks("study-a", b.requests).ok());
+  EXPECT_EQ(e->sbatch_count(), 2);
+  ASSERT_TRUE(e->Collect(tasks[1].task_id).ok());
+  EXPECT_EQ(e->collected_count(), 4);
+
+  // Released children leave the records and the spool.
+  for (const auto& t : tasks) e->ReleaseTask(t.task_id);
+  WaitFor(*e, "study-a", 10, [](const std::vector<SlurmTaskStatus>& ts) { return ts.empty(); });
+  EXPECT_TRUE(e->Tasks("study-a").empty());
+  EXPECT_FALSE(fs::exists(dir_ / "spool" / "tasks" / "a-0"));
+  EXPECT_TRUE(fs::exists(dir_ / "spool" / "blobs"));
+}
+
+TEST_F(SlurmArrayTest, CancellingTheOwnerCancelsEveryElementInSlurm) {
+  std::unique_ptr<SlurmExecutor> e = Make();
+  ASSERT_TRUE(e);
+  Batch b("b", {Spec(1, 1000, 2000000), Spec(2, 1000, 2000000), Spec(3, 1000, 2000000)});
+  ASSERT_TRUE(e->SubmitTasks("study-b", b.requests).ok());
+  auto tasks = WaitFor(*e, "study-b", 60, [](const std::vector<SlurmTaskStatus>& ts) {
+    for (const auto& t : ts)
+      if (t.state == SlurmTaskState::kRunning) return true;
+    return false;
+  });
+  ASSERT_EQ(tasks.size(), 3u);
+  ASSERT_TRUE(e->Cancel("study-b").ok());
+  tasks = e->Tasks("study-b");
+  for (const auto& t : tasks) {
+    EXPECT_EQ(t.state, SlurmTaskState::kCancelled) << t.task_id;
+    std::string state;
+    for (int i = 0; i < 100; ++i) {
+      // Cancelled pending elements fold into their array's own record.
+      state = SlurmState(t.slurm_id);
+      if (state.empty()) state = SlurmState(Master(t.slurm_id));
+      if (state == "CANCELLED") break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    EXPECT_EQ(state, "CANCELLED") << t.slurm_id;
+  }
+  EXPECT_FALSE(e->Collect(tasks[0].task_id).ok());
+}
+
+TEST_F(SlurmArrayTest, AKilledElementIsSubmittedAgainAndTheArrayCompletes) {
+  std::unique_ptr<SlurmExecutor> e = Make();
+  ASSERT_TRUE(e);
+  Batch b("c", {Spec(1, 1000, 60000), Spec(2, 1000, 60000), Spec(3, 1000, 60000)});
+  ASSERT_TRUE(e->SubmitTasks("study-c", b.requests).ok());
+  auto tasks = WaitFor(*e, "study-c", 90, [](const std::vector<SlurmTaskStatus>& ts) {
+    return ts.size() == 3 && ts[1].state == SlurmTaskState::kRunning && ts[1].stage == "find_path";
+  });
+  ASSERT_EQ(tasks[1].state, SlurmTaskState::kRunning);
+  const std::string killed = tasks[1].slurm_id;
+  ASSERT_EQ(RunProgram({"/usr/bin/scancel", "--signal=KILL", killed}, (dir_ / "scancel.log").string()), 0);
+
+  tasks = WaitAllEnded(*e, "study-c");
+  for (const auto& t : tasks) ASSERT_EQ(t.state, SlurmTaskState::kSucceeded) << t.task_id << ": " << t.error;
+  EXPECT_EQ(tasks[0].attempts, 1);
+  EXPECT_EQ(tasks[1].attempts, 2);
+  EXPECT_EQ(tasks[2].attempts, 1);
+  EXPECT_NE(tasks[1].slurm_id, killed);
+  EXPECT_EQ(tasks[1].slurm_id.substr(tasks[1].slurm_id.find('_')), "_1") << tasks[1].slurm_id;
+  EXPECT_NE(tasks[1].reason.find("Slurm job " + killed + " ended"), std::string::npos) << tasks[1].reason;
+  absl::StatusOr<JobOutput> out = e->Collect(tasks[1].task_id);
+  ASSERT_TRUE(out.ok()) << out.status();
+  EXPECT_EQ(Stripped(out->result).SerializeAsString(), Stripped(InProcess(b.jobs[1])).SerializeAsString());
+}
+
+TEST_F(SlurmArrayTest, ARestartedExecutorReattachesToARunningArray) {
+  Batch b("d", {Spec(1, 1000, 60000), Spec(2, 1000, 60000), Spec(3, 1000, 60000)});
+  std::vector<std::string> before;
+  {
+    std::unique_ptr<SlurmExecutor> e = Make();
+    ASSERT_TRUE(e);
+    ASSERT_TRUE(e->SubmitTasks("study-d", b.requests).ok());
+    for (const auto& t : e->Tasks("study-d")) {
+      ASSERT_FALSE(t.slurm_id.empty());
+      before.push_back(t.slurm_id);
+    }
+  }  // detached: the array runs on
+  std::unique_ptr<SlurmExecutor> e = Make();
+  ASSERT_TRUE(e);
+  std::vector<SlurmTaskStatus> tasks = e->Tasks("study-d");
+  ASSERT_EQ(tasks.size(), 3u);
+  for (size_t i = 0; i < tasks.size(); ++i) EXPECT_EQ(tasks[i].slurm_id, before[i]);
+  ASSERT_TRUE(e->SubmitTasks("study-d", b.requests).ok());
+  EXPECT_EQ(e->sbatch_count(), 0);
+  tasks = WaitAllEnded(*e, "study-d");
+  for (size_t i = 0; i < tasks.size(); ++i) {
+    ASSERT_EQ(tasks[i].state, SlurmTaskState::kSucceeded) << tasks[i].task_id << ": " << tasks[i].error;
+    EXPECT_EQ(tasks[i].slurm_id, before[i]);
+    EXPECT_EQ(tasks[i].attempts, 1);
+    ASSERT_TRUE(e->Collect(tasks[i].task_id).ok());
+  }
+  EXPECT_EQ(e->collected_count(), 3);
+  EXPECT_EQ(e->sbatch_count(), 0);
+}
+
+}  // namespace
+}  // namespace gaga

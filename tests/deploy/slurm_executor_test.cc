@@ -1,0 +1,342 @@
+// `gaga-server serve --executor slurm` on the real one-node Slurm cluster
+// (ctest fixture "slurm", deploy/slurm/start-local.sh), through REST like any
+// client:
+//   - a job gives the same result and exports, bit for bit, as on a server
+//     with the local executor (same spec and seed), and a second job reuses
+//     the spaces the first task computed (ingested into the server's cache);
+//   - cancelling a running job runs scancel;
+//   - a task killed with `scancel --signal=KILL` is submitted again and the
+//     job completes with the right result;
+//   - a server killed (SIGKILL) while tasks run and started again reattaches:
+//     no task is submitted twice, each result is ingested once;
+//   - bad settings (partition, spool, missing Slurm commands) stop the server
+//     with an error naming the setting.
+// Skips when Slurm is not installed.
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <map>
+#include <regex>
+#include <set>
+#include <thread>
+
+#include <gtest/gtest.h>
+
+#include "gaga/v1/service.pb.h"
+#include "google/protobuf/util/json_util.h"
+#include "tests/server/http_client.h"
+#include "tests/server/process_util.h"
+
+namespace gaga {
+namespace {
+
+namespace fs = std::filesystem;
+using gaga::testing::HttpCall;
+using gaga::testing::ReadText;
+using gaga::testing::RunProgram;
+using gaga::testing::ServerProcess;
+
+std::string Spec(int seed, int population = 200, int iterations = 300) {
+  return R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 8}, "ga": {"population": )" +
+         std::to_string(population) + R"(, "iterations": )" + std::to_string(iterations) +
+         R"(, "seed": )" + std::to_string(seed) + "}}";
+}
+
+template <typename M>
+M Parse(const std::string& json) {
+  M m;
+  google::protobuf::util::JsonParseOptions o;
+  o.ignore_unknown_fields = true;
+  EXPECT_TRUE(google::protobuf::util::JsonStringToMessage(json, &m, o).ok()) << json;
+  return m;
+}
+
+std::string Submit(int port, const std::string& spec) {
+  const auto r = HttpCall(port, "POST", "/v1/jobs", spec);
+  EXPECT_EQ(r.status, 200) << r.body;
+  return Parse<v1::Job>(r.body).id();
+}
+
+v1::Job GetJob(int port, const std::string& id) {
+  const auto r = HttpCall(port, "GET", "/v1/jobs/" + id);
+  EXPECT_EQ(r.status, 200) << id << ": " << r.body;
+  return Parse<v1::Job>(r.body);
+}
+
+bool Ended(v1::JobState s) { return s == v1::SUCCEEDED || s == v1::FAILED || s == v1::CANCELLED; }
+
+// Polls until `done(job)` or the timeout; returns the last job seen.
+template <typename F>
+v1::Job WaitUntil(int port, const std::string& id, double timeout_s, F done) {
+  const auto t0 = std::chrono::steady_clock::now();
+  v1::Job job;
+  while (std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() < timeout_s) {
+    job = GetJob(port, id);
+    if (done(job)) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  return job;
+}
+v1::Job WaitEnded(int port, const std::string& id, double timeout_s = 120) {
+  return WaitUntil(port, id, timeout_s, [](const v1::Job& j) { return Ended(j.state()); });
+}
+
+// The Slurm job id in "Slurm job 123 running on vm".
+std::string SlurmIdIn(const std::string& detail) {
+  std::smatch m;
+  static const std::regex re("Slurm job ([0-9_]+)");
+  return std::regex_search(detail, m, re) ? m[1].str() : "";
+}
+
+v1::JobResult Result(int port, const std::string& id) {
+  const auto r = HttpCall(port, "GET", "/v1/jobs/" + id + "/result");
+  EXPECT_EQ(r.status, 200) << r.body;
+  return Parse<v1::JobResult>(r.body);
+}
+
+// What legitimately differs between two runs: wall times, cache hits.
+v1::JobResult Stripped(v1::JobResult r) {
+  r.mutable_explore()->clear_seconds();
+  r.mutable_organize()->clear_seconds();
+  r.mutable_gait()->clear_find_path_seconds();
+  r.mutable_gait()->clear_animate_seconds();
+  for (auto& s : *r.mutable_stages()) s.clear_seconds(), s.clear_cached();
+  return r;
+}
+
+int CountOf(const std::string& text, const std::string& needle) {
+  int n = 0;
+  for (size_t at = text.find(needle); at != std::string::npos; at = text.find(needle, at + 1)) ++n;
+  return n;
+}
+
+class SlurmExecutorTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    if (!fs::exists("/usr/bin/sbatch") || !fs::exists("/usr/bin/sinfo")) {
+      GTEST_SKIP() << "Slurm is not installed (apt-get install slurm-wlm munge)";
+    }
+    dir_ = fs::temp_directory_path() / ("gaga_slurm_exec_" + std::to_string(::getpid()) + "_" +
+                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(spool());
+    ASSERT_EQ(RunProgram({"/usr/bin/sinfo", "-h", "-o", "%T"}, (dir_ / "sinfo.log").string()), 0)
+        << "Slurm is installed but not running: deploy/slurm/start-local.sh (ctest runs it as slurm_start)";
+  }
+  void TearDown() override {
+    // Leave nothing queued behind (a failed test may have).
+    if (!dir_.empty()) fs::remove_all(dir_);
+  }
+  std::string spool() const { return (dir_ / "spool").string(); }
+  std::string Db(const std::string& name) const { return (dir_ / name).string(); }
+  std::vector<std::string> SlurmArgs() const {
+    return {"--executor", "slurm", "--slurm-spool", spool(), "--slurm-cpus-per-task", "1", "--slurm-poll-ms", "200",
+            "--threads-per-job", "1"};
+  }
+  // squeue/scontrol's view of a Slurm job: its state ("" when not known).
+  std::string SlurmState(const std::string& slurm_id) {
+    const std::string log = (dir_ / "scontrol.log").string();
+    if (RunProgram({"/usr/bin/scontrol", "show", "job", slurm_id}, log) != 0) return "";
+    std::smatch m;
+    const std::string text = ReadText(log);
+    static const std::regex re("JobState=([A-Z_]+)");
+    return std::regex_search(text, m, re) ? m[1].str() : "";
+  }
+  fs::path dir_;
+};
+
+TEST_F(SlurmExecutorTest, AJobMatchesTheLocalExecutorBitForBitAndItsSpacesAreIngested) {
+  ServerProcess local(GAGA_SERVER_BIN, Db("local.db"), {"--threads-per-job", "1", "--workers", "1"});
+  ASSERT_TRUE(local.Start()) << local.stderr_text();
+  const std::string local_id = Submit(local.port(), Spec(7));
+  ASSERT_EQ(WaitEnded(local.port(), local_id).state(), v1::SUCCEEDED) << local.stderr_text();
+  const v1::JobResult local_result = Result(local.port(), local_id);
+
+  ServerProcess slurm(GAGA_SERVER_BIN, Db("slurm.db"), SlurmArgs());
+  ASSERT_TRUE(slurm.Start()) << slurm.stderr_text();
+  const std::string id = Submit(slurm.port(), Spec(7));
+  // It runs in Slurm: the detail names the Slurm job.
+  const v1::Job seen = WaitUntil(slurm.port(), id, 60, [](const v1::Job& j) {
+    return Ended(j.state()) || j.progress().detail().find("Slurm job") != std::string::npos;
+  });
+  const v1::Job job = WaitEnded(slurm.port(), id);
+  ASSERT_EQ(job.state(), v1::SUCCEEDED) << job.error().message() << "\n" << slurm.stderr_text();
+  EXPECT_NE(slurm.stderr_text().find("slurm: submitted task " + id + " as Slurm job"), std::string::npos)
+      << slurm.stderr_text();
+  EXPECT_EQ(job.progress().fraction(), 1.0);
+  EXPECT_EQ(job.progress().stage(), GetJob(local.port(), local_id).progress().stage());
+  EXPECT_TRUE(job.progress().detail().empty()) << job.progress().detail();
+  (void)seen;
+
+  // Bit for bit: the same bytes once wall times are cleared (same threads).
+  const v1::JobResult slurm_result = Result(slurm.port(), id);
+  ASSERT_TRUE(slurm_result.has_gait());
+  EXPECT_EQ(Stripped(slurm_result).SerializeAsString(), Stripped(local_result).SerializeAsString())
+      << Stripped(slurm_result).ShortDebugString().substr(0, 400);
+  EXPECT_EQ(slurm_result.gait().fitness(), local_result.gait().fitness());
+  ASSERT_EQ(job.stages_size(), GetJob(local.port(), local_id).stages_size());
+  ASSERT_GT(slurm_result.exports_size(), 0);
+  for (const std::string& name : slurm_result.exports()) {
+    const auto a = HttpCall(slurm.port(), "GET", "/v1/jobs/" + id + "/exports/" + name);
+    const auto b = HttpCall(local.port(), "GET", "/v1/jobs/" + local_id + "/exports/" + name);
+    ASSERT_EQ(a.status, 200) << name << ": " << a.body;
+    EXPECT_EQ(a.body, b.body) << name;
+  }
+
+  // The spaces the task computed are in the server's cache now, and the next
+  // job's task gets them from the spool instead of computing them.
+  const v1::CacheStats stats = Parse<v1::CacheStats>(HttpCall(slurm.port(), "GET", "/v1/cache").body);
+  int64_t entries = 0;
+  for (const auto& s : stats.stages()) entries += s.entries();
+  EXPECT_EQ(entries, 2) << stats.ShortDebugString();
+  const std::string second = Submit(slurm.port(), Spec(8));
+  const v1::Job job2 = WaitEnded(slurm.port(), second);
+  ASSERT_EQ(job2.state(), v1::SUCCEEDED) << job2.error().message();
+  int cached = 0;
+  for (const auto& s : job2.stages()) cached += s.cached();
+  EXPECT_EQ(cached, 2) << job2.ShortDebugString();
+  // Ingested tasks leave nothing in the spool but the shared blobs.
+  EXPECT_FALSE(fs::exists(fs::path(spool()) / "tasks" / id));
+}
+
+TEST_F(SlurmExecutorTest, CancellingARunningJobRunsScancel) {
+  ServerProcess slurm(GAGA_SERVER_BIN, Db("slurm.db"), SlurmArgs());
+  ASSERT_TRUE(slurm.Start()) << slurm.stderr_text();
+  const std::string id = Submit(slurm.port(), Spec(1, 1000, 2000000));
+  const v1::Job running = WaitUntil(slurm.port(), id, 60, [](const v1::Job& j) {
+    return Ended(j.state()) || j.progress().detail().find("running") != std::string::npos;
+  });
+  ASSERT_EQ(running.state(), v1::RUNNING) << running.ShortDebugString() << slurm.stderr_text();
+  const std::string slurm_id = SlurmIdIn(running.progress().detail());
+  ASSERT_FALSE(slurm_id.empty()) << running.progress().detail();
+  EXPECT_EQ(SlurmState(slurm_id), "RUNNING");
+
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto r = HttpCall(slurm.port(), "POST", "/v1/jobs/" + id + ":cancel");
+  ASSERT_EQ(r.status, 200) << r.body;
+  const v1::Job cancelled = WaitEnded(slurm.port(), id, 30);
+  EXPECT_EQ(cancelled.state(), v1::CANCELLED);
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(5));
+  // Slurm ended the job (it was scancelled, not left to run to the end).
+  std::string state;
+  for (int i = 0; i < 100; ++i) {
+    state = SlurmState(slurm_id);
+    if (state != "RUNNING" && state != "COMPLETING") break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  EXPECT_EQ(state, "CANCELLED");
+  EXPECT_NE(slurm.stderr_text().find("cancelled Slurm job(s) " + slurm_id), std::string::npos) << slurm.stderr_text();
+}
+
+TEST_F(SlurmExecutorTest, ATaskKilledWithScancelSignalKillIsRetriedAndCompletes) {
+  ServerProcess slurm(GAGA_SERVER_BIN, Db("slurm.db"), SlurmArgs());
+  ASSERT_TRUE(slurm.Start()) << slurm.stderr_text();
+  const std::string spec = Spec(4, 1000, 150000);
+  const std::string id = Submit(slurm.port(), spec);
+  const v1::Job running = WaitUntil(slurm.port(), id, 60, [](const v1::Job& j) {
+    return Ended(j.state()) || j.progress().detail().find("running") != std::string::npos;
+  });
+  ASSERT_EQ(running.state(), v1::RUNNING) << running.ShortDebugString() << slurm.stderr_text();
+  const std::string first = SlurmIdIn(running.progress().detail());
+  ASSERT_FALSE(first.empty());
+  ASSERT_EQ(RunProgram({"/usr/bin/scancel", "--signal=KILL", first}, (dir_ / "scancel.log").string()), 0)
+      << ReadText((dir_ / "scancel.log.err").string());
+
+  const v1::Job job = WaitEnded(slurm.port(), id);
+  ASSERT_EQ(job.state(), v1::SUCCEEDED) << job.error().message() << "\n" << slurm.stderr_text();
+  const std::string log = slurm.stderr_text();
+  EXPECT_NE(log.find("Slurm job " + first + " ended"), std::string::npos) << log;
+  EXPECT_NE(log.find("submitting it again (attempt 2 of 3)"), std::string::npos) << log;
+  EXPECT_EQ(CountOf(log, "resubmitted task " + id), 1) << log;
+  EXPECT_EQ(CountOf(log, "ingested the result"), 1) << log;
+
+  // The retried task's result is the job's: the same as on a local server.
+  ServerProcess local(GAGA_SERVER_BIN, Db("local.db"), {"--threads-per-job", "1"});
+  ASSERT_TRUE(local.Start()) << local.stderr_text();
+  const std::string local_id = Submit(local.port(), spec);
+  ASSERT_EQ(WaitEnded(local.port(), local_id).state(), v1::SUCCEEDED);
+  EXPECT_EQ(Stripped(Result(slurm.port(), id)).SerializeAsString(),
+            Stripped(Result(local.port(), local_id)).SerializeAsString());
+}
+
+TEST_F(SlurmExecutorTest, AServerKilledWhileTasksRunReattachesAndIngestsEachResultOnce) {
+  std::vector<std::string> ids;
+  std::string first_log;
+  {
+    ServerProcess slurm(GAGA_SERVER_BIN, Db("slurm.db"), SlurmArgs());
+    ASSERT_TRUE(slurm.Start()) << slurm.stderr_text();
+    // Three jobs on two CPUs: two run, one waits in Slurm's queue.
+    for (int seed = 1; seed <= 3; ++seed) ids.push_back(Submit(slurm.port(), Spec(seed, 1000, 100000)));
+    for (const std::string& id : ids) {
+      const v1::Job j = WaitUntil(slurm.port(), id, 60, [](const v1::Job& k) {
+        return Ended(k.state()) || !SlurmIdIn(k.progress().detail()).empty();
+      });
+      ASSERT_EQ(j.state(), v1::RUNNING) << j.ShortDebugString();
+    }
+    EXPECT_EQ(slurm.Stop(SIGKILL), 128 + SIGKILL);
+    first_log = slurm.stderr_text();
+  }
+  // The tasks go on without the server.
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  ServerProcess again(GAGA_SERVER_BIN, Db("slurm.db"), SlurmArgs());
+  ASSERT_TRUE(again.Start()) << again.stderr_text();
+  for (const std::string& id : ids) {
+    const v1::Job j = WaitEnded(again.port(), id);
+    EXPECT_EQ(j.state(), v1::SUCCEEDED) << j.error().message();
+    EXPECT_TRUE(Result(again.port(), id).has_gait());
+  }
+  const std::string second_log = again.stderr_text();
+  for (const std::string& id : ids) {
+    // Submitted once, by the first server; the second reattached to it.
+    EXPECT_EQ(CountOf(first_log + second_log, "slurm: submitted task " + id), 1) << first_log << second_log;
+    EXPECT_EQ(CountOf(second_log, "resubmitted task " + id), 0) << second_log;
+    EXPECT_NE(second_log.find("task " + id + ": reattached to Slurm job"), std::string::npos) << second_log;
+    // Ingested exactly once (the first server was killed before any ingest).
+    EXPECT_EQ(CountOf(first_log + second_log, "task " + id + ": ingested the result"), 1) << first_log << second_log;
+    // Slurm ran one job for it.
+    const std::string log = (dir_ / "squeue.log").string();
+    ASSERT_EQ(RunProgram({"/usr/bin/squeue", "-h", "-t", "all", "--name=gaga-" + id, "-o", "%i"}, log), 0);
+    EXPECT_EQ(CountOf(ReadText(log), "\n"), 1) << ReadText(log);
+  }
+}
+
+TEST_F(SlurmExecutorTest, BadSettingsStopTheServerWithAnErrorNamingTheSetting) {
+  auto start = [&](std::vector<std::string> extra, std::vector<std::pair<std::string, std::string>> env = {}) {
+    std::vector<std::string> argv = {"/usr/bin/timeout", "60", GAGA_SERVER_BIN, "serve", "--grpc-listen",
+                                     "127.0.0.1:0", "--http-listen", "127.0.0.1:0", "--db", Db("bad.db")};
+    argv.insert(argv.end(), extra.begin(), extra.end());
+    const std::string log = (dir_ / "bad.log").string();
+    const int rc = RunProgram(argv, log, env);
+    return std::make_pair(rc, ReadText(log + ".err"));
+  };
+  auto [rc, err] = start({"--executor", "slurm", "--slurm-spool", spool(), "--slurm-partition", "nosuchpartition"});
+  EXPECT_EQ(rc, 2) << err;
+  EXPECT_NE(err.find("slurm-partition: sbatch refused the job (slurm-partition = 'nosuchpartition')"),
+            std::string::npos)
+      << err;
+  EXPECT_NE(err.find("invalid partition"), std::string::npos) << err;
+
+  std::tie(rc, err) = start({"--executor", "slurm", "--slurm-spool", "/proc"});
+  EXPECT_EQ(rc, 2) << err;
+  EXPECT_NE(err.find("slurm-spool: the spool directory '/proc/tasks' is not writable"), std::string::npos) << err;
+
+  std::tie(rc, err) = start({"--executor", "slurm"});
+  EXPECT_EQ(rc, 2) << err;
+  EXPECT_NE(err.find("slurm-spool: the spool directory is not set"), std::string::npos) << err;
+
+  std::tie(rc, err) = start({"--executor", "slurm", "--slurm-spool", spool()}, {{"PATH", "/nonexistent"}});
+  EXPECT_EQ(rc, 2) << err;
+  EXPECT_NE(err.find("'sbatch' and it is not in PATH"), std::string::npos) << err;
+
+  std::tie(rc, err) = start({"--executor", "slurm", "--slurm-spool", spool(), "--slurm-time", "soon"});
+  EXPECT_EQ(rc, 2) << err;
+  EXPECT_NE(err.find("slurm-time"), std::string::npos) << err;
+
+  std::tie(rc, err) = start({"--executor", "slurm", "--slurm-spool", spool(), "--slurm-cpus-per-task", "1000"});
+  EXPECT_EQ(rc, 2) << err;
+  EXPECT_NE(err.find("slurm-cpus-per-task"), std::string::npos) << err;
+}
+
+}  // namespace
+}  // namespace gaga
