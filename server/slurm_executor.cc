@@ -13,11 +13,13 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "google/protobuf/struct.pb.h"
+#include "google/protobuf/text_format.h"
 #include "google/protobuf/util/json_util.h"
 #include "server/job_log.h"
 #include "gaga/v1/service.pb.h"
 #include "server/model_io.h"
 #include "spdlog/spdlog.h"
+#include "storage/stage_cache.h"
 
 namespace gaga {
 namespace {
@@ -318,15 +320,25 @@ void SlurmExecutor::Bump(const std::string& owner) {
 }
 
 absl::StatusOr<v1::JobSpec> SlurmExecutor::SpecForSpool(const v1::JobSpec& spec, const ResolvedJob& job) {
-  (void)job;
   if (!models_) return spec;
   const std::vector<std::string> builtins = BuiltinModelNames();
   if (std::find(builtins.begin(), builtins.end(), spec.model()) != builtins.end()) return spec;
   absl::StatusOr<std::optional<StoredModel>> m = models_->FindByName(spec.model());
   if (m.ok() && !m->has_value()) m = models_->FindBySha256(spec.model());
   if (!m.ok()) return m.status();
-  if (!m->has_value()) return spec;  // a built-in by hash, or a path: the task resolves it as the server did
-  absl::StatusOr<fs::path> path = spool_->WriteModel((*m)->sha256, (*m)->format, (*m)->content);
+  if (!m->has_value()) return spec;  // a built-in by hash: the task resolves it as the server did
+  // The node loads the model from a file the spec names by path. Its `name`
+  // is set to the name the server resolved (the upload name), so the task's
+  // result and exports name the model as a local run's do.
+  ParsedModel parsed = ParseModel((*m)->content, (*m)->name, (*m)->format == "json" ? ModelFormat::kJson
+                                                                                    : ModelFormat::kTextProto);
+  if (!parsed.errors.empty()) return DiagnosticsToStatus(parsed.errors);
+  parsed.proto.set_name(job.model.name);
+  std::string text;
+  if (!google::protobuf::TextFormat::PrintToString(parsed.proto, &text)) {
+    return absl::InternalError(absl::StrCat("slurm: cannot write model '", job.model.name, "' for the spool"));
+  }
+  absl::StatusOr<fs::path> path = spool_->WriteModel(Sha256Hex(text), "textproto", text);
   if (!path.ok()) return path.status();
   v1::JobSpec out = spec;
   out.set_model(path->string());
@@ -871,7 +883,6 @@ absl::StatusOr<JobOutput> SlurmExecutor::Run(const ExecutionRequest& request) {
       case SlurmTaskState::kSucceeded: {
         absl::StatusOr<JobOutput> out = Collect(id);
         if (!out.ok()) return out;
-        out->result.set_model(request.job->model.name);  // a spooled upload resolves under its path
         if (request.on_stage) {  // the last stage reported, done (as a local run ends)
           for (auto it = out->result.stages().rbegin(); it != out->result.stages().rend(); ++it) {
             if (const char* stage = StageLiteral(it->stage())) {

@@ -6,7 +6,7 @@
 //
 // A task's life:
 //   1. The server writes tasks/<id>/spec.json (an uploaded model goes along as
-//      models/<sha256>.<format>), places the cached stage outputs the task
+//      models/<sha256>.textproto, named as the server resolved it), places the cached stage outputs the task
 //      needs into blobs/ (PlaceStageBlobs), records the task (SlurmTaskStore,
 //      before sbatch) and submits it: one `sbatch` for one job; one
 //      `sbatch --array=<indices>%<array-limit>` over a task list

@@ -200,6 +200,41 @@ TEST_F(SlurmExecutorTest, AJobMatchesTheLocalExecutorBitForBitAndItsSpacesAreIng
   EXPECT_FALSE(fs::exists(fs::path(spool()) / "tasks" / id));
 }
 
+TEST_F(SlurmExecutorTest, AnUploadedModelGoesToTheNodesAndKeepsItsUploadName) {
+  // The file calls itself rex_file; it is uploaded as rex_slurm.
+  std::string rex = ReadText(std::string(GAGA_SOURCE_DIR) + "/models/tyrannosaurus.textproto");
+  const std::string from = "name: \"tyrannosaurus\"";
+  ASSERT_NE(rex.find(from), std::string::npos);
+  rex.replace(rex.find(from), from.size(), "name: \"rex_file\"");
+  const std::string spec = R"({"model": "rex_slurm", "explore": {"angular_resolution_deg": 8},
+                               "ga": {"population": 200, "iterations": 300, "seed": 11}})";
+  ServerProcess local(GAGA_SERVER_BIN, Db("local.db"), {"--threads-per-job", "1"});
+  ServerProcess slurm(GAGA_SERVER_BIN, Db("slurm.db"), SlurmArgs());
+  ASSERT_TRUE(local.Start()) << local.stderr_text();
+  ASSERT_TRUE(slurm.Start()) << slurm.stderr_text();
+  std::map<std::string, std::string> ids;
+  for (ServerProcess* s : {&local, &slurm}) {
+    const auto up = HttpCall(s->port(), "POST", "/v1/models?name=rex_slurm", rex);
+    ASSERT_EQ(up.status, 200) << up.body;
+    ids[s == &local ? "local" : "slurm"] = Submit(s->port(), spec);
+  }
+  const v1::Job job = WaitEnded(slurm.port(), ids["slurm"]);
+  ASSERT_EQ(job.state(), v1::SUCCEEDED) << job.error().message() << slurm.stderr_text();
+  ASSERT_EQ(WaitEnded(local.port(), ids["local"]).state(), v1::SUCCEEDED);
+  const v1::JobResult a = Result(slurm.port(), ids["slurm"]), b = Result(local.port(), ids["local"]);
+  EXPECT_EQ(a.model(), "rex_slurm");
+  EXPECT_EQ(Stripped(a).SerializeAsString(), Stripped(b).SerializeAsString());
+  for (const std::string& name : a.exports()) {
+    EXPECT_EQ(HttpCall(slurm.port(), "GET", "/v1/jobs/" + ids["slurm"] + "/exports/" + name).body,
+              HttpCall(local.port(), "GET", "/v1/jobs/" + ids["local"] + "/exports/" + name).body)
+        << name;
+  }
+  // The node read the model from the spool.
+  int spooled = 0;
+  for (const auto& e : fs::directory_iterator(fs::path(spool()) / "models")) spooled += e.path().extension() == ".textproto";
+  EXPECT_EQ(spooled, 1);
+}
+
 TEST_F(SlurmExecutorTest, CancellingARunningJobRunsScancel) {
   ServerProcess slurm(GAGA_SERVER_BIN, Db("slurm.db"), SlurmArgs());
   ASSERT_TRUE(slurm.Start()) << slurm.stderr_text();
