@@ -14,3 +14,8 @@ add_executable(cache_bench cache_bench.cc)
 target_link_libraries(cache_bench PRIVATE gaga_translate gaga_storage gaga_warnings)
 add_executable(quad_job_bench quad_job_bench.cc)
 target_link_libraries(quad_job_bench PRIVATE gaga_translate gaga_warnings)
+# The same 40-job batch through the local executor and through Slurm (needs a
+# running Slurm: deploy/slurm/start-local.sh).
+add_executable(executor_bench executor_bench.cc)
+target_link_libraries(executor_bench PRIVATE gaga_slurm gaga_service spdlog::spdlog gaga_warnings)
+add_dependencies(executor_bench gaga-server)

@@ -531,13 +531,13 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"local", "slurm"}))
       ->capture_default_str();
   gaga::SlurmSettings& sl = serve_flags.slurm;
-  serve->add_option("--slurm-partition", sl.partition, "Slurm: sbatch --partition (empty: the cluster's default)")
+  serve->add_option("--slurm-partition", sl.partition, "Slurm: the partition tasks are submitted to (empty: the cluster's default)")
       ->capture_default_str();
-  serve->add_option("--slurm-account", sl.account, "Slurm: sbatch --account (empty: the user's default)")
+  serve->add_option("--slurm-account", sl.account, "Slurm: the account tasks are charged to (empty: the user's default)")
       ->capture_default_str();
-  serve->add_option("--slurm-time", sl.time_limit, "Slurm: sbatch --time, the time limit of one task")
+  serve->add_option("--slurm-time", sl.time_limit, "Slurm: the time limit of one task (Slurm's time format)")
       ->capture_default_str();
-  serve->add_option("--slurm-cpus-per-task", sl.cpus_per_task, "Slurm: sbatch --cpus-per-task, the task's threads")
+  serve->add_option("--slurm-cpus-per-task", sl.cpus_per_task, "Slurm: CPUs per task, also the task's threads")
       ->check(CLI::Range(1, 1024))
       ->capture_default_str();
   serve->add_option("--slurm-worker", sl.worker,
