@@ -37,8 +37,8 @@ add_executable(slurm_executor_test slurm_executor_test.cc)
 target_link_libraries(slurm_executor_test PRIVATE gaga_proto GTest::gtest_main Threads::Threads gaga_warnings)
 target_include_directories(slurm_executor_test PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_definitions(slurm_executor_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>"
-                           GAGA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-add_dependencies(slurm_executor_test gaga-server)
+                           GAGA_CLIENT_BIN="$<TARGET_FILE:gaga>" GAGA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(slurm_executor_test gaga-server gaga)
 gtest_discover_tests(slurm_executor_test DISCOVERY_TIMEOUT 60
                      PROPERTIES LABELS slurm FIXTURES_REQUIRED slurm RESOURCE_LOCK gaga_server
                                 ENVIRONMENT "${GAGA_SLURM_ENV}" TIMEOUT 300)

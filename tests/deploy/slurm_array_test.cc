@@ -19,6 +19,7 @@
 #include <filesystem>
 #include <regex>
 #include <set>
+#include <sstream>
 #include <thread>
 
 #include <gtest/gtest.h>
@@ -69,6 +70,21 @@ struct Batch {
   }
 };
 
+// Cancels the Slurm jobs this test left queued or running (their working
+// directory is the test's spool), so a failed test does not hold the CPUs.
+void CancelJobsUnder(const fs::path& dir) {
+  const std::string log = (dir / "squeue_left.log").string();
+  if (RunProgram({"/usr/bin/squeue", "-h", "-o", "%i|%Z"}, log) != 0) return;
+  std::istringstream in(ReadText(log));
+  std::vector<std::string> argv = {"/usr/bin/scancel"};
+  for (std::string line; std::getline(in, line);) {
+    const size_t bar = line.find('|');
+    if (bar != std::string::npos && line.compare(bar + 1, dir.string().size(), dir.string()) == 0)
+      argv.push_back(line.substr(0, bar));
+  }
+  if (argv.size() > 1) RunProgram(argv, log);
+}
+
 class SlurmArrayTest : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -93,7 +109,9 @@ class SlurmArrayTest : public ::testing::Test {
   }
   void TearDown() override {
     cache_.reset();
-    if (!dir_.empty()) fs::remove_all(dir_);
+    if (dir_.empty()) return;
+    CancelJobsUnder(dir_);
+    fs::remove_all(dir_);
   }
   std::string db() const { return (dir_ / "gaga.db").string(); }
   std::unique_ptr<SlurmExecutor> Make() {

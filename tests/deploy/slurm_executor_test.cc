@@ -18,7 +18,9 @@
 #include <filesystem>
 #include <map>
 #include <regex>
+#include <fstream>
 #include <set>
+#include <sstream>
 #include <thread>
 
 #include <gtest/gtest.h>
@@ -111,6 +113,21 @@ int CountOf(const std::string& text, const std::string& needle) {
   return n;
 }
 
+// Cancels the Slurm jobs this test left queued or running (their working
+// directory is the test's spool), so a failed test does not hold the CPUs.
+void CancelJobsUnder(const fs::path& dir) {
+  const std::string log = (dir / "squeue_left.log").string();
+  if (RunProgram({"/usr/bin/squeue", "-h", "-o", "%i|%Z"}, log) != 0) return;
+  std::istringstream in(ReadText(log));
+  std::vector<std::string> argv = {"/usr/bin/scancel"};
+  for (std::string line; std::getline(in, line);) {
+    const size_t bar = line.find('|');
+    if (bar != std::string::npos && line.compare(bar + 1, dir.string().size(), dir.string()) == 0)
+      argv.push_back(line.substr(0, bar));
+  }
+  if (argv.size() > 1) RunProgram(argv, log);
+}
+
 class SlurmExecutorTest : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -125,8 +142,9 @@ class SlurmExecutorTest : public ::testing::Test {
         << "Slurm is installed but not running: deploy/slurm/start-local.sh (ctest runs it as slurm_start)";
   }
   void TearDown() override {
-    // Leave nothing queued behind (a failed test may have).
-    if (!dir_.empty()) fs::remove_all(dir_);
+    if (dir_.empty()) return;
+    CancelJobsUnder(dir_);
+    fs::remove_all(dir_);
   }
   std::string spool() const { return (dir_ / "spool").string(); }
   std::string Db(const std::string& name) const { return (dir_ / name).string(); }
@@ -233,6 +251,35 @@ TEST_F(SlurmExecutorTest, AnUploadedModelGoesToTheNodesAndKeepsItsUploadName) {
   int spooled = 0;
   for (const auto& e : fs::directory_iterator(fs::path(spool()) / "models")) spooled += e.path().extension() == ".textproto";
   EXPECT_EQ(spooled, 1);
+}
+
+TEST_F(SlurmExecutorTest, TheCliWatchesASlurmJobAsALocalOne) {
+  ServerProcess slurm(GAGA_SERVER_BIN, Db("slurm.db"), SlurmArgs());
+  ASSERT_TRUE(slurm.Start()) << slurm.stderr_text();
+  int grpc_port = 0;
+  {
+    std::istringstream in(ReadText(Db("slurm.db") + ".log"));
+    std::string word;
+    while (in >> word)
+      if (word == "grpc") in >> grpc_port;
+  }
+  ASSERT_GT(grpc_port, 0);
+  const fs::path spec = dir_ / "spec.json";
+  std::ofstream(spec) << Spec(5);
+  const std::string log = (dir_ / "cli.log").string();
+  const std::string server = "127.0.0.1:" + std::to_string(grpc_port);
+  // submit --wait follows WatchJob to the end: progress bar, then the job line.
+  ASSERT_EQ(RunProgram({GAGA_CLIENT_BIN, "--server", server, "submit", spec.string(), "--wait"}, log), 0)
+      << ReadText(log) << ReadText(log + ".err");
+  const std::string out = ReadText(log) + ReadText(log + ".err");
+  EXPECT_NE(out.find("SUCCEEDED"), std::string::npos) << out;
+  EXPECT_NE(out.find("] 100.0%"), std::string::npos) << "no progress bar: " << out;
+  const size_t at = out.find("submitted ");
+  ASSERT_NE(at, std::string::npos) << out;
+  const std::string id = out.substr(at + 10, 16);
+  ASSERT_EQ(RunProgram({GAGA_CLIENT_BIN, "--server", server, "result", id, "--summary"}, log), 0);
+  EXPECT_NE(ReadText(log).find("gait      fitness"), std::string::npos) << ReadText(log);
+  EXPECT_NE(slurm.stderr_text().find("slurm: submitted task " + id), std::string::npos);
 }
 
 TEST_F(SlurmExecutorTest, CancellingARunningJobRunsScancel) {
