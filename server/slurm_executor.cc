@@ -1085,6 +1085,11 @@ uint64_t SlurmExecutor::WaitForChange(const std::string& owner, uint64_t seen, i
   return versions_[owner];
 }
 
+bool SlurmExecutor::detached() {
+  std::lock_guard lock(mu_);
+  return detached_;
+}
+
 int SlurmExecutor::sbatch_count() {
   std::lock_guard lock(mu_);
   return sbatch_count_;

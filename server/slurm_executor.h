@@ -169,6 +169,10 @@ class SlurmExecutor : public Executor {
   // result the parent has stored). Release(owner, ...) drops all of owner's.
   void ReleaseTask(const std::string& task_id);
 
+  // True once Detach ran (the server is stopping): a study parent then
+  // returns without cancelling its children, which the next start reattaches.
+  bool detached();
+
   // Counters for tests and benchmarks.
   int sbatch_count();      // successful sbatch submissions
   int collected_count();   // tasks whose outputs were ingested by Collect
