@@ -50,3 +50,7 @@ gtest_discover_tests(space_route_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS ser
 add_executable(quad_job_test quad_job_test.cc)
 target_link_libraries(quad_job_test PRIVATE gaga_service GTest::gtest_main gaga_warnings)
 gtest_discover_tests(quad_job_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)
+# The Slurm command helpers (a real child process, parsers), without Slurm.
+add_executable(slurm_commands_test slurm_commands_test.cc)
+target_link_libraries(slurm_commands_test PRIVATE gaga_slurm GTest::gtest_main gaga_warnings)
+gtest_discover_tests(slurm_commands_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS server)
