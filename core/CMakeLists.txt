@@ -14,6 +14,9 @@ add_library(gaga_core
   export.cc
   stage_keys.cc
   space_view.cc
+  model_ops.cc
+  refine.cc
+  study_stats.cc
 )
 target_include_directories(gaga_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(gaga_core

@@ -24,6 +24,8 @@ add_library(gaga_translate
   job_runner.cc
   model_registry.cc
   single_flight.cc
+  job_options.cc
+  study.cc
   ${EMBEDDED})
 target_include_directories(gaga_translate PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(gaga_translate
@@ -31,7 +33,7 @@ target_link_libraries(gaga_translate
   PRIVATE spdlog::spdlog gaga_warnings)
 
 # Jobs and the gRPC service.
-add_library(gaga_service job_manager.cc job_log.cc grpc_service.cc http_service.cc catalog.cc job_space.cc)
+add_library(gaga_service job_manager.cc study_runner.cc job_log.cc grpc_service.cc http_service.cc catalog.cc job_space.cc)
 target_include_directories(gaga_service PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(gaga_service
   PUBLIC gaga_translate gaga_storage gaga_proto gRPC::grpc++

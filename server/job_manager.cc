@@ -4,8 +4,10 @@
 #include <random>
 
 #include "absl/strings/str_cat.h"
+#include "server/job_options.h"
 #include "server/job_runner.h"
 #include "server/job_spec.h"
+#include "server/study.h"
 #include "spdlog/spdlog.h"
 
 namespace gaga {
@@ -35,7 +37,8 @@ struct StageSpan {
   double begin, weight;
 };
 constexpr StageSpan kSpans[] = {
-    {"explore", 0.0, 0.15}, {"organize", 0.15, 0.25}, {"find_path", 0.40, 0.55}, {"animate", 0.95, 0.05}};
+    {"explore", 0.0, 0.15}, {"organize", 0.15, 0.25}, {"find_path", 0.40, 0.55}, {"refine", 0.95, 0.0},
+    {"animate", 0.95, 0.05}};
 
 absl::StatusOr<v1::Job> ParseJob(const JobRow& row) {
   v1::Job job;
@@ -125,8 +128,13 @@ absl::StatusOr<v1::Job> JobManager::Submit(const v1::SubmitJobRequest& request) 
     if (!existing.ok()) return existing.status();
     if (*existing) return Get((*existing)->id);
   }
-  absl::StatusOr<ResolvedJob> resolved = ResolveJobSpec(request.spec(), /*allow_model_paths=*/false, options_.models);
-  if (!resolved.ok()) return resolved.status();
+  if (IsStudySpec(request.spec())) {  // a study: its plan validates every sweep point (server/study.h)
+    if (absl::StatusOr<StudyPlan> plan = PlanStudy(request.spec(), options_.models); !plan.ok()) return plan.status();
+  } else if (absl::StatusOr<ResolvedJob> resolved =
+                 ResolveJobWithOptions(request.spec(), /*allow_model_paths=*/false, options_.models);
+             !resolved.ok()) {
+    return resolved.status();
+  }
 
   std::lock_guard lock(mu_);
   if (stopping_ || draining_) return absl::UnavailableError("the server is shutting down; not admitting jobs");
@@ -142,6 +150,9 @@ absl::StatusOr<v1::Job> JobManager::Submit(const v1::SubmitJobRequest& request) 
   job.set_request_id(request.request_id());
   job.set_priority(request.priority());
   job.set_model(request.spec().model());
+  if (IsStudySpec(request.spec())) {
+    job.set_model(request.spec().models_size() ? request.spec().models(0) : request.spec().base().model());
+  }
   job.set_create_time_ms(NowMs());
   JobRow row{job.id(), 0, job.request_id(), job.state(), job.model(), job.priority(), job.SerializeAsString()};
   if (absl::Status s = store_->Insert(&row); !s.ok()) {
@@ -202,9 +213,13 @@ void JobManager::RunOne(const std::string& id) {
   }
   ScopedJobLog scope(&a->log);
   spdlog::info("running");
-  absl::StatusOr<ResolvedJob> resolved = ResolveJobSpec(spec, false, options_.models);
+  const bool study = IsStudySpec(spec);
+  absl::StatusOr<ResolvedJob> resolved =
+      study ? absl::StatusOr<ResolvedJob>(ResolvedJob()) : ResolveJobWithOptions(spec, false, options_.models);
   absl::StatusOr<JobOutput> out = absl::UnknownError("not run");
-  if (!resolved.ok()) {
+  if (study) {
+    out = RunStudy(id, a);  // server/study_runner.cc
+  } else if (!resolved.ok()) {
     out = resolved.status();
   } else {
     RunOptions opts;
@@ -356,6 +371,7 @@ absl::StatusOr<v1::Job> JobManager::Cancel(const std::string& id) {
     return absl::FailedPreconditionError(absl::StrCat("job '", id, "' has already ended"));
   }
   a->cancel = true;
+  if (IsStudySpec(a->job.spec())) CancelChildrenLocked(id);
   if (a->job.state() == v1::RUNNING) {
     ScopedJobLog scope(&a->log);
     spdlog::info("cancel requested");
@@ -392,6 +408,7 @@ absl::Status JobManager::Delete(const std::string& id) {
       return absl::FailedPreconditionError(absl::StrCat("job '", id, "' has not ended; cancel it first"));
     }
   }
+  if (absl::Status s = DeleteStudyChildren(id); !s.ok()) return s;
   absl::StatusOr<bool> deleted = store_->Delete(id);
   if (!deleted.ok()) return deleted.status();
   if (!*deleted) return absl::NotFoundError(absl::StrCat("job '", id, "' not found"));

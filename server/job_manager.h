@@ -16,6 +16,14 @@
 //     jobs a grace period to finish; Shutdown then interrupts what still runs
 //     and leaves it PENDING in the store, so the next start runs it.
 //   - Log lines about a job carry "[job=ID stage=STAGE]" (server/job_log.h).
+//   - A study spec (server/study.h) runs as a parent job on one worker: it
+//     creates its child jobs (ordinary records with parent_id, queued with the
+//     parent's priority, not counted against max_queue), runs its own queued
+//     children on that worker while other workers take them too, follows
+//     their progress, and stores the table as its result. Cancelling the
+//     parent cancels its children; after a restart the parent finds the
+//     children it already has and reruns none that ended; deleting it
+//     deletes them.
 //
 // Thread safety: every public method is thread-safe.
 #ifndef GAGA_SERVER_JOB_MANAGER_H_
@@ -33,6 +41,7 @@
 #include "absl/status/statusor.h"
 #include "gaga/v1/service.pb.h"
 #include "server/job_log.h"
+#include "server/job_runner.h"
 #include "server/model_registry.h"
 #include "server/single_flight.h"
 #include "storage/job_store.h"
@@ -95,6 +104,10 @@ class JobManager {
   void RunOne(const std::string& id);
   absl::Status Persist(const v1::Job& job);
   void Touch(Active* a);  // requires mu_
+  // Studies (server/study_runner.cc).
+  absl::StatusOr<JobOutput> RunStudy(const std::string& id, const std::shared_ptr<Active>& a);
+  void CancelChildrenLocked(const std::string& parent_id);  // requires mu_
+  absl::Status DeleteStudyChildren(const std::string& id);
 
   JobStore* store_;
   StageCache* cache_;

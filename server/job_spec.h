@@ -5,6 +5,7 @@
 #ifndef GAGA_SERVER_JOB_SPEC_H_
 #define GAGA_SERVER_JOB_SPEC_H_
 
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -14,6 +15,7 @@
 #include "core/explore.h"
 #include "core/model.h"
 #include "core/pipeline.h"
+#include "core/refine.h"
 #include "gaga/v1/job.pb.h"
 
 namespace gaga {
@@ -37,6 +39,10 @@ struct ResolvedJob {
   BipedSpec biped;             // organize, find path and animate (sampling duplicated above)
   bool explore_only = false;
   double cycle_seconds = 1.0;  // BVH playback
+  // Issue 6 (server/job_options.h): "refine", and whether ApplyJobOptions has
+  // applied the spec's model operations to `model` already.
+  std::optional<RefineSpec> refine;
+  bool options_applied = false;
 };
 
 class ModelRegistry;

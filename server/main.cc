@@ -37,10 +37,12 @@
 #include "storage/job_store.h"
 #include "storage/model_store.h"
 #include "google/protobuf/util/json_util.h"
+#include "server/job_options.h"
 #include "server/job_runner.h"
 #include "server/job_spec.h"
 #include "server/model_io.h"
 #include "server/spool.h"
+#include "server/study.h"
 #include "spdlog/sinks/stdout_color_sinks.h"
 #include "spdlog/spdlog.h"
 #include "storage/backup.h"
@@ -93,7 +95,12 @@ int Run(const std::string& spec_path, const std::string& out_dir, int threads, b
     model_store = *std::move(models);
   }
   const gaga::ModelRegistry registry(model_store.get());
-  absl::StatusOr<gaga::ResolvedJob> job = gaga::ResolveJobSpec(*spec, /*allow_model_paths=*/true, &registry);
+  if (gaga::IsStudySpec(*spec)) {
+    std::cerr << "error: " << spec_path
+              << " is a study spec (it has \"base\"); studies run on a server: gaga study run " << spec_path << "\n";
+    return kExitUsage;
+  }
+  absl::StatusOr<gaga::ResolvedJob> job = gaga::ResolveJobWithOptions(*spec, /*allow_model_paths=*/true, &registry);
   if (!job.ok()) return PrintStatus(job.status(), kExitUsage);
   absl::StatusOr<gaga::JobOutput> output = gaga::RunJob(*job, {threads, {}, cache.get()});
   if (!output.ok()) return PrintStatus(output.status(), kExitFailed);

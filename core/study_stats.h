@@ -1,0 +1,71 @@
+// Study tables (issue 6): M and SD over the repeats of each sweep point, and
+// the table's CSV and SVG exports. Pure functions on values; thread-safe.
+//
+// M is the arithmetic mean and SD the sample standard deviation (n - 1 in
+// the denominator; 0 for a single value) of a metric's values over a point's
+// successful repeats.
+#ifndef GAGA_CORE_STUDY_STATS_H_
+#define GAGA_CORE_STUDY_STATS_H_
+
+#include <map>
+#include <optional>
+#include <span>
+#include <string>
+#include <vector>
+
+namespace gaga {
+
+struct MeanSd {
+  double mean = 0;
+  double sd = 0;
+  int n = 0;  // 0: no values (mean and sd are 0 then)
+  double min = 0, max = 0;
+};
+// Two-pass (mean first), so it is exact for constant inputs.
+MeanSd ComputeMeanSd(std::span<const double> values);
+
+struct StudyTable {
+  std::string title;
+  std::vector<std::string> axes;     // swept field names, first = the plot's x axis
+  std::vector<std::string> metrics;  // metric names, in column order
+  std::vector<std::string> units;    // per metric: "deg", "cm" or ""
+  struct Row {
+    std::vector<std::string> labels;      // per axis: the value as shown (label, number or JSON)
+    std::vector<std::optional<double>> x; // per axis: the value when it is a number
+    int n = 0;                            // successful repeats
+    int failed = 0;
+    std::vector<MeanSd> stats;            // per metric (n = 0 when no repeat had it)
+  };
+  std::vector<Row> rows;
+};
+
+// One sweep point's input: the metric values of each successful repeat.
+struct StudyPointSamples {
+  std::vector<std::string> labels;
+  std::vector<std::optional<double>> x;
+  std::vector<std::map<std::string, double>> repeats;  // successful repeats only
+  int failed = 0;
+};
+
+// The table: one row per point, the metrics in `metric_order` first (those
+// that occur), then any others in name order. `units` maps metric names to
+// units (missing: "").
+StudyTable BuildStudyTable(const std::string& title, const std::vector<std::string>& axes,
+                           const std::vector<StudyPointSamples>& points,
+                           const std::vector<std::string>& metric_order,
+                           const std::map<std::string, std::string>& units);
+
+// CSV: a header row "<axis>..., n, <metric>_mean, <metric>_sd, ..." (the web
+// dashboard's study CSV), then one row per sweep point; an empty cell where a
+// point has no value of a metric. Cells with commas or quotes are quoted.
+std::string StudyCsv(const StudyTable& table);
+
+// SVG: one panel per metric (or only those in `only`, when non-empty): M with
+// +-1 SD error bars against the first axis (a numeric scale when every value of
+// it is a number, else one category per value), one series per combination of
+// the other axes.
+std::string StudySvg(const StudyTable& table, const std::vector<std::string>& only = {});
+
+}  // namespace gaga
+
+#endif  // GAGA_CORE_STUDY_STATS_H_
