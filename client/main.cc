@@ -8,6 +8,8 @@
 //   gaga models upload FILE [--name N] | models delete NAME
 //   gaga cache stats
 //   gaga health
+//   gaga study run FILE [--wait] [--request-id ID] [--priority N]   (--json: the study's job resource)
+//   gaga study table ID [-o FILE] | study plot ID [-o FILE]         (study.csv / study.svg)
 // Every subcommand takes --server HOST:PORT, --token, --tls / --tls-ca FILE and
 // --json (machine-readable output).
 // Exit codes: 0 success, 2 usage error (also an invalid model file), 3 server
@@ -92,7 +94,9 @@ int JobExit(const gaga::v1::Job& j) {
 }
 
 // Follows a job to its end with a progress bar on stderr (or JSON lines).
-int Watch(gaga::v1::JobService::Stub& stub, const std::string& id, bool json) {
+// With final_json, the bar is drawn even in JSON mode and only the final job
+// resource is printed as JSON.
+int Watch(gaga::v1::JobService::Stub& stub, const std::string& id, bool json, bool final_json = false) {
   grpc::ClientContext ctx;
   AddToken(&ctx);
   gaga::v1::WatchJobRequest req;
@@ -103,7 +107,7 @@ int Watch(gaga::v1::JobService::Stub& stub, const std::string& id, bool json) {
   while (reader->Read(&job)) {
     any = true;
     last = job;
-    if (json) {
+    if (json && !final_json) {
       std::string line;
       google::protobuf::util::JsonPrintOptions o;
       o.preserve_proto_field_names = true;
@@ -120,11 +124,11 @@ int Watch(gaga::v1::JobService::Stub& stub, const std::string& id, bool json) {
                  job.progress().detail().empty() ? "" : ("  " + job.progress().detail()).c_str(),
                  isatty(STDERR_FILENO) ? "\033[K" : "");
   }
-  if (!json) std::fprintf(stderr, "\n");
+  if (!json || final_json) std::fprintf(stderr, "\n");
   const grpc::Status s = reader->Finish();
   if (!s.ok()) return Fail(s);
   if (!any) return kExitServer;
-  if (!json) PrintJob(last, false);
+  if (!json || final_json) PrintJob(last, json);
   return JobExit(last);
 }
 
@@ -195,6 +199,19 @@ int main(int argc, char** argv) {
   cache->require_subcommand(1);
   auto* cache_stats = cache->add_subcommand("stats", "Entries, bytes, hits and misses per stage");
   auto* health = app.add_subcommand("health", "The standard gRPC health check (exit 0 when SERVING)");
+  auto* study = app.add_subcommand("study", "Studies: run a sweep with repeats, its table (CSV) and plot (SVG)");
+  study->require_subcommand(1);
+  auto* study_run = study->add_subcommand("run", "Submit a study spec (JSON with \"base\", \"sweep\", \"repeats\")");
+  study_run->add_option("file", spec_file)->required();
+  study_run->add_flag("--wait", wait, "Follow progress until the study ends");
+  study_run->add_option("--request-id", request_id, "Idempotency key");
+  study_run->add_option("--priority", priority, "Higher runs first")->check(CLI::Range(-10, 10));
+  auto* study_table = study->add_subcommand("table", "A finished study's table as CSV (header, one row per sweep point)");
+  study_table->add_option("id", id)->required();
+  study_table->add_option("-o,--output", out_file, "Write to this file instead of stdout");
+  auto* study_plot = study->add_subcommand("plot", "A finished study's plot as SVG (M with SD error bars per metric)");
+  study_plot->add_option("id", id)->required();
+  study_plot->add_option("-o,--output", out_file, "Write to this file instead of stdout");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -331,7 +348,23 @@ int main(int argc, char** argv) {
     return 0;
   }
 
-  if (*submit) {
+  if (*study_table || *study_plot) {
+    grpc::ClientContext ctx;
+    AddToken(&ctx);
+    gaga::v1::GetExportRequest r;
+    r.set_id(id);
+    r.set_name(*study_table ? "study.csv" : "study.svg");
+    gaga::v1::Export e;
+    if (auto s = stub->GetExport(&ctx, r, &e); !s.ok()) return Fail(s);
+    if (out_file.empty()) {
+      std::cout << e.data();
+    } else if (!WriteFile(out_file, e.data())) {
+      std::cerr << "error: cannot write '" << out_file << "'\n";
+      return kExitUsage;
+    }
+    return 0;
+  }
+  if (*submit || *study_run) {
     std::string text;
     if (!ReadText(spec_file, &text)) {
       std::cerr << "error: cannot read spec file '" << spec_file << "'\n";
@@ -341,6 +374,10 @@ int main(int argc, char** argv) {
     google::protobuf::util::JsonParseOptions po;
     if (auto st = google::protobuf::util::JsonStringToMessage(text, req.mutable_spec(), po); !st.ok()) {
       std::cerr << "error: " << spec_file << ": not a job spec: " << st.message() << "\n";
+      return kExitUsage;
+    }
+    if (*study_run && !req.spec().has_base()) {
+      std::cerr << "error: " << spec_file << ": not a study spec (a study has \"base\", the job spec of its children)\n";
       return kExitUsage;
     }
     req.set_request_id(request_id);
@@ -353,8 +390,8 @@ int main(int argc, char** argv) {
       PrintJob(job, json);
       return 0;
     }
-    if (!json) std::fprintf(stderr, "submitted %s\n", job.id().c_str());
-    return Watch(*stub, job.id(), json);
+    if (!json || *study_run) std::fprintf(stderr, "submitted %s\n", job.id().c_str());
+    return Watch(*stub, job.id(), json, /*final_json=*/static_cast<bool>(*study_run));
   }
   if (*watch) return Watch(*stub, id, json);
   if (*get || *cancel) {

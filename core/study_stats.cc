@@ -65,7 +65,9 @@ MeanSd ComputeMeanSd(std::span<const double> values) {
     r.max = std::max(r.max, v);
   }
   r.mean = sum / r.n;
-  if (r.n > 1) {
+  if (r.min == r.max) {  // constant: exact, whatever the rounding of the sum
+    r.mean = r.min;
+  } else if (r.n > 1) {
     double ss = 0;
     for (double v : values) ss += (v - r.mean) * (v - r.mean);
     r.sd = std::sqrt(ss / (r.n - 1));
@@ -186,7 +188,7 @@ std::string StudySvg(const StudyTable& t, const std::vector<std::string>& only) 
       ys.push_back(st.mean - st.sd);
       ys.push_back(st.mean + st.sd);
     }
-    const auto [x0, x1] = numeric ? Range(xs, 0.06) : std::pair<double, double>{-0.5, cats.size() - 0.5};
+    const auto [x0, x1] = numeric ? Range(xs, 0.06) : std::pair<double, double>{-0.5, static_cast<double>(cats.size()) - 0.5};
     const auto [y0, y1] = Range(ys, 0.08);
     auto X = [&](double v) { return l + (v - x0) / (x1 - x0) * (r - l); };
     auto Y = [&](double v) { return b - (v - y0) / (y1 - y0) * (b - tp); };

@@ -21,7 +21,7 @@ struct MeanSd {
   int n = 0;  // 0: no values (mean and sd are 0 then)
   double min = 0, max = 0;
 };
-// Two-pass (mean first), so it is exact for constant inputs.
+// Two passes (the mean first); exactly (v, 0) for constant inputs v.
 MeanSd ComputeMeanSd(std::span<const double> values);
 
 struct StudyTable {

@@ -273,8 +273,9 @@ void JobManager::RunOne(const std::string& id) {
       job.mutable_progress()->set_fraction(1.0);
       job.mutable_progress()->set_eta_seconds(0);
       job.mutable_progress()->clear_detail();
-    } else if (out.status().code() == absl::StatusCode::kCancelled && stopping_) {
-      // Interrupted by shutdown: leave it PENDING so the next start runs it.
+    } else if ((out.status().code() == absl::StatusCode::kCancelled && stopping_) ||
+               (study && draining_ && out.status().code() == absl::StatusCode::kUnavailable)) {
+      // Interrupted by shutdown (or a study by the drain): leave it PENDING so the next start runs it.
       requeue = true;
       job.set_state(v1::PENDING);
       job.clear_progress();

@@ -20,7 +20,8 @@
 //     creates its child jobs (ordinary records with parent_id, queued with the
 //     parent's priority, not counted against max_queue), runs its own queued
 //     children on that worker while other workers take them too, follows
-//     their progress, and stores the table as its result. Cancelling the
+//     their progress, and stores the table as its result. A drain lets its
+//     running children finish and then leaves the study PENDING. Cancelling the
 //     parent cancels its children; after a restart the parent finds the
 //     children it already has and reruns none that ended; deleting it
 //     deletes them.

@@ -167,6 +167,10 @@ absl::StatusOr<JobOutput> JobManager::RunStudy(const std::string& id, const std:
         Touch(a.get());
       }
       if (done == n) break;
+      if (draining_ && running == 0) {
+        // The drain starts no new job: the study stops here (PENDING) and resumes on the next start.
+        return absl::UnavailableError("study: interrupted by the drain");
+      }
       if (!draining_ && !stopping_) {
         for (auto q = queue_.begin(); q != queue_.end(); ++q) {
           auto c = active_.find(q->second);

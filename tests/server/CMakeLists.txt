@@ -46,3 +46,11 @@ target_link_libraries(space_route_test PRIVATE gaga_proto gRPC::grpc++ GTest::gt
 target_compile_definitions(space_route_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>")
 add_dependencies(space_route_test gaga-server)
 gtest_discover_tests(space_route_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)
+gaga_server_test(job_options_test)
+# Study jobs: planning and metrics, and a real server process (the CLI too).
+add_executable(study_test study_test.cc)
+target_link_libraries(study_test PRIVATE gaga_translate GTest::gtest_main Threads::Threads gaga_warnings)
+target_compile_definitions(study_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>"
+                           GAGA_CLIENT_BIN="$<TARGET_FILE:gaga>" GAGA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(study_test gaga-server gaga)
+gtest_discover_tests(study_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)

@@ -8,7 +8,8 @@
 //    "rows": [{"point": {"ga.tournament_probability": 0}, "n": 10,
 //              "metrics": {"fitness": {"mean": 12.3, "sd": 1.1}, "observables.yaw_deg": {...}}}]}
 //
-// Also accepted: the table under a "study" or "table" key; "values" for
+// A "metrics" array of names (the server's StudyResult has one) orders the
+// panels and CSV columns. Also accepted: the table under a "study" or "table" key; "values" for
 // "point"; "m"/"M" for "mean" and "SD" for "sd"; and a columnar form
 // {"columns": ["ga.x", "n", "fitness_mean", "fitness_sd", ...], "rows": [[...], ...]}.
 import { download, h, s } from './dom.js';
@@ -56,7 +57,9 @@ export function normaliseStudy(input) {
     }
   }
   if (!axes.length) fail('no swept field (sweep[].field)');
-  const metrics = [];
+  // A server study result (gaga.v1.StudyResult) lists its metric names in
+  // table order under "metrics"; its rows' metric maps have no set order.
+  const metrics = Array.isArray(t.metrics) ? t.metrics.filter((m) => typeof m === 'string' && rows.some((r) => r.metrics[m])) : [];
   for (const r of rows) for (const m of Object.keys(r.metrics)) if (!metrics.includes(m)) metrics.push(m);
   if (!metrics.length) fail('no metrics');
   return { axes, metrics, rows, repeats: t.repeats };
