@@ -75,7 +75,12 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
   // Lateral shift for the requested step width. The neutral sample's x is the
   // root over the neutral foot print; the neutral print sits at -x_offset.
   BoxGrid& g = cs.grid;
-  {
+  if (p.grid) {
+    g = *p.grid;
+    if (!(g.box_cm > 0) || g.nx < 1 || g.ny < 1 || g.nz < 2) {
+      return absl::InvalidArgumentError("organize: the given box grid is empty");
+    }
+  } else {
     const Aabb box = BoundingBox(space);
     double shift = 0;
     if (p.step_width_cm >= 0) {

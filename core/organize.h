@@ -27,6 +27,8 @@ struct GaitTiming {
   static GaitTiming Make(double duty_factor, double step_length_cm);
 };
 
+struct BoxGrid;
+
 struct OrganizeParams {
   double duty_factor = 0.6;          // (0.5, 1)
   double tolerance_deg = 2.0;        // epsilon: max RMS orientation offset of a sibling
@@ -38,6 +40,13 @@ struct OrganizeParams {
   int box_count = 50;                // B boxes along the travel axis z, >= 2
   int threads = 0;                   // 0 = hardware concurrency
   StageControl control;
+  // Optional (not owned; not part of the cache key, so never used for cached
+  // stages): organize on this box grid (corner, box size, counts, lateral
+  // shift) instead of the one the space's bounding box gives; box_count and
+  // step_width_cm are then ignored and samples outside the grid fall into its
+  // edge boxes. Refinement (core/refine.h) re-organizes a refined space on the
+  // original grid, so the original pairs keep their boxes and the front.
+  const BoxGrid* grid = nullptr;
 };
 
 // The box grid of a space (§5): cubic boxes of side box_cm from min_cm.

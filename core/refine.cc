@@ -90,11 +90,10 @@ absl::Status RefineBipedGait(const Limb& limb, const OrganizeParams& organize, c
     r.sample_count = refined.size();
     if (control.IsCancelled()) return absl::CancelledError("refine: cancelled");
 
-    // The same organize parameters and box size; the box count follows.
+    // The same organize parameters on the same box grid: the current pairs
+    // keep their boxes, slices and the front, so they stay candidates.
     OrganizeParams p = organize;
-    const Aabb box = BoundingBox(refined);
-    const double extent = box.max.z - box.min.z;
-    p.box_count = std::clamp(static_cast<int>(std::lround(extent / cs->grid.box_cm)), 2, 1000);
+    p.grid = &cs->grid;
     p.threads = threads;
     p.control = quiet;
     ConstrainedSpace refined_cs;

@@ -10,9 +10,10 @@
 // §4 samples plus its keyframe values. It therefore holds every keyframe with
 // f swept finely (and the combinations of those keyframes' values), a space of
 // at most 4^(n-1) x (fine samples of f). It is organized with the original
-// resolved parameters (duty factor, tolerance, step length and width) and the
-// original box size (the box count follows from the refined extent), and the
-// GA reruns with the original GA parameters, seed and weights.
+// resolved parameters (duty factor, tolerance, step length) on the original
+// box grid (OrganizeParams::grid: the same boxes, slices and front), so the
+// current RD-RLU pair and its siblings remain candidates, and the GA reruns
+// with the original GA parameters, seed and weights.
 //
 // Fitness never decreases: a step is kept only when the rerun's best fitness is
 // at least the current one (the fitness of an RD-RLU pair does not depend on

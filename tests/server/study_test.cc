@@ -234,9 +234,16 @@ class StudyServer : public ::testing::Test {
     EXPECT_TRUE(stub_->GetExport(&ctx, r, &e).ok()) << name;
     return e.data();
   }
+  // Children not created yet count as not in `state`.
   int CountState(const std::string& study, int n, v1::JobState state) {
     int k = 0;
-    for (int i = 0; i < n; ++i) k += Get(StudyChildId(study, i)).state() == state;
+    for (int i = 0; i < n; ++i) {
+      grpc::ClientContext ctx;
+      v1::GetJobRequest r;
+      r.set_id(StudyChildId(study, i));
+      v1::Job job;
+      k += stub_->GetJob(&ctx, r, &job).ok() && job.state() == state;
+    }
     return k;
   }
 
