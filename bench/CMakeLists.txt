@@ -14,3 +14,6 @@ add_executable(cache_bench cache_bench.cc)
 target_link_libraries(cache_bench PRIVATE gaga_translate gaga_storage gaga_warnings)
 add_executable(quad_job_bench quad_job_bench.cc)
 target_link_libraries(quad_job_bench PRIVATE gaga_translate gaga_warnings)
+# One study data point (10 GA runs) through the job manager against 10 independent jobs.
+add_executable(study_bench study_bench.cc)
+target_link_libraries(study_bench PRIVATE gaga_service gaga_translate spdlog::spdlog gaga_warnings)

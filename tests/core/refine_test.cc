@@ -117,6 +117,24 @@ TEST(RefineTest, TheRefinedSpaceSweepsOneFdofFinelyAndHoldsTheOthersAtKeyframeVa
   }
 }
 
+TEST(RefineTest, OrganizingOnTheSpacesOwnGridGivesTheSameConstrainedSpace) {
+  Gait g = CoarseGait(1);
+  OrganizeParams p = g.organize;
+  p.grid = &g.cs.grid;
+  p.box_count = 7;  // ignored with a grid
+  ConstrainedSpace again;
+  ASSERT_TRUE(OrganizeSpace(g.space, p, &again).ok());
+  EXPECT_EQ(again.grid.box_cm, g.cs.grid.box_cm);
+  EXPECT_EQ(again.grid.nz, g.cs.grid.nz);
+  EXPECT_EQ(again.samples, g.cs.samples);
+  EXPECT_EQ(again.siblings, g.cs.siblings);
+  EXPECT_EQ(again.back, g.cs.back);
+  EXPECT_EQ(again.slice_items, g.cs.slice_items);
+  BoxGrid empty;
+  p.grid = &empty;
+  EXPECT_EQ(OrganizeSpace(g.space, p, &again).code(), absl::StatusCode::kInvalidArgument);
+}
+
 TEST(RefineTest, BadRequestsNameTheField) {
   Gait g = CoarseGait(1);
   RefineReport report;

@@ -166,6 +166,25 @@ TEST(StudyMetrics, FitnessTermsObservablesExcursionsAndBestSoFar) {
   EXPECT_EQ(StudyMetricUnit("fitness"), "");
 }
 
+TEST(StudyFiles, EveryDissertationStudyUnderStudiesIsAValidStudy) {
+  int files = 0;
+  for (const auto& entry : std::filesystem::recursive_directory_iterator(std::string(GAGA_SOURCE_DIR) + "/studies")) {
+    if (entry.path().extension() != ".json") continue;
+    ++files;
+    std::ifstream in(entry.path());
+    std::stringstream ss;
+    ss << in.rdbuf();
+    absl::StatusOr<v1::JobSpec> spec = ParseJobSpecJson(ss.str());
+    ASSERT_TRUE(spec.ok()) << entry.path() << ": " << spec.status();
+    EXPECT_TRUE(IsStudySpec(*spec)) << entry.path();
+    absl::StatusOr<StudyPlan> plan = PlanStudy(*spec, nullptr);
+    ASSERT_TRUE(plan.ok()) << entry.path() << ": " << plan.status();
+    EXPECT_EQ(plan->repeats, 10) << entry.path();  // the dissertation's 10 runs per point
+    EXPECT_GE(plan->points.size(), 2u) << entry.path();
+  }
+  EXPECT_EQ(files, 27);
+}
+
 // ---- Through a real server.
 
 class StudyServer : public ::testing::Test {
