@@ -19,3 +19,6 @@ target_link_libraries(quad_job_bench PRIVATE gaga_translate gaga_warnings)
 add_executable(executor_bench executor_bench.cc)
 target_link_libraries(executor_bench PRIVATE gaga_slurm gaga_service spdlog::spdlog gaga_warnings)
 add_dependencies(executor_bench gaga-server)
+# One study data point (10 GA runs) through the job manager against 10 independent jobs.
+add_executable(study_bench study_bench.cc)
+target_link_libraries(study_bench PRIVATE gaga_service gaga_translate spdlog::spdlog gaga_warnings)

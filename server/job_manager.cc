@@ -5,7 +5,10 @@
 #include <span>
 
 #include "absl/strings/str_cat.h"
+#include "server/job_options.h"
+#include "server/job_runner.h"
 #include "server/job_spec.h"
+#include "server/study.h"
 #include "spdlog/spdlog.h"
 
 namespace gaga {
@@ -35,7 +38,8 @@ struct StageSpan {
   double begin, weight;
 };
 constexpr StageSpan kSpans[] = {
-    {"explore", 0.0, 0.15}, {"organize", 0.15, 0.25}, {"find_path", 0.40, 0.55}, {"animate", 0.95, 0.05}};
+    {"explore", 0.0, 0.15}, {"organize", 0.15, 0.25}, {"find_path", 0.40, 0.55}, {"refine", 0.95, 0.0},
+    {"animate", 0.95, 0.05}};
 // A quadrupedal job: both pairs' spaces, the trunk constraint, Find Quad Path.
 constexpr StageSpan kQuadSpans[] = {{"explore", 0.0, 0.03},         {"explore_fore", 0.03, 0.07},
                                     {"organize", 0.10, 0.03},       {"organize_fore", 0.13, 0.07},
@@ -136,8 +140,13 @@ absl::StatusOr<v1::Job> JobManager::Submit(const v1::SubmitJobRequest& request) 
     if (!existing.ok()) return existing.status();
     if (*existing) return Get((*existing)->id);
   }
-  absl::StatusOr<ResolvedJob> resolved = ResolveJobSpec(request.spec(), /*allow_model_paths=*/false, options_.models);
-  if (!resolved.ok()) return resolved.status();
+  if (IsStudySpec(request.spec())) {  // a study: its plan validates every sweep point (server/study.h)
+    if (absl::StatusOr<StudyPlan> plan = PlanStudy(request.spec(), options_.models); !plan.ok()) return plan.status();
+  } else if (absl::StatusOr<ResolvedJob> resolved =
+                 ResolveJobWithOptions(request.spec(), /*allow_model_paths=*/false, options_.models);
+             !resolved.ok()) {
+    return resolved.status();
+  }
 
   std::lock_guard lock(mu_);
   if (stopping_ || draining_) return absl::UnavailableError("the server is shutting down; not admitting jobs");
@@ -153,6 +162,9 @@ absl::StatusOr<v1::Job> JobManager::Submit(const v1::SubmitJobRequest& request) 
   job.set_request_id(request.request_id());
   job.set_priority(request.priority());
   job.set_model(request.spec().model());
+  if (IsStudySpec(request.spec())) {
+    job.set_model(request.spec().models_size() ? request.spec().models(0) : request.spec().base().model());
+  }
   job.set_create_time_ms(NowMs());
   JobRow row{job.id(), 0, job.request_id(), job.state(), job.model(), job.priority(), job.SerializeAsString()};
   if (absl::Status s = store_->Insert(&row); !s.ok()) {
@@ -213,9 +225,13 @@ void JobManager::RunOne(const std::string& id) {
   }
   ScopedJobLog scope(&a->log);
   spdlog::info("running");
-  absl::StatusOr<ResolvedJob> resolved = ResolveJobSpec(spec, false, options_.models);
+  const bool study = IsStudySpec(spec);
+  absl::StatusOr<ResolvedJob> resolved =
+      study ? absl::StatusOr<ResolvedJob>(ResolvedJob()) : ResolveJobWithOptions(spec, false, options_.models);
   absl::StatusOr<JobOutput> out = absl::UnknownError("not run");
-  if (!resolved.ok()) {
+  if (study) {
+    out = RunStudy(id, a);  // server/study_runner.cc
+  } else if (!resolved.ok()) {
     out = resolved.status();
   } else {
     ExecutionRequest opts;
@@ -269,8 +285,9 @@ void JobManager::RunOne(const std::string& id) {
       job.mutable_progress()->set_fraction(1.0);
       job.mutable_progress()->set_eta_seconds(0);
       job.mutable_progress()->clear_detail();
-    } else if (out.status().code() == absl::StatusCode::kCancelled && stopping_) {
-      // Interrupted by shutdown: leave it PENDING so the next start runs it.
+    } else if ((out.status().code() == absl::StatusCode::kCancelled && stopping_) ||
+               (study && draining_ && out.status().code() == absl::StatusCode::kUnavailable)) {
+      // Interrupted by shutdown (or a study by the drain): leave it PENDING so the next start runs it.
       requeue = true;
       job.set_state(v1::PENDING);
       job.clear_progress();
@@ -368,6 +385,7 @@ absl::StatusOr<v1::Job> JobManager::Cancel(const std::string& id) {
     return absl::FailedPreconditionError(absl::StrCat("job '", id, "' has already ended"));
   }
   a->cancel = true;
+  if (IsStudySpec(a->job.spec())) CancelChildrenLocked(id);
   if (a->job.state() == v1::RUNNING) {
     ScopedJobLog scope(&a->log);
     spdlog::info("cancel requested");
@@ -405,6 +423,7 @@ absl::Status JobManager::Delete(const std::string& id) {
       return absl::FailedPreconditionError(absl::StrCat("job '", id, "' has not ended; cancel it first"));
     }
   }
+  if (absl::Status s = DeleteStudyChildren(id); !s.ok()) return s;
   absl::StatusOr<bool> deleted = store_->Delete(id);
   if (!deleted.ok()) return deleted.status();
   if (!*deleted) return absl::NotFoundError(absl::StrCat("job '", id, "' not found"));

@@ -8,6 +8,7 @@
 #include "core/export.h"
 #include "core/pipeline.h"
 #include "core/stage_keys.h"
+#include "server/job_options.h"
 #include "server/single_flight.h"
 #include "spdlog/spdlog.h"
 #include "storage/space_codec.h"
@@ -473,6 +474,12 @@ absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& optio
   if (!path.ok()) return path.status();
   const double t_path = clock.Lap();
   AddStage(&r, "find_path", t_path, false);
+  // Refinement (issue 6, server/job_options.h): a no-op unless the spec asks.
+  if (absl::Status s = RunRefineStage(job, limb, *organize, threads, stage_control("refine"), &space, &cs, &*path, &r);
+      !s.ok()) {
+    return s;
+  }
+  clock.Lap();
 
   if (options.on_stage) options.on_stage("animate", 0.0);
   if (options.control.IsCancelled()) return absl::CancelledError("animate: cancelled");

@@ -5,6 +5,7 @@
 #ifndef GAGA_SERVER_JOB_SPEC_H_
 #define GAGA_SERVER_JOB_SPEC_H_
 
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -14,6 +15,7 @@
 #include "core/explore.h"
 #include "core/model.h"
 #include "core/pipeline.h"
+#include "core/refine.h"
 #include "gaga/v1/job.pb.h"
 
 namespace gaga {
@@ -41,6 +43,10 @@ struct ResolvedJob {
   // then holds nothing the job uses, `quad` everything.
   bool is_quad = false;
   QuadSpec quad;
+  // Issue 6 (server/job_options.h): "refine", and whether ApplyJobOptions has
+  // applied the spec's model operations to `model` already.
+  std::optional<RefineSpec> refine;
+  bool options_applied = false;
 };
 
 class ModelRegistry;
