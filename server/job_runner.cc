@@ -475,11 +475,13 @@ absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& optio
   const double t_path = clock.Lap();
   AddStage(&r, "find_path", t_path, false);
   // Refinement (issue 6, server/job_options.h): a no-op unless the spec asks.
-  if (absl::Status s = RunRefineStage(job, limb, *organize, threads, stage_control("refine"), &space, &cs, &*path, &r);
-      !s.ok()) {
-    return s;
+  if (job.refine) {
+    if (absl::Status s = RunRefineStage(job, limb, *organize, threads, stage_control("refine"), &space, &cs, &*path, &r);
+        !s.ok()) {
+      return s;
+    }
+    clock.Lap();
   }
-  clock.Lap();
 
   if (options.on_stage) options.on_stage("animate", 0.0);
   if (options.control.IsCancelled()) return absl::CancelledError("animate: cancelled");

@@ -321,7 +321,7 @@ TEST_F(ServeTest, EveryLogLineAboutAJobCarriesItsIdAndStage) {
   server.Kill(SIGTERM);
   std::istringstream log(server.Stderr());
   const std::regex prefix("^\\[[-0-9 :.]+\\] \\[[a-z]+\\] \\[job=" + job.id() +
-                          " stage=(pending|explore|organize|find_path|animate|export|done)\\] .+");
+                          " stage=(pending|explore|explore_fore|organize|organize_fore|explore_trunk|trunk_constraint|find_path|refine|animate|export|done)\\] .+");
   std::set<std::string> stages;
   int lines = 0;
   std::string line;
