@@ -57,7 +57,7 @@ int main(int argc, char** argv) {
   const double t3 = Now();
   std::fprintf(stderr, "trunk %.2f s (hind %lld -> %lld, fore %lld -> %lld)\n", t3 - t2, (long long)st.hind_before,
                (long long)st.hind_after, (long long)st.fore_before, (long long)st.fore_after);
-  absl::StatusOr<QuadPathResult> path = RunFindQuadPathStage(hind, hind_tc, fore, fore_tc, trunk, spec, {});
+  absl::StatusOr<QuadPathResult> path = RunFindQuadPathStage(hind, hind_tc, fore, fore_tc, trunk, spec, threads, {});
   check(path.status());
   const double t4 = Now();
   absl::StatusOr<QuadAnimationResult> anim = RunAnimateQuadStage(*model, hind, hind_tc, fore, fore_tc, trunk, *path, spec);

@@ -72,6 +72,13 @@ concept GaProblem = requires(const P& p, uint64_t c) {
   { p.bits() } -> std::convertible_to<int>;
   { p.Fitness(c) } -> std::convertible_to<double>;
 };
+// A problem that wants to see each population before it is evaluated (to
+// fill lazily computed tables for it, possibly in parallel). Prepare must not
+// change any fitness value: RunGa's result is the same with or without it.
+template <typename P>
+concept PreparedGaProblem = GaProblem<P> && requires(const P& p, const std::vector<uint64_t>& pop) {
+  p.Prepare(pop);
+};
 
 // ---- The operators of one iteration, exposed for testing.
 

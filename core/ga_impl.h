@@ -33,6 +33,7 @@ absl::StatusOr<GaResult> RunGa(const P& problem, const GaParams& params, const S
     ApplyCrossover(pop, bits, params.crossover, rng);
     mutation.Apply(pop, bits, rng);
     // (c) evaluate, (d) keep the global best.
+    if constexpr (PreparedGaProblem<P>) problem.Prepare(pop);
     double sum = 0;
     int best_i = 0;
     for (int i = 0; i < n; ++i) {

@@ -5,7 +5,10 @@
 
 #include <algorithm>
 #include <atomic>
+#include <condition_variable>
 #include <cstdint>
+#include <type_traits>
+#include <mutex>
 #include <thread>
 #include <vector>
 
@@ -38,6 +41,100 @@ void ParallelFor(int threads, int64_t n, int64_t chunk, const StageControl& cont
   std::vector<std::thread> pool;
   for (int t = 0; t < threads; ++t) pool.emplace_back(worker);
   for (auto& t : pool) t.join();
+}
+
+// A fixed set of threads for many short parallel loops (a GA iteration's
+// missing lookup tables, say), so no thread is started per loop. Run(n, fn)
+// calls fn(i) for every i in [0, n) on the workers and the calling thread and
+// returns when all calls have returned. One Run at a time (not reentrant);
+// fn must be safe to call concurrently for distinct i.
+class WorkerPool {
+ public:
+  explicit WorkerPool(int threads);  // threads - 1 workers (the caller works too); threads >= 1
+  ~WorkerPool();
+  WorkerPool(const WorkerPool&) = delete;
+  WorkerPool& operator=(const WorkerPool&) = delete;
+  int threads() const { return static_cast<int>(workers_.size()) + 1; }
+  template <typename Fn>
+  void Run(int64_t n, Fn&& fn) {
+    RunErased(n, [](void* f, int64_t i) { (*static_cast<std::remove_reference_t<Fn>*>(f))(i); }, &fn);
+  }
+
+ private:
+  using Call = void (*)(void* fn, int64_t i);
+  void RunErased(int64_t n, Call call, void* fn);
+  // Takes indices of a loop until none is left.
+  void Work(Call call, void* fn, int64_t n);
+  std::mutex mu_;
+  std::condition_variable start_, done_;
+  std::vector<std::thread> workers_;
+  // The current loop, guarded by mu_; workers copy it when they wake, and a
+  // new loop starts only when no worker is still inside the previous one.
+  Call call_ = nullptr;
+  void* fn_ = nullptr;
+  int64_t n_ = 0;
+  std::atomic<int64_t> next_{0};
+  uint64_t generation_ = 0;  // bumped per Run
+  int busy_ = 0;             // workers inside a loop
+  bool stop_ = false;
+};
+
+inline WorkerPool::WorkerPool(int threads) {
+  for (int t = 1; t < threads; ++t) {
+    workers_.emplace_back([this] {
+      uint64_t seen = 0;
+      std::unique_lock lock(mu_);
+      while (true) {
+        start_.wait(lock, [&] { return stop_ || generation_ != seen; });
+        if (stop_) return;
+        seen = generation_;
+        const Call call = call_;  // null: that loop has ended already
+        void* const fn = fn_;
+        const int64_t n = n_;
+        ++busy_;
+        lock.unlock();
+        if (call) Work(call, fn, n);
+        lock.lock();
+        if (--busy_ == 0) done_.notify_all();
+      }
+    });
+  }
+}
+
+inline WorkerPool::~WorkerPool() {
+  {
+    std::lock_guard lock(mu_);
+    stop_ = true;
+  }
+  start_.notify_all();
+  for (std::thread& t : workers_) t.join();
+}
+
+inline void WorkerPool::Work(Call call, void* fn, int64_t n) {
+  for (int64_t i = next_.fetch_add(1); i < n; i = next_.fetch_add(1)) call(fn, i);
+}
+
+inline void WorkerPool::RunErased(int64_t n, Call call, void* fn) {
+  if (n <= 0) return;
+  if (workers_.empty() || n == 1) {
+    for (int64_t i = 0; i < n; ++i) call(fn, i);
+    return;
+  }
+  {
+    std::unique_lock lock(mu_);
+    done_.wait(lock, [&] { return busy_ == 0; });
+    call_ = call;
+    fn_ = fn;
+    n_ = n;
+    next_.store(0);
+    ++generation_;
+  }
+  start_.notify_all();
+  Work(call, fn, n);
+  std::unique_lock lock(mu_);
+  done_.wait(lock, [&] { return busy_ == 0; });
+  call_ = nullptr;
+  fn_ = nullptr;
 }
 
 }  // namespace gaga::internal

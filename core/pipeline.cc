@@ -103,7 +103,7 @@ absl::Status RunExploreTrunkStage(const Model& model, const LimbSpace& hind, con
 
 absl::StatusOr<QuadPathResult> RunFindQuadPathStage(const LimbSpace& hind, const ConstrainedSpace& hind_cs,
                                                     const LimbSpace& fore, const ConstrainedSpace& fore_cs,
-                                                    const TrunkSpace& trunk, const QuadSpec& spec,
+                                                    const TrunkSpace& trunk, const QuadSpec& spec, int threads,
                                                     const StageControl& control) {
   QuadProblemParams p;
   p.weights = spec.find_path.weights;
@@ -111,6 +111,7 @@ absl::StatusOr<QuadPathResult> RunFindQuadPathStage(const LimbSpace& hind, const
   p.fore_target_height_cm = spec.fore_target_height_cm.value_or(fore.hip_height_cm);
   p.ipsilateral_phase = spec.ipsilateral_phase;
   p.match = ResolveTrunkMatch(spec, hind_cs, fore_cs);
+  p.threads = threads;
   absl::StatusOr<QuadProblem> problem = QuadProblem::Build(hind, hind_cs, fore, fore_cs, trunk, p);
   if (!problem.ok()) return problem.status();
   return FindQuadPath(*problem, spec.find_path.ga, control);

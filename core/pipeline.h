@@ -119,7 +119,7 @@ absl::Status RunExploreTrunkStage(const Model& model, const LimbSpace& hind, con
 
 absl::StatusOr<QuadPathResult> RunFindQuadPathStage(const LimbSpace& hind, const ConstrainedSpace& hind_cs,
                                                     const LimbSpace& fore, const ConstrainedSpace& fore_cs,
-                                                    const TrunkSpace& trunk, const QuadSpec& spec,
+                                                    const TrunkSpace& trunk, const QuadSpec& spec, int threads,
                                                     const StageControl& control);
 
 struct QuadAnimationResult {

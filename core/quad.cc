@@ -1,10 +1,13 @@
 #include "core/quad.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <limits>
 
 #include "absl/strings/str_cat.h"
 #include "core/ga_impl.h"
+#include "core/parallel.h"
 
 namespace gaga {
 namespace {
@@ -120,6 +123,9 @@ absl::StatusOr<QuadProblem> QuadProblem::Build(const LimbSpace& hind, const Cons
   for (size_t i = 0; i < fore_cs.samples.size(); ++i) q.fore_rank_[i] = q.fore_.SampleError(static_cast<uint32_t>(i));
   q.fore_back_index_.Build(fore, fore_cs, fore_cs.back, params.match.box_cm, params.match.tolerance_rad, &q.fore_rank_);
   const int nz = static_cast<int>(fore_cs.slice_start.size()) - 1;
+  const uint64_t m = hind_cs.samples.size();
+  q.rd_memo_.Init((q.rd_dep_rd_ ? m : 1) * (q.rd_dep_rlu_ ? m : 1));
+  q.rlu_memo_.Init((q.rlu_dep_rd_ ? m : 1) * (q.rlu_dep_rlu_ ? m : 1) * (static_cast<uint64_t>(nz) + 1));
   q.fore_slice_index_.resize(nz);
   for (int z = 0; z < nz; ++z) {
     const std::vector<uint32_t> items(fore_cs.slice_items.begin() + fore_cs.slice_start[z],
@@ -129,9 +135,45 @@ absl::StatusOr<QuadProblem> QuadProblem::Build(const LimbSpace& hind, const Cons
   return q;
 }
 
-uint64_t QuadProblem::MemoKey(BipedProblem::Pair pair, bool dep_rd, bool dep_rlu) {
-  const uint64_t rd = dep_rd ? pair.rd : 0xffffffffu, rlu = dep_rlu ? pair.rlu : 0xffffffffu;
-  return (rd << 32) | rlu;
+// Key spaces up to this many slots are dense arrays (8 bytes a slot).
+constexpr uint64_t kDenseMemoSlots = uint64_t{1} << 22;
+
+void QuadProblem::Memo::Init(uint64_t key_space) {
+  dense_ = key_space <= kDenseMemoSlots;
+  table_.assign(dense_ ? key_space : 0, List{kAbsent, 0});
+  map_.clear();
+  size_ = 0;
+}
+
+const QuadProblem::List* QuadProblem::Memo::Find(uint64_t key) const {
+  if (dense_) return table_[key].begin == kAbsent ? nullptr : &table_[key];
+  auto it = map_.find(key);
+  return it == map_.end() ? nullptr : &it->second;
+}
+
+void QuadProblem::Memo::Insert(uint64_t key, List list) {
+  if (dense_) {
+    if (table_[key].begin == kAbsent) ++size_;
+    table_[key] = list;
+  } else if (map_.insert_or_assign(key, list).second) {
+    ++size_;
+  }
+}
+
+// Mixed radix over the positions the list depends on: hind RD, hind RLU (each
+// of m values, or one when the list does not depend on it) and, for RLU
+// lists, the fore slice (nz values, plus one slot for every slice outside the
+// space, whose lists are all empty).
+uint64_t QuadProblem::RdKey(BipedProblem::Pair pair) const {
+  const uint64_t m = hind_cs_->samples.size();
+  return (rd_dep_rd_ ? pair.rd : 0) * (rd_dep_rlu_ ? m : 1) + (rd_dep_rlu_ ? pair.rlu : 0);
+}
+
+uint64_t QuadProblem::RluKey(BipedProblem::Pair pair, int fore_slice) const {
+  const uint64_t m = hind_cs_->samples.size(), nz = fore_slice_index_.size();
+  const uint64_t hind = (rlu_dep_rd_ ? pair.rd : 0) * (rlu_dep_rlu_ ? m : 1) + (rlu_dep_rlu_ ? pair.rlu : 0);
+  const uint64_t slot = fore_slice >= 0 && static_cast<uint64_t>(fore_slice) < nz ? static_cast<uint64_t>(fore_slice) : nz;
+  return hind * (nz + 1) + slot;
 }
 
 namespace {
@@ -140,25 +182,25 @@ namespace {
 // rank (its own §8 body error; ties to the lower position) for H * X_HF(s);
 // appended to `out`, then made distinct and ascending. Cells are ordered by
 // rank, so each cell is scanned only up to its first match.
-void BestMatches(const PoseIndex& index, const std::vector<Transform>& poses, const std::vector<float>& rank,
+void BestMatches(const PoseIndex& index, const std::vector<Transform>& poses,
                  const TrunkSpace& trunk, const Transform& H, const TrunkMatch& match, std::vector<uint32_t>* out) {
   const size_t begin = out->size();
   const double r_pre = match.box_cm + 1e-3, tol_pre = match.tolerance_rad + 1e-5;
-  const double min_trace = 1 + 2 * std::cos(tol_pre) - kPreMatchTraceSlack;
+  const double min_trace = 1 + 2 * std::cos(tol_pre) - kPreMatchTraceSlack, exact_trace = match.MinTrace();
   const std::vector<PoseIndex::Entry>& entries = index.entries();
   for (const Transform& X_HF : trunk.X_HF) {
     const Transform X = H * X_HF;
     double q[5], Rq[9];
     PoseIndex::QueryVector(X, q, Rq);
     uint32_t best = kNoSample;
+    float best_rank = std::numeric_limits<float>::infinity();
     index.ForEachCell(X, r_pre, tol_pre, [&](int64_t, uint32_t b, uint32_t e) {
       for (uint32_t k = b; k < e; ++k) {
         const PoseIndex::Entry& en = entries[k];
-        if (best != kNoSample &&
-            (rank[en.item] > rank[best] || (rank[en.item] == rank[best] && en.item > best)))
-          break;  // the rest of this cell ranks lower still
-        if (!PoseIndex::PreMatch(en, q, Rq, r_pre, min_trace) || !TrunkPosesMatch(X, poses[en.item], match)) continue;
+        if (en.rank > best_rank || (en.rank == best_rank && en.item > best)) break;  // the rest ranks lower still
+        if (!PoseIndex::PreMatch(en, q, Rq, r_pre, min_trace) || !TrunkPosesMatch(X, poses[en.item], match.box_cm, exact_trace)) continue;
         best = en.item;
+        best_rank = en.rank;
         break;
       }
       return true;
@@ -171,28 +213,93 @@ void BestMatches(const PoseIndex& index, const std::vector<Transform>& poses, co
 
 }  // namespace
 
+void QuadProblem::ComputeList(const PoseIndex& index, const Transform& H, std::vector<uint32_t>* out) const {
+  BestMatches(index, fore_pose_, *trunk_, H, params_.match, out);
+}
+
 QuadProblem::List QuadProblem::RdFor(BipedProblem::Pair pair) const {
-  const uint64_t key = MemoKey(pair, rd_dep_rd_, rd_dep_rlu_);
-  if (auto it = rd_memo_.find(key); it != rd_memo_.end()) return it->second;
+  const uint64_t key = RdKey(pair);
+  if (const List* l = rd_memo_.Find(key)) return *l;
   const uint32_t begin = static_cast<uint32_t>(rd_items_.size());
-  BestMatches(fore_back_index_, fore_pose_, fore_rank_, *trunk_,
-              HindBodyPoseAt(*hind_space_, *hind_cs_, pair, t_fore_rd_), params_.match, &rd_items_);
+  ComputeList(fore_back_index_, HindBodyPoseAt(*hind_space_, *hind_cs_, pair, t_fore_rd_), &rd_items_);
   const List list{begin, static_cast<uint32_t>(rd_items_.size() - begin)};
-  rd_memo_.emplace(key, list);
+  rd_memo_.Insert(key, list);
   return list;
 }
 
 QuadProblem::List QuadProblem::RluFor(BipedProblem::Pair pair, int fore_slice) const {
-  const std::pair<uint64_t, int32_t> key{MemoKey(pair, rlu_dep_rd_, rlu_dep_rlu_), fore_slice};
-  if (auto it = rlu_memo_.find(key); it != rlu_memo_.end()) return it->second;
+  const uint64_t key = RluKey(pair, fore_slice);
+  if (const List* l = rlu_memo_.Find(key)) return *l;
   const uint32_t begin = static_cast<uint32_t>(rlu_items_.size());
   if (fore_slice >= 0 && fore_slice < static_cast<int>(fore_slice_index_.size())) {
-    BestMatches(fore_slice_index_[fore_slice], fore_pose_, fore_rank_, *trunk_,
-                HindBodyPoseAt(*hind_space_, *hind_cs_, pair, t_fore_rlu_), params_.match, &rlu_items_);
+    ComputeList(fore_slice_index_[fore_slice], HindBodyPoseAt(*hind_space_, *hind_cs_, pair, t_fore_rlu_),
+                &rlu_items_);
   }
   const List list{begin, static_cast<uint32_t>(rlu_items_.size() - begin)};
-  rlu_memo_.emplace(key, list);
+  rlu_memo_.Insert(key, list);
   return list;
+}
+
+void QuadProblem::Prepare(const std::vector<uint64_t>& pop) const {
+  const int bh = hind_.bits();
+  const uint64_t hind_mask = Mask(bh), rd_mask = Mask(bits_fore_rd_);
+  // Computes pending_ (sorted, distinct) into pending_items_ on the worker
+  // threads, then appends them to the memo in key order.
+  auto compute = [&](bool rlu) {
+    std::sort(pending_.begin(), pending_.end(), [](const Pending& a, const Pending& b) { return a.key < b.key; });
+    pending_.erase(std::unique(pending_.begin(), pending_.end(),
+                               [](const Pending& a, const Pending& b) { return a.key == b.key; }),
+                   pending_.end());
+    const int64_t m = static_cast<int64_t>(pending_.size());
+    if (m == 0) return;
+    if (pending_items_.size() < pending_.size()) pending_items_.resize(pending_.size());
+    auto run = [&](int64_t i) {
+      const Pending& w = pending_[i];
+      std::vector<uint32_t>& items = pending_items_[i];
+      items.clear();
+      if (!rlu) {
+        ComputeList(fore_back_index_, HindBodyPoseAt(*hind_space_, *hind_cs_, w.hind, t_fore_rd_), &items);
+      } else if (w.slice >= 0 && w.slice < static_cast<int32_t>(fore_slice_index_.size())) {
+        ComputeList(fore_slice_index_[w.slice], HindBodyPoseAt(*hind_space_, *hind_cs_, w.hind, t_fore_rlu_),
+                    &items);
+      }
+    };
+    // A list takes 0.1-1 ms: worth handing to the pool from two on.
+    if (params_.threads > 1 && !pool_) pool_ = std::make_unique<internal::WorkerPool>(params_.threads);
+    if (pool_) {
+      pool_->Run(m, run);
+    } else {
+      for (int64_t i = 0; i < m; ++i) run(i);
+    }
+    std::vector<uint32_t>& all = rlu ? rlu_items_ : rd_items_;
+    for (int64_t i = 0; i < m; ++i) {
+      const List list{static_cast<uint32_t>(all.size()), static_cast<uint32_t>(pending_items_[i].size())};
+      all.insert(all.end(), pending_items_[i].begin(), pending_items_[i].end());
+      (rlu ? rlu_memo_ : rd_memo_).Insert(pending_[i].key, list);
+    }
+  };
+  // Phase 1: the RD lists of the hind pairs.
+  pending_.clear();
+  for (uint64_t c : pop) {
+    const BipedProblem::Pair h = hind_.Decode(c & hind_mask);
+    if (h.rlu == kNoSample) continue;
+    const uint64_t key = RdKey(h);
+    if (!rd_memo_.Find(key)) pending_.push_back({key, -1, h});
+  }
+  compute(false);
+  // Phase 2: the RLU lists their fore RDs select.
+  pending_.clear();
+  for (uint64_t c : pop) {
+    const BipedProblem::Pair h = hind_.Decode(c & hind_mask);
+    if (h.rlu == kNoSample) continue;
+    const List rd = *rd_memo_.Find(RdKey(h));
+    if (rd.count == 0) continue;
+    const uint32_t fore_rd = rd_items_[rd.begin + ((c >> bh) & rd_mask) % rd.count];
+    const int32_t slice = fore_slice_[fore_rd] + fore_cs_->dual_support_slices;
+    const uint64_t key = RluKey(h, slice);
+    if (!rlu_memo_.Find(key)) pending_.push_back({key, slice, h});
+  }
+  compute(true);
 }
 
 BipedProblem::Pair QuadProblem::ForePair(BipedProblem::Pair hind, uint64_t rd_index, uint64_t rlu_index) const {

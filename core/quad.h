@@ -10,6 +10,7 @@
 #define GAGA_CORE_QUAD_H_
 
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "absl/container/flat_hash_map.h"
@@ -17,6 +18,7 @@
 #include "core/animate.h"
 #include "core/export.h"
 #include "core/ga.h"
+#include "core/parallel.h"
 #include "core/trunk.h"
 
 namespace gaga {
@@ -27,6 +29,7 @@ struct QuadProblemParams {
   double fore_target_height_cm = 0;  // and for the fore system
   double ipsilateral_phase = 0.5;    // p in [0, 1)
   TrunkMatch match;                  // the trunk rule of the candidate lists
+  int threads = 1;                   // for Prepare's list computations (results do not depend on it)
 };
 
 // The hind body pose at stride time t (cm, rad), from the key poses of a hind
@@ -54,7 +57,10 @@ Transform HindBodyPoseAt(const LimbSpace& hind, const ConstrainedSpace& hind_cs,
 //             sample s; distinct, ascending.
 // Each list is computed once (PoseIndex queries, O(trunk samples) each), so
 // the hind pairs the GA visits cost O(n * m) overall and evaluation is O(1)
-// after the first visit. Fitness mutates the memo: NOT thread-safe (RunGa
+// after the first visit. RunGa calls Prepare on each population before
+// evaluating it, which computes the lists it lacks on params.threads threads;
+// Fitness then only looks them up (and computes any list still missing
+// itself). Fitness and Prepare mutate the memo: NOT thread-safe (RunGa
 // evaluates on one thread).
 class QuadProblem {
  public:
@@ -67,6 +73,11 @@ class QuadProblem {
   int bits() const { return hind_.bits() + bits_fore_rd_ + bits_fore_rlu_; }
   int bits_fore_index() const { return bits_fore_rd_; }
   double Fitness(uint64_t candidate) const;
+  // Memoises every fore list the candidates of `pop` need (RD lists first,
+  // then the RLU lists their fore RDs select), computing the missing ones in
+  // parallel. A list is a function of its key alone, so the fitness values,
+  // and the GA's result, do not depend on threads or on calling this.
+  void Prepare(const std::vector<uint64_t>& pop) const;
 
   struct Candidate {
     BipedProblem::Pair hind;
@@ -85,12 +96,32 @@ class QuadProblem {
  private:
   QuadProblem() = default;
   struct List {
-    uint32_t begin, count;  // into rd_items_ or rlu_items_
+    uint32_t begin = 0, count = 0;  // into rd_items_ or rlu_items_
   };
-  static uint64_t MemoKey(BipedProblem::Pair pair, bool dep_rd, bool dep_rlu);
+  // List key -> list: a dense array when the key space is small (a lookup
+  // is one load), else a hash map.
+  class Memo {
+   public:
+    void Init(uint64_t key_space);
+    const List* Find(uint64_t key) const;
+    void Insert(uint64_t key, List list);
+    size_t size() const { return size_; }
+
+   private:
+    static constexpr uint32_t kAbsent = ~uint32_t{0};  // List::begin of an empty dense slot
+    bool dense_ = true;
+    std::vector<List> table_;
+    absl::flat_hash_map<uint64_t, List> map_;
+    size_t size_ = 0;
+  };
+  // The memo keys: the hind key poses a list depends on (and the fore slice).
+  uint64_t RdKey(BipedProblem::Pair pair) const;
+  uint64_t RluKey(BipedProblem::Pair pair, int fore_slice) const;
   List RdFor(BipedProblem::Pair pair) const;
   List RluFor(BipedProblem::Pair pair, int fore_slice) const;
   BipedProblem::Pair ForePair(BipedProblem::Pair hind, uint64_t rd_index, uint64_t rlu_index) const;
+  // One list: the best matches in `index` for every trunk sample at body pose H.
+  void ComputeList(const PoseIndex& index, const Transform& H, std::vector<uint32_t>* out) const;
 
   BipedProblem hind_, fore_;
   const LimbSpace* hind_space_ = nullptr;
@@ -104,13 +135,21 @@ class QuadProblem {
   int bits_fore_rd_ = 0, bits_fore_rlu_ = 0;
   std::vector<int32_t> fore_slice_;  // (fore m) slice of each fore constrained sample
   std::vector<Transform> fore_pose_;  // (fore m) BodyPose of each fore constrained sample
-  std::vector<float> fore_rank_;      // (fore m) the sample's own §8 body error  // (fore m) slice of each fore constrained sample
+  std::vector<float> fore_rank_;      // (fore m) the sample's own §8 body error
   PoseIndex fore_back_index_;
   std::vector<PoseIndex> fore_slice_index_;  // (nz) the fore samples of each slice
   // Memo (grows during the GA; never shrinks).
-  mutable absl::flat_hash_map<uint64_t, List> rd_memo_;
-  mutable absl::flat_hash_map<std::pair<uint64_t, int32_t>, List> rlu_memo_;
+  mutable Memo rd_memo_, rlu_memo_;
   mutable std::vector<uint32_t> rd_items_, rlu_items_;
+  // Prepare's scratch: the missing lists of one phase and their items.
+  struct Pending {
+    uint64_t key;
+    int32_t slice;  // RLU lists: the fore slice; RD lists: -1
+    BipedProblem::Pair hind;
+  };
+  mutable std::vector<Pending> pending_;
+  mutable std::vector<std::vector<uint32_t>> pending_items_;
+  mutable std::unique_ptr<internal::WorkerPool> pool_;  // made by the first Prepare with threads > 1
 };
 
 // Find Quad Path result.

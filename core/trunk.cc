@@ -90,10 +90,7 @@ Transform BodyPose(const LimbSpace& space, const ConstrainedSpace& cs, uint32_t 
 }
 
 bool TrunkPosesMatch(const Transform& a, const Transform& b, const TrunkMatch& match) {
-  if (std::fabs(a.p.x - b.p.x) > match.box_cm || std::fabs(a.p.y - b.p.y) > match.box_cm) return false;
-  double trace = 0;
-  for (int m = 0; m < 9; ++m) trace += a.R.m[m] * b.R.m[m];
-  return trace >= 1 + 2 * std::cos(match.tolerance_rad);
+  return TrunkPosesMatch(a, b, match.box_cm, match.MinTrace());
 }
 
 void PoseIndex::Build(const LimbSpace& space, const ConstrainedSpace& cs, const std::vector<uint32_t>& items,
@@ -125,6 +122,7 @@ void PoseIndex::BuildFromPoses(const std::vector<Transform>& poses, const std::v
     }
     for (int m = 0; m < 9; ++m) e.R[m] = static_cast<float>(Rq[m]);
     e.item = item;
+    e.rank = rank ? (*rank)[item] : 0.0f;
     raw.push_back(e);
   }
   // Cells kCellRadii radii wide, coarsened while the grid is too large.
@@ -164,9 +162,8 @@ void PoseIndex::BuildFromPoses(const std::vector<Transform>& poses, const std::v
   for (int64_t c = 0; c < cells && rank; ++c) {
     auto first = entries_.begin() + cell_start_[c], last = entries_.begin() + cell_start_[c + 1];
     if (last - first < 2) continue;
-    std::sort(first, last, [rank](const Entry& x, const Entry& y) {
-      if ((*rank)[x.item] != (*rank)[y.item]) return (*rank)[x.item] < (*rank)[y.item];
-      return x.item < y.item;
+    std::sort(first, last, [](const Entry& x, const Entry& y) {
+      return x.rank < y.rank || (x.rank == y.rank && x.item < y.item);
     });
   }
 }
@@ -234,7 +231,7 @@ absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace&
   }
   if (!(match.box_cm > 0)) return absl::InvalidArgumentError("quad.trunk_box_cm: must be > 0");
   if (threads <= 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  const double tol = match.tolerance_rad, box = match.box_cm;
+  const double tol = match.tolerance_rad, box = match.box_cm, min_trace = match.MinTrace();
   const int64_t nh = hind_cs.ConstrainedCount(), nf = fore_cs.ConstrainedCount();
   std::vector<uint32_t> all_f(nf);
   std::iota(all_f.begin(), all_f.end(), 0u);
@@ -263,7 +260,7 @@ absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace&
       for (uint32_t s : order) {
         const Transform X = X_h * trunk.X_HF[s];
         const bool none = fore_index.ForEachMatch(X, box, tol, [&](const PoseIndex::Entry& e) {
-          return !TrunkPosesMatch(X, BodyPose(fore, fore_cs, fore_cs.samples[e.item]), match);
+          return !TrunkPosesMatch(X, BodyPose(fore, fore_cs, fore_cs.samples[e.item]), box, min_trace);
         });
         if (!none) {
           keep_h[i] = 1;
@@ -302,7 +299,7 @@ absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace&
     ParallelFor(threads, nf, 256, control, &cancelled, [&](int64_t begin, int64_t end) {
       for (int64_t i = begin; i < end; ++i) {
         const bool none = pred_index.ForEachMatch(X_f[i], box, tol, [&](const PoseIndex::Entry& e) {
-          return !TrunkPosesMatch(preds[e.item], X_f[i], match);
+          return !TrunkPosesMatch(preds[e.item], X_f[i], box, min_trace);
         });
         if (!none) reached[i].store(1, std::memory_order_relaxed);
       }
@@ -324,7 +321,7 @@ absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace&
         for (int64_t s = s0; s < s1; ++s) {
           const Transform X = X_h[k] * trunk.X_HF[order[s]];
           open_index.ForEachMatch(X, box, tol, [&](const PoseIndex::Entry& e) {
-            if (!reached[e.item].load(std::memory_order_relaxed) && TrunkPosesMatch(X, X_f[e.item], match)) {
+            if (!reached[e.item].load(std::memory_order_relaxed) && TrunkPosesMatch(X, X_f[e.item], box, min_trace)) {
               reached[e.item].store(1, std::memory_order_relaxed);
             }
             return true;

@@ -71,6 +71,8 @@ Transform TrunkTransform(const Trunk& trunk, const Vec3& p_HF0_cm, double u, dou
 struct TrunkMatch {
   double tolerance_rad = 0;
   double box_cm = 0;
+  // The rotation test as a bound on trace(Ra^T Rb): 1 + 2 cos(tolerance_rad).
+  double MinTrace() const { return 1 + 2 * std::cos(tolerance_rad); }
 };
 
 // An index over some samples of a constrained space by root x and y, the x
@@ -87,7 +89,9 @@ class PoseIndex {
     float v[5];       // x, y (cm), forward x, forward y, up x
     float R[9];       // R_WB, row-major
     uint32_t item;    // position into cs.samples
+    float rank;       // rank[item] when Build got a rank, else 0 (kept here: no lookup while scanning)
   };
+  static_assert(sizeof(Entry) == 64, "one cache line per entry");
   // Indexes cs.samples[items[k]] (poses by BodyPose) with cells
   // position_radius_cm (x, y) and tolerance_rad (axis components) wide.
   // Within a cell, entries are ordered by (rank[item], item) when `rank` is
@@ -141,6 +145,13 @@ Transform BodyPose(const LimbSpace& space, const ConstrainedSpace& cs, uint32_t 
 
 // The exact rule of TrunkMatch between a predicted pose and a sample's pose.
 bool TrunkPosesMatch(const Transform& predicted, const Transform& sample, const TrunkMatch& match);
+// The same rule with match.MinTrace() computed once by the caller (hot loops).
+inline bool TrunkPosesMatch(const Transform& a, const Transform& b, double box_cm, double min_trace) {
+  if (std::fabs(a.p.x - b.p.x) > box_cm || std::fabs(a.p.y - b.p.y) > box_cm) return false;
+  double trace = 0;
+  for (int m = 0; m < 9; ++m) trace += a.R.m[m] * b.R.m[m];
+  return trace >= min_trace;
+}
 
 struct TrunkConstraintStats {
   int64_t hind_before = 0, hind_after = 0;

@@ -317,7 +317,7 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
   }
   // Find Quad Path.
   absl::StatusOr<QuadPathResult> path =
-      RunFindQuadPathStage(space[0], pruned[0], space[1], pruned[1], trunk, spec, stage_control("find_path"));
+      RunFindQuadPathStage(space[0], pruned[0], space[1], pruned[1], trunk, spec, threads, stage_control("find_path"));
   if (!path.ok()) return path.status();
   const double t_path = clock.Lap();
   AddStage(&r, "find_path", t_path, false);

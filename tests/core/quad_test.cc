@@ -358,11 +358,41 @@ TEST(QuadProblem, BuildRejectsBadParametersNamingTheField) {
 
 // ---- Find Quad Path
 
-absl::StatusOr<QuadPathResult> FindPath(const Quad& d, double p, uint64_t seed) {
+absl::StatusOr<QuadPathResult> FindPath(const Quad& d, double p, uint64_t seed, int threads = 2) {
   QuadSpec spec = d.q.spec;
   spec.ipsilateral_phase = p;
   spec.find_path.ga.seed = seed;
-  return RunFindQuadPathStage(d.q.hind, d.hind_cs, d.q.fore, d.fore_cs, d.trunk, spec, {});
+  return RunFindQuadPathStage(d.q.hind, d.hind_cs, d.q.fore, d.fore_cs, d.trunk, spec, threads, {});
+}
+
+TEST(QuadProblem, PrepareMemoisesExactlyTheListsLazyFitnessWouldCompute) {
+  const Quad& d = TheQuad();
+  ASSERT_TRUE(d.ok);
+  for (double p : {0.5, 0.3}) {
+    SCOPED_TRACE(::testing::Message() << "p " << p);
+    QuadProblemParams pp = ParamsFor(d, p);
+    pp.threads = 2;
+    absl::StatusOr<QuadProblem> prepared = QuadProblem::Build(d.q.hind, d.hind_cs, d.q.fore, d.fore_cs, d.trunk, pp);
+    pp.threads = 1;
+    absl::StatusOr<QuadProblem> lazy = QuadProblem::Build(d.q.hind, d.hind_cs, d.q.fore, d.fore_cs, d.trunk, pp);
+    ASSERT_TRUE(prepared.ok() && lazy.ok());
+    Rng rng(23);
+    std::vector<uint64_t> pop(300);
+    for (uint64_t& c : pop) c = rng.Next() & Mask(prepared->bits());
+    prepared->Prepare(pop);
+    const size_t after_prepare = prepared->MemoisedLists();
+    EXPECT_GT(after_prepare, 0u);
+    int nonzero = 0;
+    for (uint64_t c : pop) {
+      const double f = lazy->Fitness(c);
+      EXPECT_EQ(prepared->Fitness(c), f) << c;
+      nonzero += f > 0;
+    }
+    EXPECT_GT(nonzero, 0);
+    // Fitness found every list already there, and the lazy problem made the same set.
+    EXPECT_EQ(prepared->MemoisedLists(), after_prepare);
+    EXPECT_EQ(lazy->MemoisedLists(), after_prepare);
+  }
 }
 
 TEST(FindQuadPath, IsReproducibleForASeed) {
@@ -371,7 +401,8 @@ TEST(FindQuadPath, IsReproducibleForASeed) {
   for (double p : {0.5, 0.3}) {
     SCOPED_TRACE(::testing::Message() << "p " << p);
     // Two runs on separately built problems (their memos start empty).
-    absl::StatusOr<QuadPathResult> a = FindPath(d, p, 11), b = FindPath(d, p, 11);
+    // One thread against two: the lists Prepare computes in parallel change nothing.
+    absl::StatusOr<QuadPathResult> a = FindPath(d, p, 11, 1), b = FindPath(d, p, 11, 2);
     ASSERT_TRUE(a.ok()) << a.status();
     ASSERT_TRUE(b.ok()) << b.status();
     EXPECT_EQ(a->ga.best, b->ga.best);
@@ -400,7 +431,7 @@ TEST(FindQuadPath, IsReproducibleForASeed) {
   }
   QuadSpec bad = d.q.spec;
   bad.find_path.ga.population = 1;
-  absl::StatusOr<QuadPathResult> r = RunFindQuadPathStage(d.q.hind, d.hind_cs, d.q.fore, d.fore_cs, d.trunk, bad, {});
+  absl::StatusOr<QuadPathResult> r = RunFindQuadPathStage(d.q.hind, d.hind_cs, d.q.fore, d.fore_cs, d.trunk, bad, 2, {});
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(r.status().message().find("ga.population"), std::string::npos) << r.status();
