@@ -72,13 +72,15 @@ concept GaProblem = requires(const P& p, uint64_t c) {
   { p.bits() } -> std::convertible_to<int>;
   { p.Fitness(c) } -> std::convertible_to<double>;
 };
-// A problem that wants to see each population before it is evaluated (to
-// fill lazily computed tables for it, possibly in parallel). Prepare must not
-// change any fitness value: RunGa's result is the same with or without it.
+// A problem that evaluates a whole population at once (to fill lazily
+// computed tables for it first, or to use threads): EvaluatePopulation(pop,
+// &fit) sets fit[i] = Fitness(pop[i]) for every i, bit for bit, so RunGa's
+// result is the same as with one Fitness call per candidate.
 template <typename P>
-concept PreparedGaProblem = GaProblem<P> && requires(const P& p, const std::vector<uint64_t>& pop) {
-  p.Prepare(pop);
-};
+concept PopulationGaProblem =
+    GaProblem<P> && requires(const P& p, const std::vector<uint64_t>& pop, std::vector<double>* fit) {
+      p.EvaluatePopulation(pop, fit);
+    };
 
 // ---- The operators of one iteration, exposed for testing.
 

@@ -33,11 +33,14 @@ absl::StatusOr<GaResult> RunGa(const P& problem, const GaParams& params, const S
     ApplyCrossover(pop, bits, params.crossover, rng);
     mutation.Apply(pop, bits, rng);
     // (c) evaluate, (d) keep the global best.
-    if constexpr (PreparedGaProblem<P>) problem.Prepare(pop);
+    if constexpr (PopulationGaProblem<P>) {
+      problem.EvaluatePopulation(pop, &fit);
+    } else {
+      for (int i = 0; i < n; ++i) fit[i] = problem.Fitness(pop[i]);
+    }
     double sum = 0;
     int best_i = 0;
     for (int i = 0; i < n; ++i) {
-      fit[i] = problem.Fitness(pop[i]);
       sum += fit[i];
       if (fit[i] > fit[best_i]) best_i = i;
     }

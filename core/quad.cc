@@ -4,6 +4,7 @@
 #include <atomic>
 #include <cmath>
 #include <limits>
+#include <numeric>
 
 #include "absl/strings/str_cat.h"
 #include "core/ga_impl.h"
@@ -198,7 +199,9 @@ void BestMatches(const PoseIndex& index, const std::vector<Transform>& poses,
       for (uint32_t k = b; k < e; ++k) {
         const PoseIndex::Entry& en = entries[k];
         if (en.rank > best_rank || (en.rank == best_rank && en.item > best)) break;  // the rest ranks lower still
-        if (!PoseIndex::PreMatch(en, q, Rq, r_pre, min_trace) || !TrunkPosesMatch(X, poses[en.item], match.box_cm, exact_trace)) continue;
+        if (!PoseIndex::PreMatch(en, q, Rq, r_pre, min_trace) ||
+            !TrunkPosesMatch(X, poses[en.item], match.box_cm, exact_trace))
+          continue;
         best = en.item;
         best_rank = en.rank;
         break;
@@ -241,6 +244,7 @@ QuadProblem::List QuadProblem::RluFor(BipedProblem::Pair pair, int fore_slice) c
 }
 
 void QuadProblem::Prepare(const std::vector<uint64_t>& pop) const {
+  if (params_.threads > 1 && !pool_) pool_ = std::make_unique<internal::WorkerPool>(params_.threads);
   const int bh = hind_.bits();
   const uint64_t hind_mask = Mask(bh), rd_mask = Mask(bits_fore_rd_);
   // Computes pending_ (sorted, distinct) into pending_items_ on the worker
@@ -265,7 +269,6 @@ void QuadProblem::Prepare(const std::vector<uint64_t>& pop) const {
       }
     };
     // A list takes 0.1-1 ms: worth handing to the pool from two on.
-    if (params_.threads > 1 && !pool_) pool_ = std::make_unique<internal::WorkerPool>(params_.threads);
     if (pool_) {
       pool_->Run(m, run);
     } else {
@@ -278,8 +281,27 @@ void QuadProblem::Prepare(const std::vector<uint64_t>& pop) const {
       (rlu ? rlu_memo_ : rd_memo_).Insert(pending_[i].key, list);
     }
   };
-  // Phase 1: the RD lists of the hind pairs.
+  // Phase 1: the RD lists of the hind pairs. When they depend on one hind key
+  // pose only, and there are at most three populations' worth of them, the
+  // GA would visit most anyway: the first call computes them all at once,
+  // which keeps the threads busy.
   pending_.clear();
+  if (!rd_all_tried_) {
+    rd_all_tried_ = true;
+    const std::vector<uint32_t>* keys = nullptr;
+    std::vector<uint32_t> all;
+    if (rd_dep_rd_ && !rd_dep_rlu_) {
+      keys = &hind_cs_->back;
+    } else if (rd_dep_rlu_ && !rd_dep_rd_) {
+      all.resize(hind_cs_->samples.size());
+      std::iota(all.begin(), all.end(), 0u);
+      keys = &all;
+    }
+    if (keys && keys->size() <= 3 * pop.size()) {
+      // The other member of the pair only has to be a valid position: it gets weight 0.
+      for (uint32_t v : *keys) pending_.push_back({RdKey({v, v}), -1, {v, v}});
+    }
+  }
   for (uint64_t c : pop) {
     const BipedProblem::Pair h = hind_.Decode(c & hind_mask);
     if (h.rlu == kNoSample) continue;
@@ -325,6 +347,35 @@ double QuadProblem::Fitness(uint64_t c) const {
   const Candidate k = Decode(c);
   if (k.hind.rlu == kNoSample || k.fore.rd == kNoSample || k.fore.rlu == kNoSample) return 0.0;
   return 1.0 / (1.0 + hind_.Terms(k.hind).Total() + fore_.Terms(k.fore).Total());
+}
+
+double QuadProblem::MemoisedFitness(uint64_t c) const {
+  const int bh = hind_.bits();
+  const BipedProblem::Pair h = hind_.Decode(c & Mask(bh));
+  if (h.rlu == kNoSample) return 0.0;
+  const List* rd = rd_memo_.Find(RdKey(h));
+  if (rd->count == 0) return 0.0;
+  BipedProblem::Pair f;
+  f.rd = rd_items_[rd->begin + ((c >> bh) & Mask(bits_fore_rd_)) % rd->count];
+  const List* rlu = rlu_memo_.Find(RluKey(h, fore_slice_[f.rd] + fore_cs_->dual_support_slices));
+  if (rlu->count == 0) return 0.0;
+  f.rlu = rlu_items_[rlu->begin + ((c >> (bh + bits_fore_rd_)) & Mask(bits_fore_rlu_)) % rlu->count];
+  return 1.0 / (1.0 + hind_.Terms(h).Total() + fore_.Terms(f).Total());
+}
+
+void QuadProblem::EvaluatePopulation(const std::vector<uint64_t>& pop, std::vector<double>* fit) const {
+  Prepare(pop);
+  fit->resize(pop.size());
+  constexpr int64_t kChunk = 128;
+  const int64_t n = static_cast<int64_t>(pop.size()), chunks = (n + kChunk - 1) / kChunk;
+  auto run = [&](int64_t k) {
+    for (int64_t i = k * kChunk; i < std::min(n, (k + 1) * kChunk); ++i) (*fit)[i] = MemoisedFitness(pop[i]);
+  };
+  if (pool_) {
+    pool_->Run(chunks, run);
+  } else {
+    for (int64_t k = 0; k < chunks; ++k) run(k);
+  }
 }
 
 std::vector<uint32_t> QuadProblem::ForeRdList(BipedProblem::Pair hind) const {

@@ -57,11 +57,11 @@ Transform HindBodyPoseAt(const LimbSpace& hind, const ConstrainedSpace& hind_cs,
 //             sample s; distinct, ascending.
 // Each list is computed once (PoseIndex queries, O(trunk samples) each), so
 // the hind pairs the GA visits cost O(n * m) overall and evaluation is O(1)
-// after the first visit. RunGa calls Prepare on each population before
-// evaluating it, which computes the lists it lacks on params.threads threads;
-// Fitness then only looks them up (and computes any list still missing
-// itself). Fitness and Prepare mutate the memo: NOT thread-safe (RunGa
-// evaluates on one thread).
+// after the first visit. RunGa evaluates each population with
+// EvaluatePopulation, which first computes the lists it lacks and then the
+// fitness values, both on params.threads threads. Fitness alone computes a
+// missing list itself. Fitness, Prepare and EvaluatePopulation mutate the
+// memo: call them from one thread at a time.
 class QuadProblem {
  public:
   static absl::StatusOr<QuadProblem> Build(const LimbSpace& hind, const ConstrainedSpace& hind_cs,
@@ -78,6 +78,9 @@ class QuadProblem {
   // parallel. A list is a function of its key alone, so the fitness values,
   // and the GA's result, do not depend on threads or on calling this.
   void Prepare(const std::vector<uint64_t>& pop) const;
+  // Prepare, then fit[i] = Fitness(pop[i]) on params.threads threads (the
+  // memo is only read then). `fit` is resized to pop.size().
+  void EvaluatePopulation(const std::vector<uint64_t>& pop, std::vector<double>* fit) const;
 
   struct Candidate {
     BipedProblem::Pair hind;
@@ -92,6 +95,7 @@ class QuadProblem {
   std::vector<uint32_t> ForeRluList(BipedProblem::Pair hind, int fore_slice) const;
   // Distinct memoised lists so far (RD and RLU).
   size_t MemoisedLists() const { return rd_memo_.size() + rlu_memo_.size(); }
+  size_t MemoisedRdLists() const { return rd_memo_.size(); }
 
  private:
   QuadProblem() = default;
@@ -120,6 +124,8 @@ class QuadProblem {
   List RdFor(BipedProblem::Pair pair) const;
   List RluFor(BipedProblem::Pair pair, int fore_slice) const;
   BipedProblem::Pair ForePair(BipedProblem::Pair hind, uint64_t rd_index, uint64_t rlu_index) const;
+  // Fitness of a candidate whose lists are memoised (read-only: safe on many threads).
+  double MemoisedFitness(uint64_t candidate) const;
   // One list: the best matches in `index` for every trunk sample at body pose H.
   void ComputeList(const PoseIndex& index, const Transform& H, std::vector<uint32_t>* out) const;
 
@@ -149,6 +155,7 @@ class QuadProblem {
   };
   mutable std::vector<Pending> pending_;
   mutable std::vector<std::vector<uint32_t>> pending_items_;
+  mutable bool rd_all_tried_ = false;  // Prepare's first call considered computing every RD list
   mutable std::unique_ptr<internal::WorkerPool> pool_;  // made by the first Prepare with threads > 1
 };
 

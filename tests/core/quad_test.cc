@@ -365,7 +365,7 @@ absl::StatusOr<QuadPathResult> FindPath(const Quad& d, double p, uint64_t seed, 
   return RunFindQuadPathStage(d.q.hind, d.hind_cs, d.q.fore, d.fore_cs, d.trunk, spec, threads, {});
 }
 
-TEST(QuadProblem, PrepareMemoisesExactlyTheListsLazyFitnessWouldCompute) {
+TEST(QuadProblem, PrepareAndPopulationEvaluationMatchLazyFitness) {
   const Quad& d = TheQuad();
   ASSERT_TRUE(d.ok);
   for (double p : {0.5, 0.3}) {
@@ -389,9 +389,17 @@ TEST(QuadProblem, PrepareMemoisesExactlyTheListsLazyFitnessWouldCompute) {
       nonzero += f > 0;
     }
     EXPECT_GT(nonzero, 0);
-    // Fitness found every list already there, and the lazy problem made the same set.
+    // Fitness found every list already there (Prepare may have computed
+    // every RD list up front, so the lazy problem has at most as many).
     EXPECT_EQ(prepared->MemoisedLists(), after_prepare);
-    EXPECT_EQ(lazy->MemoisedLists(), after_prepare);
+    EXPECT_LE(lazy->MemoisedLists(), after_prepare);
+    // The parallel population evaluation agrees bit for bit, on a new population too.
+    for (uint64_t& c : pop) c = rng.Next() & Mask(prepared->bits());
+    std::vector<double> fit;
+    prepared->EvaluatePopulation(pop, &fit);
+    ASSERT_EQ(fit.size(), pop.size());
+    for (size_t i = 0; i < pop.size(); ++i) EXPECT_EQ(fit[i], lazy->Fitness(pop[i])) << i;
+    EXPECT_LE(lazy->MemoisedLists(), prepared->MemoisedLists());
   }
 }
 
