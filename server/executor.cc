@@ -5,6 +5,18 @@
 
 namespace gaga {
 
+const char* TaskStateName(TaskState s) {
+  switch (s) {
+    case TaskState::kSubmitting: return "SUBMITTING";
+    case TaskState::kQueued: return "QUEUED";
+    case TaskState::kRunning: return "RUNNING";
+    case TaskState::kSucceeded: return "SUCCEEDED";
+    case TaskState::kFailed: return "FAILED";
+    case TaskState::kCancelled: return "CANCELLED";
+  }
+  return "UNKNOWN";
+}
+
 absl::StatusOr<JobOutput> LocalExecutor::Run(const ExecutionRequest& request) {
   RunOptions opts;
   opts.threads = request.threads;

@@ -11,14 +11,24 @@
 // Both run the same job runner (server/job_runner.h), so the same spec and
 // seed give the same result, bit for bit, on either.
 //
+// Batches (optional): an executor that can take many jobs of one owner as one
+// submission (the Slurm executor: one `sbatch --array` for a study's
+// children) also implements BatchExecutor below and returns it from
+// Executor::batch(). The study runner (server/study_runner.cc) then hands it
+// all of a study's unfinished children at once and mirrors the tasks' states
+// into the child job records, instead of queueing the children on the worker
+// pool; with batch() == nullptr (the local executor) every child is one Run.
+//
 // Thread safety: implementations are thread-safe; Run is called concurrently
 // from the manager's workers, one call per job at a time.
 #ifndef GAGA_SERVER_EXECUTOR_H_
 #define GAGA_SERVER_EXECUTOR_H_
 
 #include <atomic>
+#include <cstdint>
 #include <functional>
 #include <string>
+#include <vector>
 
 #include "absl/status/statusor.h"
 #include "gaga/v1/job.pb.h"
@@ -29,6 +39,7 @@
 namespace gaga {
 
 class StageStore;
+class BatchExecutor;
 
 // One job to run. Pointers are not owned and outlive the Run call.
 struct ExecutionRequest {
@@ -63,6 +74,75 @@ class Executor {
   // The server is stopping: Run calls return CANCELLED within their polling
   // interval and leave remote work running. Idempotent.
   virtual void Detach() {}
+
+  // The batch interface, when this executor takes many jobs as one
+  // submission (see above); nullptr: one Run call per job. Not owned.
+  virtual BatchExecutor* batch() { return nullptr; }
+};
+
+// --- Batches: many tasks of one owner (a study parent's children). ---
+
+enum class TaskState {
+  kSubmitting = 1,  // recorded; not (yet) accepted by the scheduler
+  kQueued = 2,      // waiting in the scheduler (its reason in TaskStatus::reason)
+  kRunning = 3,     // running, or ended and its outcome not yet seen
+  kSucceeded = 4,   // has a result: Collect it
+  kFailed = 5,      // the job's own error, a refused submission, or out of retries (TaskStatus::error)
+  kCancelled = 6,   // cancelled through Cancel
+};
+const char* TaskStateName(TaskState s);  // "SUBMITTING", "QUEUED", ...
+inline bool TaskEnded(TaskState s) {
+  return s == TaskState::kSucceeded || s == TaskState::kFailed || s == TaskState::kCancelled;
+}
+
+// A task to submit: its id (a job's or a study child's id), its spec as
+// submitted, and that spec resolved (not owned; only used during the call).
+struct TaskRequest {
+  std::string task_id;
+  v1::JobSpec spec;
+  const ResolvedJob* job = nullptr;
+};
+
+// One task as the executor sees it.
+struct TaskStatus {
+  std::string task_id, owner;
+  TaskState state = TaskState::kSubmitting;
+  std::string scheduler_id;  // the scheduler's id of the current submission (Slurm: "123", or "123_4" in an array)
+  int attempts = 0;          // submissions so far (1 + retries used)
+  std::string reason;        // why it waits (the scheduler's pending reason), or why the last attempt was lost
+  std::string node;          // where it runs
+  std::string stage;         // while running: the job's stage (explore, organize, find_path, ...)
+  double fraction = 0;       // that stage's fraction done
+  std::string detail;        // a line for Progress.detail: where it is ("Slurm job 123_4 running on n1")
+  absl::Status error;        // kFailed: the job's error, or the scheduler's failure naming the setting at fault
+};
+
+class BatchExecutor {
+ public:
+  virtual ~BatchExecutor() = default;
+  // Submits `tasks` for `owner` as one submission. Tasks already recorded
+  // (e.g. before a server restart) are reattached, not submitted again, so
+  // a restarted owner simply submits the tasks it has not finished. On a
+  // refused submission the error names the setting and its tasks are
+  // kFailed with it (others may have gone in); UNAVAILABLE after Detach.
+  virtual absl::Status SubmitTasks(const std::string& owner, const std::vector<TaskRequest>& tasks) = 0;
+  // Every recorded task of `owner`, in submission order.
+  virtual std::vector<TaskStatus> Tasks(const std::string& owner) = 0;
+  // Blocks until `owner`'s tasks changed since version `seen` (0: returns at
+  // once), the executor detaches, or `timeout_ms` passes; returns the
+  // current version.
+  virtual uint64_t WaitForChange(const std::string& owner, uint64_t seen, int timeout_ms) = 0;
+  // A kSucceeded task's result and exports (the stage outputs it computed go
+  // into the stage cache on the first call); FAILED_PRECONDITION otherwise.
+  virtual absl::StatusOr<JobOutput> Collect(const std::string& task_id) = 0;
+  // Stops `owner`'s tasks (all, or those in `task_ids`) still queued or
+  // running; they end kCancelled.
+  virtual absl::Status Cancel(const std::string& owner, const std::vector<std::string>& task_ids) = 0;
+  // Drops one task's record (its owner has stored its outcome).
+  virtual void ReleaseTask(const std::string& task_id) = 0;
+  // True once Detach ran (the server is stopping): the owner then returns
+  // without cancelling its tasks, which the next start reattaches.
+  virtual bool detached() = 0;
 };
 
 // In-process execution through the SQLite stage cache (may be null: no

@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <random>
+#include <set>
 #include <span>
 
 #include "absl/strings/str_cat.h"
@@ -68,9 +69,17 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Create(JobStore* store, 
   // Recovery: jobs a crash left pending or running run again.
   absl::StatusOr<std::vector<JobRow>> rows = store->WithStates({v1::PENDING, v1::RUNNING});
   if (!rows.ok()) return rows.status();
+  std::vector<v1::Job> jobs;
+  std::set<std::string> recovered;
   for (const JobRow& row : *rows) {
     absl::StatusOr<v1::Job> job = ParseJob(row);
     if (!job.ok()) return job.status();
+    recovered.insert(job->id());
+    jobs.push_back(*std::move(job));
+  }
+  for (size_t i = 0; i < rows->size(); ++i) {
+    const JobRow& row = (*rows)[i];
+    v1::Job* job = &jobs[i];
     job->set_state(v1::PENDING);
     job->clear_progress();
     job->clear_stages();
@@ -78,8 +87,13 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Create(JobStore* store, 
     if (absl::Status s = m->Persist(*job); !s.ok()) return s;
     auto a = std::make_shared<Active>(*job);
     m->active_[row.id] = a;
-    m->queue_[{-row.priority, row.seq}] = row.id;
     ScopedJobLog scope(&a->log);
+    if (m->executor_->batch() && !job->parent_id().empty() && recovered.contains(job->parent_id())) {
+      // Its study submits it with its siblings as one batch (server/study_runner.cc).
+      spdlog::info("recovered after restart; its study {} resumes it", job->parent_id());
+      continue;
+    }
+    m->queue_[{-row.priority, row.seq}] = row.id;
     spdlog::info("recovered after restart; queued again");
   }
   return m;
@@ -247,28 +261,46 @@ void JobManager::RunOne(const std::string& id) {
     };
     opts.on_stage = [this, a](const char* stage, double f) {
       std::lock_guard lock(mu_);
-      double begin = 0, weight = 0;
-      const bool quad = a->job.spec().has_quad();
-      for (const StageSpan& s : quad ? std::span<const StageSpan>(kQuadSpans) : std::span<const StageSpan>(kSpans)) {
-        if (std::string_view(s.stage) == stage) begin = s.begin, weight = s.weight;
-      }
-      const double fraction = begin + weight * std::clamp(f, 0.0, 1.0);
-      v1::Progress* p = a->job.mutable_progress();
-      if (p->stage() == stage && fraction - p->fraction() < 0.005) return;  // rate limit
-      if (p->stage() != stage) {
-        a->log.SetStage(stage);
-        ScopedJobLog stage_scope(&a->log);  // the callback may run on a stage's worker thread
-        spdlog::info("stage started");
-        p->clear_detail();
-      }
-      p->set_stage(stage);
-      p->set_fraction(fraction);
-      const double elapsed = SteadySeconds() - a->started;
-      p->set_eta_seconds(fraction > 0.01 ? elapsed / fraction * (1 - fraction) : 0.0);
-      Touch(a.get());
+      SetStageLocked(a.get(), stage, f);
     };
     out = executor_->Run(opts);
   }
+  if (RecordOutcome(id, a, std::move(out), study)) executor_->Release(id, /*cancel=*/false);
+}
+
+const char* JobManager::StageName(std::string_view stage) {
+  for (const auto& spans : {std::span<const StageSpan>(kSpans), std::span<const StageSpan>(kQuadSpans)}) {
+    for (const StageSpan& s : spans)
+      if (std::string_view(s.stage) == stage) return s.stage;
+  }
+  return nullptr;
+}
+
+void JobManager::SetStageLocked(Active* a, const char* stage, double f) {
+  double begin = 0, weight = 0;
+  const bool quad = a->job.spec().has_quad();
+  for (const StageSpan& s : quad ? std::span<const StageSpan>(kQuadSpans) : std::span<const StageSpan>(kSpans)) {
+    if (std::string_view(s.stage) == stage) begin = s.begin, weight = s.weight;
+  }
+  const double fraction = begin + weight * std::clamp(f, 0.0, 1.0);
+  v1::Progress* p = a->job.mutable_progress();
+  if (p->stage() == stage && fraction - p->fraction() < 0.005) return;  // rate limit
+  if (p->stage() != stage) {
+    a->log.SetStage(stage);
+    ScopedJobLog stage_scope(&a->log);  // the callback may run on a stage's worker thread
+    spdlog::info("stage started");
+    p->clear_detail();
+  }
+  p->set_stage(stage);
+  p->set_fraction(fraction);
+  const double elapsed = SteadySeconds() - a->started;
+  p->set_eta_seconds(fraction > 0.01 ? elapsed / fraction * (1 - fraction) : 0.0);
+  Touch(a);
+}
+
+bool JobManager::RecordOutcome(const std::string& id, const std::shared_ptr<Active>& a,
+                               absl::StatusOr<JobOutput> out, bool study) {
+  ScopedJobLog scope(&a->log);
   // The outcome. CANCELLED and FAILED are published at once, so a cancel
   // takes effect for readers even while SQLite is busy with another job's
   // large cache write; SUCCEEDED only once its result is stored, so a reader
@@ -314,7 +346,6 @@ void JobManager::RunOne(const std::string& id) {
       out.ok() ? store_->Finish(id, job.state(), serialized, out->result.SerializeAsString(), out->exports)
                : store_->Update(id, job.state(), serialized);
   if (!persisted.ok()) spdlog::error("could not record the outcome: {}", persisted.ToString());
-  if (!requeue && persisted.ok()) executor_->Release(id, /*cancel=*/false);
   a->log.SetStage(requeue ? "pending" : "done");
   if (requeue) {
     spdlog::info("interrupted by shutdown; requeued for the next start");
@@ -327,6 +358,7 @@ void JobManager::RunOne(const std::string& id) {
   a->job = job;
   active_.erase(id);
   Touch(a.get());
+  return !requeue && persisted.ok();
 }
 
 absl::StatusOr<v1::Job> JobManager::Get(const std::string& id) {

@@ -27,6 +27,17 @@
 //     parent cancels its children; after a restart the parent finds the
 //     children it already has and reruns none that ended; deleting it
 //     deletes them.
+//   - With a batch executor (Executor::batch(), e.g. Slurm) the children are
+//     not queued on the workers: the parent submits all unfinished ones as
+//     one batch (one sbatch --array; after a restart the recorded tasks are
+//     reattached, and children with a stored outcome are never submitted
+//     again) and mirrors each task into its child's record: PENDING with the
+//     scheduler's detail while queued, RUNNING with stage, fraction and detail
+//     while it runs, and at its end the same record a worker writes
+//     (SUCCEEDED with the collected result and exports, FAILED with the
+//     task's error, CANCELLED). Cancelling the parent cancels the batch;
+//     shutting down leaves it running for the next start; a drain lets
+//     results arrive until the shutdown.
 //
 // Thread safety: every public method is thread-safe.
 #ifndef GAGA_SERVER_JOB_MANAGER_H_
@@ -38,7 +49,9 @@
 #include <memory>
 #include <mutex>
 #include <string>
+#include <string_view>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -111,10 +124,33 @@ class JobManager {
   }
   void WorkerLoop();
   void RunOne(const std::string& id);
+  // Writes a job's end (or, when interrupted by shutdown, its return to
+  // PENDING) as RunOne does after the executor: the record, the result and
+  // exports of a SUCCEEDED one in one transaction, and drops it from active_.
+  // True when an end was recorded (the executor may release the job).
+  bool RecordOutcome(const std::string& id, const std::shared_ptr<Active>& a, absl::StatusOr<JobOutput> out,
+                     bool study);
+  // Progress of `stage` (static storage, e.g. from StageName) at fraction `f`
+  // of it, placed in the job's overall fraction; logs a new stage. Requires mu_.
+  void SetStageLocked(Active* a, const char* stage, double f);
+  // The stage name with static storage equal to `stage`, or nullptr.
+  static const char* StageName(std::string_view stage);
   absl::Status Persist(const v1::Job& job);
   void Touch(Active* a);  // requires mu_
   // Studies (server/study_runner.cc).
   absl::StatusOr<JobOutput> RunStudy(const std::string& id, const std::shared_ptr<Active>& a);
+  // Until every child in `ids` has ended: on the worker pool (queued
+  // children, some run on this worker), or as one batch of `batch`.
+  // CANCELLED when the parent is cancelled or the server stops, UNAVAILABLE
+  // when a drain interrupts it.
+  absl::Status RunChildrenOnWorkers(const std::string& id, const std::shared_ptr<Active>& a,
+                                    const std::vector<std::string>& ids);
+  absl::Status RunChildrenAsBatch(const std::string& id, const std::shared_ptr<Active>& a, BatchExecutor& batch,
+                                  const std::vector<std::string>& ids);
+  // Updates the parent's progress over its children (done = left active_);
+  // returns {done, running}. Requires mu_.
+  std::pair<int, int> StudyProgressLocked(Active* a, const std::vector<std::string>& ids, int* last_done,
+                                          double* last_fraction);
   void CancelChildrenLocked(const std::string& parent_id);  // requires mu_
   absl::Status DeleteStudyChildren(const std::string& id);
 

@@ -35,8 +35,8 @@ int64_t NowMs() {
       .count();
 }
 
-bool Active(SlurmTaskState s) {
-  return s == SlurmTaskState::kSubmitting || s == SlurmTaskState::kQueued || s == SlurmTaskState::kRunning;
+bool Active(TaskState s) {
+  return s == TaskState::kSubmitting || s == TaskState::kQueued || s == TaskState::kRunning;
 }
 
 std::string Trim(std::string s) {
@@ -100,22 +100,10 @@ const char* StageLiteral(const std::string& s) {
 
 }  // namespace
 
-const char* SlurmTaskStateName(SlurmTaskState s) {
-  switch (s) {
-    case SlurmTaskState::kSubmitting: return "SUBMITTING";
-    case SlurmTaskState::kQueued: return "QUEUED";
-    case SlurmTaskState::kRunning: return "RUNNING";
-    case SlurmTaskState::kSucceeded: return "SUCCEEDED";
-    case SlurmTaskState::kFailed: return "FAILED";
-    case SlurmTaskState::kCancelled: return "CANCELLED";
-  }
-  return "UNKNOWN";
-}
-
 struct SlurmExecutor::TaskRec {
   SlurmTaskRow row;
-  SlurmTaskState state() const { return static_cast<SlurmTaskState>(row.state); }
-  void set_state(SlurmTaskState s) { row.state = static_cast<int>(s); }
+  TaskState state() const { return static_cast<TaskState>(row.state); }
+  void set_state(TaskState s) { row.state = static_cast<int>(s); }
   std::string pending_reason, node, stage;
   double fraction = 0;
   absl::Status error;
@@ -260,21 +248,21 @@ absl::Status SlurmExecutor::Load() {
         // Its job ended (its outcome was recorded just before a crash) or is gone.
         (void)store_->Delete(row.task_id);
         std::error_code ec;
-        if (static_cast<SlurmTaskState>(row.state) != SlurmTaskState::kFailed)
+        if (static_cast<TaskState>(row.state) != TaskState::kFailed)
           fs::remove_all(spool_->TaskDir(row.task_id), ec);
         continue;
       }
     }
     auto t = std::make_shared<TaskRec>();
     t->row = row;
-    if (t->state() == SlurmTaskState::kFailed) {
+    if (t->state() == TaskState::kFailed) {
       // The job's own error when the task left one, else the Slurm failure.
       absl::StatusOr<std::optional<TaskOutcome>> o = spool_->ReadOutcome(row.task_id);
       t->error = o.ok() && o->has_value() && !(*o)->succeeded ? absl::Status((*o)->code, (*o)->message)
                                                                : absl::UnavailableError(row.reason);
     }
-    if (t->state() == SlurmTaskState::kCancelled) t->error = absl::CancelledError("cancelled");
-    if (t->state() == SlurmTaskState::kSubmitting && row.slurm_id.empty()) {
+    if (t->state() == TaskState::kCancelled) t->error = absl::CancelledError("cancelled");
+    if (t->state() == TaskState::kSubmitting && row.slurm_id.empty()) {
       // The server stopped between recording the task and sbatch returning:
       // find the Slurm job by its name, or submit it.
       absl::StatusOr<CommandResult> q = RunCommand(
@@ -294,7 +282,7 @@ absl::Status SlurmExecutor::Load() {
       if (!best.empty()) {
         t->row.slurm_id = best;
         t->row.attempts += 1;
-        t->set_state(SlurmTaskState::kQueued);
+        t->set_state(TaskState::kQueued);
         (void)store_->Put(t->row);
         spdlog::info("slurm: task {}: found Slurm job {} by its name {}", row.task_id, best, row.job_name);
       } else {
@@ -345,14 +333,14 @@ absl::StatusOr<v1::JobSpec> SlurmExecutor::SpecForSpool(const v1::JobSpec& spec,
   return out;
 }
 
-absl::Status SlurmExecutor::SubmitTasks(const std::string& owner, const std::vector<SlurmTaskRequest>& requests) {
+absl::Status SlurmExecutor::SubmitTasks(const std::string& owner, const std::vector<TaskRequest>& requests) {
   std::lock_guard submit(submit_mu_);
-  std::vector<const SlurmTaskRequest*> fresh;
+  std::vector<const TaskRequest*> fresh;
   {
     std::lock_guard lock(mu_);
     if (detached_) return absl::UnavailableError("slurm: the server is stopping; not submitting");
     std::set<std::string> seen;
-    for (const SlurmTaskRequest& r : requests) {
+    for (const TaskRequest& r : requests) {
       if (absl::Status s = ValidateTaskId(r.task_id, "task_id"); !s.ok()) return s;
       if (!r.job) return absl::InvalidArgumentError(absl::StrCat("slurm: task ", r.task_id, " has no resolved job"));
       if (!seen.insert(r.task_id).second) {
@@ -362,7 +350,7 @@ absl::Status SlurmExecutor::SubmitTasks(const std::string& owner, const std::vec
       if (it != tasks_.end()) {  // recorded before a restart: reattach
         spdlog::info("slurm: task {}: reattached to Slurm job {} ({})", r.task_id,
                      it->second->row.slurm_id.empty() ? "(none yet)" : it->second->row.slurm_id,
-                     SlurmTaskStateName(it->second->state()));
+                     TaskStateName(it->second->state()));
         Bump(it->second->row.owner);
         continue;
       }
@@ -380,7 +368,7 @@ absl::Status SlurmExecutor::SubmitTasks(const std::string& owner, const std::vec
   };
   std::vector<Prep> preps(fresh.size());
   for (size_t i = 0; i < fresh.size(); ++i) {
-    const SlurmTaskRequest& r = *fresh[i];
+    const TaskRequest& r = *fresh[i];
     absl::StatusOr<v1::JobSpec> spec = SpecForSpool(r.spec, *r.job);
     if (!spec.ok()) return spec.status();
     if (absl::Status s = spool_->WriteTaskSpec(r.task_id, *spec); !s.ok()) {
@@ -401,7 +389,7 @@ absl::Status SlurmExecutor::SubmitTasks(const std::string& owner, const std::vec
   if (fresh.size() > 1) {
     batch = absl::StrCat(owner.substr(0, 96), ".", NowMs() % 100000000000, ".", ++batch_counter_);
     std::vector<std::string> ids;
-    for (const SlurmTaskRequest* r : fresh) ids.push_back(r->task_id);
+    for (const TaskRequest* r : fresh) ids.push_back(r->task_id);
     absl::StatusOr<fs::path> list = spool_->WriteTaskList(batch, ids);
     if (!list.ok()) return absl::UnavailableError(absl::StrCat("slurm-spool: ", list.status().message()));
   }
@@ -420,7 +408,7 @@ absl::Status SlurmExecutor::SubmitTasks(const std::string& owner, const std::vec
       t->row.batch = batch;
       t->row.index = static_cast<int>(i);
       t->row.job_name = "gaga-" + (batch.empty() ? t->row.task_id : batch);
-      t->set_state(SlurmTaskState::kSubmitting);
+      t->set_state(TaskState::kSubmitting);
       const std::vector<std::string>& missing = preps[i].missing;
       std::set<std::string> deps;
       for (const std::string& k : missing) {
@@ -532,7 +520,7 @@ absl::Status SlurmExecutor::SubmitGroup(const std::vector<std::shared_ptr<TaskRe
     std::lock_guard lock(mu_);
     for (const auto& t : group) {
       if (!error.ok()) {
-        t->set_state(SlurmTaskState::kFailed);
+        t->set_state(TaskState::kFailed);
         t->error = error;
         t->row.reason = std::string(error.message());
         for (auto it = producers_.begin(); it != producers_.end();)
@@ -544,10 +532,10 @@ absl::Status SlurmExecutor::SubmitGroup(const std::vector<std::shared_ptr<TaskRe
         t->lost_since = 0;
         t->pending_reason.clear();
         t->node.clear();
-        if (t->state() == SlurmTaskState::kCancelled) {
+        if (t->state() == TaskState::kCancelled) {
           cancel_now.push_back(t->row.slurm_id);  // cancelled while sbatch ran
         } else {
-          t->set_state(SlurmTaskState::kQueued);
+          t->set_state(TaskState::kQueued);
         }
       }
       (void)Persist(*t);
@@ -616,8 +604,8 @@ void SlurmExecutor::PollOnce() {
     if (detached_) return;
     for (const std::string& id : order_) {
       const auto& t = tasks_.at(id);
-      if (t->orphan && t->state() == SlurmTaskState::kSubmitting) orphans.push_back(t);
-      if ((t->state() == SlurmTaskState::kQueued || t->state() == SlurmTaskState::kRunning) &&
+      if (t->orphan && t->state() == TaskState::kSubmitting) orphans.push_back(t);
+      if ((t->state() == TaskState::kQueued || t->state() == TaskState::kRunning) &&
           !t->row.slurm_id.empty()) {
         snaps.push_back({t, t->row.slurm_id});
       }
@@ -696,7 +684,7 @@ void SlurmExecutor::PollOnce() {
       const Seen& s = seen[i];
       bool changed = false;
       if (s.outcome) {
-        t.set_state(s.outcome->succeeded ? SlurmTaskState::kSucceeded : SlurmTaskState::kFailed);
+        t.set_state(s.outcome->succeeded ? TaskState::kSucceeded : TaskState::kFailed);
         if (!s.outcome->succeeded) t.error = absl::Status(s.outcome->code, s.outcome->message);
         if (!s.outcome->succeeded) t.row.reason = s.outcome->message;  // else keep why an earlier attempt was lost
         t.node = s.outcome->host;
@@ -710,14 +698,14 @@ void SlurmExecutor::PollOnce() {
         changed = true;
       } else if (squeue == kListed) {
         if (s.entry && !IsTerminalSlurmState(s.entry->state)) {
-          const SlurmTaskState next = s.entry->state == "PENDING" ? SlurmTaskState::kQueued : SlurmTaskState::kRunning;
+          const TaskState next = s.entry->state == "PENDING" ? TaskState::kQueued : TaskState::kRunning;
           if (next != t.state()) {
             t.set_state(next);
             (void)Persist(t);
             changed = true;
           }
           if (t.pending_reason != s.entry->reason || t.node != s.entry->node) changed = true;
-          t.pending_reason = next == SlurmTaskState::kQueued ? s.entry->reason : "";
+          t.pending_reason = next == TaskState::kQueued ? s.entry->reason : "";
           t.node = s.entry->node;
           t.lost_since = 0;
         } else if (t.lost_since == 0) {
@@ -788,10 +776,10 @@ void SlurmExecutor::Reap(std::vector<std::shared_ptr<TaskRec>> lost) {
       if (t->row.attempts <= settings_.retries) {
         spdlog::warn("slurm: task {}: {}; submitting it again (attempt {} of {})", t->row.task_id, detail,
                      t->row.attempts + 1, settings_.retries + 1);
-        t->set_state(SlurmTaskState::kSubmitting);
+        t->set_state(TaskState::kSubmitting);
         again[t->row.batch.empty() ? "\x01" + t->row.task_id : t->row.batch].push_back(t);
       } else {
-        t->set_state(SlurmTaskState::kFailed);
+        t->set_state(TaskState::kFailed);
         t->error = absl::UnavailableError(absl::StrCat(detail, "; gave up after ", t->row.attempts, " attempt(s) (",
                                                        "slurm-retries = ", settings_.retries, ")"));
         t->row.reason = std::string(t->error.message());
@@ -812,16 +800,16 @@ std::string SlurmExecutor::Describe(const TaskRec& t) {
   const std::string attempt =
       t.row.attempts > 1 ? absl::StrCat(", attempt ", t.row.attempts, " of ", settings_.retries + 1) : "";
   switch (t.state()) {
-    case SlurmTaskState::kSubmitting:
+    case TaskState::kSubmitting:
       return t.row.attempts > 0 ? "submitting to Slurm again" : "submitting to Slurm";
-    case SlurmTaskState::kQueued:
+    case TaskState::kQueued:
       return absl::StrCat("Slurm job ", t.row.slurm_id, " pending",
                           t.pending_reason.empty() || t.pending_reason == "None" ? "" : " (" + t.pending_reason + ")",
                           attempt);
-    case SlurmTaskState::kRunning:
+    case TaskState::kRunning:
       return absl::StrCat("Slurm job ", t.row.slurm_id, " running", t.node.empty() ? "" : " on " + t.node, attempt);
     default:
-      return absl::StrCat("Slurm job ", t.row.slurm_id, " ", absl::AsciiStrToLower(SlurmTaskStateName(t.state())));
+      return absl::StrCat("Slurm job ", t.row.slurm_id, " ", absl::AsciiStrToLower(TaskStateName(t.state())));
   }
 }
 
@@ -837,7 +825,7 @@ absl::StatusOr<JobOutput> SlurmExecutor::Run(const ExecutionRequest& request) {
   std::string last_detail, last_stage;
   double last_fraction = -1;
   while (true) {
-    SlurmTaskStatus st;
+    TaskStatus st;
     std::string detail;
     bool detached = false, gone = false;
     {
@@ -853,7 +841,7 @@ absl::StatusOr<JobOutput> SlurmExecutor::Run(const ExecutionRequest& request) {
       } else {
         const TaskRec& t = *it->second;
         st.state = t.state();
-        st.slurm_id = t.row.slurm_id;
+        st.scheduler_id = t.row.slurm_id;
         st.stage = t.stage;
         st.fraction = t.fraction;
         st.error = t.error;
@@ -862,14 +850,14 @@ absl::StatusOr<JobOutput> SlurmExecutor::Run(const ExecutionRequest& request) {
     }
     if (gone) return absl::AbortedError(absl::StrCat("slurm: task ", id, " was released while its job ran"));
     if (detached) {
-      return absl::CancelledError(absl::StrCat("the server is stopping; Slurm job ", st.slurm_id,
+      return absl::CancelledError(absl::StrCat("the server is stopping; Slurm job ", st.scheduler_id,
                                                " is left running and is reattached at the next start"));
     }
     if (request.cancelled && request.cancelled->load()) {
       (void)Cancel(id, {id});
-      return absl::CancelledError(absl::StrCat("cancelled; Slurm job ", st.slurm_id, " cancelled (scancel)"));
+      return absl::CancelledError(absl::StrCat("cancelled; Slurm job ", st.scheduler_id, " cancelled (scancel)"));
     }
-    if (st.state == SlurmTaskState::kRunning && !st.stage.empty() && request.on_stage &&
+    if (st.state == TaskState::kRunning && !st.stage.empty() && request.on_stage &&
         (st.stage != last_stage || st.fraction != last_fraction)) {
       if (const char* stage = StageLiteral(st.stage)) request.on_stage(stage, st.fraction);
       last_stage = st.stage;
@@ -880,7 +868,7 @@ absl::StatusOr<JobOutput> SlurmExecutor::Run(const ExecutionRequest& request) {
       last_detail = detail;
     }
     switch (st.state) {
-      case SlurmTaskState::kSucceeded: {
+      case TaskState::kSucceeded: {
         absl::StatusOr<JobOutput> out = Collect(id);
         if (!out.ok()) return out;
         if (request.on_stage) {  // the last stage reported, done (as a local run ends)
@@ -893,10 +881,10 @@ absl::StatusOr<JobOutput> SlurmExecutor::Run(const ExecutionRequest& request) {
         }
         return out;
       }
-      case SlurmTaskState::kFailed:
+      case TaskState::kFailed:
         return st.error.ok() ? absl::UnknownError("slurm: the task failed") : st.error;
-      case SlurmTaskState::kCancelled:
-        return absl::CancelledError(absl::StrCat("Slurm job ", st.slurm_id, " was cancelled"));
+      case TaskState::kCancelled:
+        return absl::CancelledError(absl::StrCat("Slurm job ", st.scheduler_id, " was cancelled"));
       default:
         break;
     }
@@ -910,9 +898,9 @@ absl::StatusOr<JobOutput> SlurmExecutor::Collect(const std::string& task_id) {
     std::lock_guard lock(mu_);
     auto it = tasks_.find(task_id);
     if (it == tasks_.end()) return absl::NotFoundError(absl::StrCat("slurm: no task '", task_id, "'"));
-    if (it->second->state() != SlurmTaskState::kSucceeded) {
+    if (it->second->state() != TaskState::kSucceeded) {
       return absl::FailedPreconditionError(absl::StrCat("slurm: task '", task_id, "' is ",
-                                                        SlurmTaskStateName(it->second->state()), ", not SUCCEEDED"));
+                                                        TaskStateName(it->second->state()), ", not SUCCEEDED"));
     }
     ingest = !it->second->ingested;
     slurm_id = it->second->row.slurm_id;
@@ -963,7 +951,7 @@ absl::Status SlurmExecutor::Cancel(const std::string& owner, const std::vector<s
       if (t->row.owner != owner || !Active(t->state())) continue;
       if (!task_ids.empty() && std::find(task_ids.begin(), task_ids.end(), id) == task_ids.end()) continue;
       if (!t->row.slurm_id.empty()) ids.push_back(t->row.slurm_id);
-      t->set_state(SlurmTaskState::kCancelled);
+      t->set_state(TaskState::kCancelled);
       t->error = absl::CancelledError("cancelled");
       for (auto it = producers_.begin(); it != producers_.end();)
         it = it->second == id ? producers_.erase(it) : std::next(it);
@@ -1008,7 +996,7 @@ void SlurmExecutor::ReleaseTask(const std::string& task_id) {
 
 void SlurmExecutor::DoRelease(const std::string& owner, const std::string& task_id, bool cancel) {
   if (cancel && !owner.empty()) (void)Cancel(owner);
-  std::vector<std::pair<std::string, SlurmTaskState>> dropped;
+  std::vector<std::pair<std::string, TaskState>> dropped;
   {
     std::lock_guard lock(mu_);
     for (auto it = order_.begin(); it != order_.end();) {
@@ -1030,7 +1018,7 @@ void SlurmExecutor::DoRelease(const std::string& owner, const std::string& task_
   for (const auto& [id, state] : dropped) {
     (void)store_->Delete(id);
     // A failed task's directory stays for inspection (its Slurm log is there).
-    if (state != SlurmTaskState::kFailed) {
+    if (state != TaskState::kFailed) {
       std::error_code ec;
       fs::remove_all(spool_->TaskDir(id), ec);
     }
@@ -1043,29 +1031,30 @@ void SlurmExecutor::Detach() {
   changed_.notify_all();
 }
 
-std::vector<SlurmTaskStatus> SlurmExecutor::Tasks(const std::string& owner) {
-  std::vector<SlurmTaskStatus> out;
+std::vector<TaskStatus> SlurmExecutor::Tasks(const std::string& owner) {
+  std::vector<TaskStatus> out;
   std::lock_guard lock(mu_);
   for (const std::string& id : order_) {
     const TaskRec& t = *tasks_.at(id);
     if (t.row.owner != owner) continue;
-    SlurmTaskStatus s;
+    TaskStatus s;
     s.task_id = id;
     s.owner = owner;
     s.state = t.state();
-    s.slurm_id = t.row.slurm_id;
+    s.scheduler_id = t.row.slurm_id;
     s.attempts = t.row.attempts;
-    s.reason = t.state() == SlurmTaskState::kQueued ? t.pending_reason : t.row.reason;
+    s.reason = t.state() == TaskState::kQueued ? t.pending_reason : t.row.reason;
     s.node = t.node;
     s.stage = t.stage;
     s.fraction = t.fraction;
     s.error = t.error;
+    s.detail = Describe(t);
     out.push_back(std::move(s));
   }
   return out;
 }
 
-absl::StatusOr<SlurmTaskStatus> SlurmExecutor::Task(const std::string& task_id) {
+absl::StatusOr<TaskStatus> SlurmExecutor::Task(const std::string& task_id) {
   std::string owner;
   {
     std::lock_guard lock(mu_);
@@ -1073,7 +1062,7 @@ absl::StatusOr<SlurmTaskStatus> SlurmExecutor::Task(const std::string& task_id) 
     if (it == tasks_.end()) return absl::NotFoundError(absl::StrCat("slurm: no task '", task_id, "'"));
     owner = it->second->row.owner;
   }
-  for (SlurmTaskStatus& s : Tasks(owner))
+  for (TaskStatus& s : Tasks(owner))
     if (s.task_id == task_id) return s;
   return absl::NotFoundError(absl::StrCat("slurm: no task '", task_id, "'"));
 }

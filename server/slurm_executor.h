@@ -83,39 +83,16 @@ struct SlurmSettings {
   int command_timeout_ms = 60000;
 };
 
-enum class SlurmTaskState {
-  kSubmitting = 1,  // recorded; sbatch not (yet) returned
-  kQueued = 2,      // Slurm: PENDING (its reason in `reason`)
-  kRunning = 3,     // Slurm: RUNNING, CONFIGURING, COMPLETING, or ended and its outcome not yet seen
-  kSucceeded = 4,   // outcome SUCCEEDED: Collect it
-  kFailed = 5,      // outcome FAILED (the job's error), sbatch refused it, or out of retries
-  kCancelled = 6,   // Cancel / Release(cancel) ran scancel
-};
-const char* SlurmTaskStateName(SlurmTaskState s);
+// Task states (TaskState, server/executor.h) as Slurm shows them:
+// kSubmitting: recorded, sbatch not (yet) returned; kQueued: PENDING (its
+// reason in TaskStatus::reason); kRunning: RUNNING, CONFIGURING, COMPLETING,
+// or ended and its outcome not yet seen; kSucceeded: outcome SUCCEEDED;
+// kFailed: outcome FAILED (the job's error), sbatch refused it, or out of
+// retries; kCancelled: Cancel / Release(cancel) ran scancel.
+// TaskStatus::scheduler_id is the Slurm job id ("123", or "123_4" for an
+// array element).
 
-// One task as the executor sees it.
-struct SlurmTaskStatus {
-  std::string task_id, owner;
-  SlurmTaskState state = SlurmTaskState::kSubmitting;
-  std::string slurm_id;     // current submission: "123", or "123_4" for an array element
-  int attempts = 0;         // submissions so far (1 + retries used)
-  std::string reason;       // Slurm's pending reason, or why the last attempt was lost
-  std::string node;         // where it runs
-  std::string stage;        // from progress.json while running: explore, organize, find_path, animate
-  double fraction = 0;      // that stage's fraction done
-  absl::Status error;       // kFailed: the job's error or the Slurm failure, naming the setting where one is at fault
-};
-
-// A task to submit: its id (a spool task id: 1-128 of [A-Za-z0-9._-]; a job's
-// or a study child's id), its spec, and the spec resolved (for its stage
-// keys; only used during the call).
-struct SlurmTaskRequest {
-  std::string task_id;
-  v1::JobSpec spec;
-  const ResolvedJob* job = nullptr;
-};
-
-class SlurmExecutor : public Executor {
+class SlurmExecutor : public Executor, public BatchExecutor {
  public:
   // Checks `settings` (see above), opens the task records in the SQLite file
   // `db_path`, drops those whose owner job in `jobs` has ended, reattaches
@@ -141,37 +118,41 @@ class SlurmExecutor : public Executor {
   void Release(const std::string& owner, bool cancel) override;
   void Detach() override;
 
-  // --- The array API (for a study parent and its children). ---
+  // --- The array API (BatchExecutor, server/executor.h): a study parent and its children. ---
   //
   // Submits `tasks` for `owner` (the parent job's id): one sbatch --array
   // over one task list (plus a leader array first when they share a space
   // nobody has computed yet, see above); a single task is a plain sbatch.
+  // Task ids are spool task ids: 1-128 of [A-Za-z0-9._-].
   // Tasks already recorded (after a restart) are reattached, not submitted
   // again; so a restarted parent simply calls SubmitTasks again with the
   // children it has not finished. The error of a refused sbatch names the
   // setting; its tasks are FAILED with it (others may have gone in).
-  absl::Status SubmitTasks(const std::string& owner, const std::vector<SlurmTaskRequest>& tasks);
-  // Every recorded task of `owner`, in submission order.
-  std::vector<SlurmTaskStatus> Tasks(const std::string& owner);
-  absl::StatusOr<SlurmTaskStatus> Task(const std::string& task_id);
+  BatchExecutor* batch() override { return this; }
+  absl::Status SubmitTasks(const std::string& owner, const std::vector<TaskRequest>& tasks) override;
+  // Every recorded task of `owner`, in submission order; `detail` as Run's
+  // Progress.detail ("Slurm job 123_4 pending (Priority)").
+  std::vector<TaskStatus> Tasks(const std::string& owner) override;
+  absl::StatusOr<TaskStatus> Task(const std::string& task_id);
   // Blocks until `owner`'s tasks changed since version `seen` (0: the first
   // call returns at once), the executor detaches, or `timeout_ms` passes;
   // returns the current version.
-  uint64_t WaitForChange(const std::string& owner, uint64_t seen, int timeout_ms);
+  uint64_t WaitForChange(const std::string& owner, uint64_t seen, int timeout_ms) override;
   // A SUCCEEDED task's result and exports, read from the spool; the stage
   // outputs it computed are ingested into the cache on the first call.
   // FAILED_PRECONDITION unless SUCCEEDED.
-  absl::StatusOr<JobOutput> Collect(const std::string& task_id);
+  absl::StatusOr<JobOutput> Collect(const std::string& task_id) override;
   // scancel for `owner`'s tasks (all, or those in `task_ids`) still queued or
   // running; they end CANCELLED. The Slurm jobs' own end is not waited for.
-  absl::Status Cancel(const std::string& owner, const std::vector<std::string>& task_ids = {});
+  absl::Status Cancel(const std::string& owner, const std::vector<std::string>& task_ids) override;
+  absl::Status Cancel(const std::string& owner) { return Cancel(owner, {}); }
   // Drops one task's record and its spool directory (a study child whose
   // result the parent has stored). Release(owner, ...) drops all of owner's.
-  void ReleaseTask(const std::string& task_id);
+  void ReleaseTask(const std::string& task_id) override;
 
   // True once Detach ran (the server is stopping): a study parent then
   // returns without cancelling its children, which the next start reattaches.
-  bool detached();
+  bool detached() override;
 
   // Counters for tests and benchmarks.
   int sbatch_count();      // successful sbatch submissions

@@ -1,12 +1,16 @@
 // JobManager's study jobs (see server/job_manager.h and server/study.h): the
-// parent creates its children as ordinary job records, runs its own queued
-// children on its worker while the other workers take them too, follows
-// their progress, and builds the table from their stored results.
+// parent creates its children as ordinary job records, runs them (on the
+// worker pool, its own worker included, or as one batch of a batch executor
+// such as Slurm's one sbatch --array), follows their progress, and builds the
+// table from their stored results.
 #include <chrono>
+#include <deque>
+#include <set>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "server/job_manager.h"
+#include "server/job_options.h"
 #include "server/study.h"
 #include "spdlog/spdlog.h"
 
@@ -16,6 +20,9 @@ namespace {
 int64_t NowMs() {
   return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch())
       .count();
+}
+double SteadySeconds() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
 std::string ErrorText(const v1::Job& job) {
@@ -74,6 +81,266 @@ absl::Status JobManager::DeleteStudyChildren(const std::string& id) {
   return absl::OkStatus();
 }
 
+std::pair<int, int> JobManager::StudyProgressLocked(Active* a, const std::vector<std::string>& ids, int* last_done,
+                                                    double* last_fraction) {
+  // A child is done once its record is written (it has left active_).
+  const int n = static_cast<int>(ids.size());
+  int done = 0, running = 0;
+  double sum = 0;
+  for (const std::string& cid : ids) {
+    auto it = active_.find(cid);
+    if (it == active_.end()) {
+      ++done;
+      continue;
+    }
+    const v1::Job& cj = it->second->job;
+    if (cj.state() == v1::RUNNING) {
+      ++running;
+      sum += cj.progress().fraction();
+    } else if (cj.state() != v1::PENDING) {
+      sum += 1;  // ended; its record is being written
+    }
+  }
+  const double fraction = n > 0 ? (done + sum) / n : 1.0;
+  if (done != *last_done || fraction - *last_fraction >= 0.002) {
+    *last_done = done;
+    *last_fraction = fraction;
+    v1::Progress* p = a->job.mutable_progress();
+    p->set_stage("study");
+    p->set_fraction(std::min(fraction, 0.999));
+    const double elapsed = SteadySeconds() - a->started;
+    p->set_eta_seconds(fraction > 0.01 ? elapsed / fraction * (1 - fraction) : 0.0);
+    p->set_detail(absl::StrCat(done, " of ", n, " child jobs done, ", running, " running"));
+    Touch(a);
+  }
+  return {done, running};
+}
+
+absl::Status JobManager::RunChildrenOnWorkers(const std::string& id, const std::shared_ptr<Active>& a,
+                                              const std::vector<std::string>& ids) {
+  const int n = static_cast<int>(ids.size());
+  int last_done = -1;
+  double last_fraction = -1;
+  while (true) {
+    std::string next;
+    {
+      std::unique_lock lock(mu_);
+      if (a->cancel) {
+        if (stopping_) return absl::CancelledError("study: interrupted by shutdown");
+        CancelChildrenLocked(id);
+        bool running = false;
+        for (const std::string& cid : ids) running |= active_.contains(cid);
+        if (!running) return absl::CancelledError("study: cancelled, with its child jobs");
+        change_cv_.wait_for(lock, std::chrono::milliseconds(50));
+        continue;
+      }
+      const auto [done, running] = StudyProgressLocked(a.get(), ids, &last_done, &last_fraction);
+      if (done == n) return absl::OkStatus();
+      if (draining_ && running == 0) {
+        // The drain starts no new job: the study stops here (PENDING) and resumes on the next start.
+        return absl::UnavailableError("study: interrupted by the drain");
+      }
+      if (!draining_ && !stopping_) {
+        for (auto q = queue_.begin(); q != queue_.end(); ++q) {
+          auto c = active_.find(q->second);
+          if (c != active_.end() && c->second->job.parent_id() == id) {
+            next = q->second;
+            queue_.erase(q);
+            break;
+          }
+        }
+      }
+      if (next.empty()) change_cv_.wait_for(lock, std::chrono::milliseconds(250));
+    }
+    if (!next.empty()) RunOne(next);  // one of this study's children, on this worker
+  }
+}
+
+absl::Status JobManager::RunChildrenAsBatch(const std::string& id, const std::shared_ptr<Active>& a,
+                                            BatchExecutor& batch, const std::vector<std::string>& ids) {
+  const absl::Status shutdown =
+      absl::CancelledError("study: interrupted by shutdown; its tasks are left running for the next start");
+  // The children to follow: those that have not ended (a child whose end is
+  // stored, before a restart too, is not in active_ and is never submitted).
+  std::map<std::string, std::shared_ptr<Active>> open;
+  std::vector<std::pair<std::string, v1::JobSpec>> specs;
+  {
+    std::lock_guard lock(mu_);
+    for (const std::string& cid : ids) {
+      auto it = active_.find(cid);
+      if (it == active_.end()) continue;
+      open[cid] = it->second;
+      specs.emplace_back(cid, it->second->job.spec());
+    }
+  }
+  // RUNNING from the first sign of it running (or of its end). Requires mu_.
+  auto start = [&](const std::shared_ptr<Active>& c, const std::string& detail) {
+    if (c->job.state() != v1::PENDING) return;
+    c->log.SetStage("explore");
+    c->job.set_state(v1::RUNNING);
+    c->job.set_start_time_ms(NowMs());
+    c->job.mutable_progress()->set_stage("explore");
+    c->started = SteadySeconds();
+    Touch(c.get());
+    (void)Persist(c->job);
+    ScopedJobLog scope(&c->log);
+    spdlog::info("running{}{}", detail.empty() ? "" : ": ", detail);
+  };
+  // The child's end, recorded as RunOne records a job's (then its task is dropped).
+  auto end = [&](const std::string& cid, absl::StatusOr<JobOutput> out, const std::string& detail) {
+    std::shared_ptr<Active> c = open.at(cid);
+    open.erase(cid);
+    if (out.ok() || out.status().code() != absl::StatusCode::kCancelled) {
+      std::lock_guard lock(mu_);
+      start(c, detail);  // it ended between two polls
+    }
+    if (RecordOutcome(cid, c, std::move(out), /*study=*/false)) batch.ReleaseTask(cid);
+  };
+
+  // Their specs resolved as RunOne resolves a job's; one that no longer
+  // resolves (an uploaded model deleted meanwhile) fails as it would there.
+  std::deque<ResolvedJob> resolved;  // stable addresses for the requests
+  std::vector<TaskRequest> requests;
+  for (auto& [cid, spec] : specs) {
+    absl::StatusOr<ResolvedJob> r = ResolveJobWithOptions(spec, false, options_.models);
+    if (!r.ok()) {
+      end(cid, r.status(), "");
+      continue;
+    }
+    resolved.push_back(*std::move(r));
+    requests.push_back({cid, std::move(spec), &resolved.back()});
+  }
+  absl::Status submitted = absl::OkStatus();
+  if (!requests.empty()) {
+    {
+      std::lock_guard lock(mu_);
+      a->job.mutable_progress()->set_detail(
+          absl::StrCat("submitting ", requests.size(), " child jobs to the ", executor_->name(), " executor"));
+      Touch(a.get());
+    }
+    submitted = batch.SubmitTasks(id, requests);
+    if (!submitted.ok()) {
+      if (batch.detached()) return shutdown;
+      spdlog::error("study: submitting its child jobs: {}", submitted.ToString());
+    }
+    spdlog::info("study: {} child jobs handed to the {} executor as one batch", requests.size(), executor_->name());
+  }
+  requests.clear();
+  resolved.clear();
+  // Tasks of children that ended before a restart (their outcome was stored
+  // just before the task was dropped) go; children without a task were
+  // refused before the scheduler saw them.
+  std::set<std::string> recorded;
+  for (const TaskStatus& t : batch.Tasks(id)) {
+    recorded.insert(t.task_id);
+    if (open.contains(t.task_id)) continue;
+    if (!TaskEnded(t.state)) (void)batch.Cancel(id, {t.task_id});
+    batch.ReleaseTask(t.task_id);
+  }
+  for (const std::string& cid : ids) {
+    if (open.contains(cid) && !recorded.contains(cid)) {
+      end(cid, submitted.ok() ? absl::InternalError("study: the executor recorded no task for this child") : submitted,
+          "");
+    }
+  }
+
+  int last_done = -1;
+  double last_fraction = -1;
+  uint64_t seen = 0, handled = ~uint64_t{0};
+  while (true) {
+    if (batch.detached()) return shutdown;
+    // Cancelled: the parent (all of them), or children on their own.
+    std::vector<std::string> stop;
+    bool cancel_all = false;
+    {
+      std::lock_guard lock(mu_);
+      if (stopping_) return shutdown;  // (shutdown sets every cancel flag)
+      cancel_all = a->cancel;
+      for (const auto& [cid, c] : open) {
+        if (cancel_all || c->cancel || !active_.contains(cid)) stop.push_back(cid);
+      }
+    }
+    if (!stop.empty()) {
+      (void)batch.Cancel(id, cancel_all ? std::vector<std::string>{} : stop);
+      for (const std::string& cid : stop) {
+        bool gone = false;  // CancelJob ended it while it was PENDING
+        {
+          std::lock_guard lock(mu_);
+          gone = !active_.contains(cid);
+        }
+        if (gone) {
+          open.erase(cid);
+          batch.ReleaseTask(cid);
+        } else {
+          end(cid, absl::CancelledError(cancel_all ? "cancelled with its study" : "cancelled"), "");
+        }
+      }
+    }
+    if (cancel_all) return absl::CancelledError("study: cancelled, with its child jobs");
+
+    if (seen != handled) {  // the tasks changed: mirror them into the children
+      handled = seen;
+      std::set<std::string> listed;
+      for (const TaskStatus& t : batch.Tasks(id)) {
+        listed.insert(t.task_id);
+        auto o = open.find(t.task_id);
+        if (o == open.end()) continue;
+        const std::shared_ptr<Active> c = o->second;
+        switch (t.state) {
+          case TaskState::kSubmitting:
+          case TaskState::kQueued:
+          case TaskState::kRunning: {
+            std::lock_guard lock(mu_);
+            if (t.state == TaskState::kRunning) {
+              start(c, t.detail);
+              if (const char* stage = StageName(t.stage)) SetStageLocked(c.get(), stage, t.fraction);
+            }
+            if (c->job.progress().detail() != t.detail) {
+              c->job.mutable_progress()->set_detail(t.detail);
+              Touch(c.get());
+            }
+            break;
+          }
+          case TaskState::kSucceeded: {
+            absl::StatusOr<JobOutput> out = batch.Collect(t.task_id);
+            if (out.ok()) {  // the last stage, done (as a local run ends)
+              std::lock_guard lock(mu_);
+              start(c, t.detail);
+              for (auto it = out->result.stages().rbegin(); it != out->result.stages().rend(); ++it) {
+                if (const char* stage = StageName(it->stage())) {
+                  SetStageLocked(c.get(), stage, 1.0);
+                  break;
+                }
+              }
+            }
+            end(t.task_id, std::move(out), t.detail);
+            break;
+          }
+          case TaskState::kFailed:
+            end(t.task_id, t.error.ok() ? absl::UnknownError(absl::StrCat(t.detail, ": the task failed")) : t.error,
+                t.detail);
+            break;
+          case TaskState::kCancelled:
+            end(t.task_id, absl::CancelledError(t.detail), t.detail);
+            break;
+        }
+      }
+      for (const std::string& cid : ids) {
+        if (open.contains(cid) && !listed.contains(cid)) {
+          end(cid, absl::AbortedError("study: this child's task was dropped while it ran"), "");
+        }
+      }
+    }
+    {
+      std::lock_guard lock(mu_);
+      (void)StudyProgressLocked(a.get(), ids, &last_done, &last_fraction);
+    }
+    if (open.empty()) return absl::OkStatus();
+    // Wakes on task changes; the timeout bounds how late a cancel is seen.
+    seen = batch.WaitForChange(id, seen, 100);
+  }
+}
+
 absl::StatusOr<JobOutput> JobManager::RunStudy(const std::string& id, const std::shared_ptr<Active>& a) {
   v1::JobSpec spec;
   int priority = 0;
@@ -90,6 +357,7 @@ absl::StatusOr<JobOutput> JobManager::RunStudy(const std::string& id, const std:
   }
   absl::StatusOr<StudyPlan> plan = PlanStudy(spec, options_.models, /*validate_children=*/false);
   if (!plan.ok()) return plan.status();
+  BatchExecutor* batch = executor_->batch();
   const int n = static_cast<int>(plan->children.size());
   std::vector<std::string> ids(n);
   int created = 0;
@@ -115,75 +383,15 @@ absl::StatusOr<JobOutput> JobManager::RunStudy(const std::string& id, const std:
     if (stopping_) continue;  // the record is PENDING: the next start runs it
     auto c = std::make_shared<Active>(child);
     active_[child.id()] = c;
+    if (batch) continue;  // submitted with its siblings below, not queued on the workers
     queue_[{-priority, r.seq}] = child.id();
     work_cv_.notify_one();
   }
   spdlog::info("study: {} child jobs ({} sweep points x {} repeats), {} created now", n, plan->points.size(),
                plan->repeats, created);
 
-  int last_done = -1;
-  double last_fraction = -1;
-  while (true) {
-    std::string next;
-    {
-      std::unique_lock lock(mu_);
-      if (a->cancel) {
-        if (stopping_) return absl::CancelledError("study: interrupted by shutdown");
-        CancelChildrenLocked(id);
-        bool running = false;
-        for (const std::string& cid : ids) running |= active_.contains(cid);
-        if (!running) return absl::CancelledError("study: cancelled, with its child jobs");
-        change_cv_.wait_for(lock, std::chrono::milliseconds(50));
-        continue;
-      }
-      // A child is done once its record is written (it has left active_).
-      int done = 0, running = 0;
-      double sum = 0;
-      for (const std::string& cid : ids) {
-        auto it = active_.find(cid);
-        if (it == active_.end()) {
-          ++done;
-          continue;
-        }
-        const v1::Job& cj = it->second->job;
-        if (cj.state() == v1::RUNNING) {
-          ++running;
-          sum += cj.progress().fraction();
-        } else if (cj.state() != v1::PENDING) {
-          sum += 1;  // ended; its record is being written
-        }
-      }
-      const double fraction = n > 0 ? (done + sum) / n : 1.0;
-      if (done != last_done || fraction - last_fraction >= 0.002) {
-        last_done = done;
-        last_fraction = fraction;
-        v1::Progress* p = a->job.mutable_progress();
-        p->set_stage("study");
-        p->set_fraction(std::min(fraction, 0.999));
-        const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count() -
-                               a->started;
-        p->set_eta_seconds(fraction > 0.01 ? elapsed / fraction * (1 - fraction) : 0.0);
-        p->set_detail(absl::StrCat(done, " of ", n, " child jobs done, ", running, " running"));
-        Touch(a.get());
-      }
-      if (done == n) break;
-      if (draining_ && running == 0) {
-        // The drain starts no new job: the study stops here (PENDING) and resumes on the next start.
-        return absl::UnavailableError("study: interrupted by the drain");
-      }
-      if (!draining_ && !stopping_) {
-        for (auto q = queue_.begin(); q != queue_.end(); ++q) {
-          auto c = active_.find(q->second);
-          if (c != active_.end() && c->second->job.parent_id() == id) {
-            next = q->second;
-            queue_.erase(q);
-            break;
-          }
-        }
-      }
-      if (next.empty()) change_cv_.wait_for(lock, std::chrono::milliseconds(250));
-    }
-    if (!next.empty()) RunOne(next);  // one of this study's children, on this worker
+  if (absl::Status s = batch ? RunChildrenAsBatch(id, a, *batch, ids) : RunChildrenOnWorkers(id, a, ids); !s.ok()) {
+    return s;
   }
 
   // The table, from the children's stored records and results.

@@ -49,3 +49,12 @@ add_dependencies(slurm_array_test gaga-server)
 gtest_discover_tests(slurm_array_test DISCOVERY_TIMEOUT 60
                      PROPERTIES LABELS slurm FIXTURES_REQUIRED slurm RESOURCE_LOCK gaga_server
                                 ENVIRONMENT "${GAGA_SLURM_ENV}" TIMEOUT 300)
+# A study through serve --executor slurm: its children as one array.
+add_executable(slurm_study_test slurm_study_test.cc)
+target_link_libraries(slurm_study_test PRIVATE gaga_proto GTest::gtest_main Threads::Threads gaga_warnings)
+target_include_directories(slurm_study_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(slurm_study_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>")
+add_dependencies(slurm_study_test gaga-server)
+gtest_discover_tests(slurm_study_test DISCOVERY_TIMEOUT 60
+                     PROPERTIES LABELS slurm FIXTURES_REQUIRED slurm RESOURCE_LOCK gaga_server
+                                ENVIRONMENT "${GAGA_SLURM_ENV}" TIMEOUT 300)

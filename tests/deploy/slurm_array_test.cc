@@ -53,15 +53,15 @@ v1::JobResult Stripped(v1::JobResult r) {
 
 std::string Master(const std::string& slurm_id) { return slurm_id.substr(0, slurm_id.find('_')); }
 
-bool Terminal(SlurmTaskState s) {
-  return s == SlurmTaskState::kSucceeded || s == SlurmTaskState::kFailed || s == SlurmTaskState::kCancelled;
+bool Terminal(TaskState s) {
+  return s == TaskState::kSucceeded || s == TaskState::kFailed || s == TaskState::kCancelled;
 }
 
 // Specs and their resolutions, kept alive for the requests that point at them.
 struct Batch {
   std::vector<v1::JobSpec> specs;
   std::vector<ResolvedJob> jobs;
-  std::vector<SlurmTaskRequest> requests;
+  std::vector<TaskRequest> requests;
   Batch(const std::string& prefix, const std::vector<std::string>& json) {
     for (const std::string& j : json) specs.push_back(*ParseJobSpecJson(j));
     for (const v1::JobSpec& s : specs) jobs.push_back(*ResolveJobSpec(s, false));
@@ -121,18 +121,18 @@ class SlurmArrayTest : public ::testing::Test {
   }
   // Waits until `pred(tasks)` holds for `owner`'s tasks; returns them.
   template <typename P>
-  std::vector<SlurmTaskStatus> WaitFor(SlurmExecutor& e, const std::string& owner, double timeout_s, P pred) {
+  std::vector<TaskStatus> WaitFor(SlurmExecutor& e, const std::string& owner, double timeout_s, P pred) {
     const auto t0 = std::chrono::steady_clock::now();
     uint64_t v = 0;
-    std::vector<SlurmTaskStatus> tasks = e.Tasks(owner);
+    std::vector<TaskStatus> tasks = e.Tasks(owner);
     while (!pred(tasks) && std::chrono::steady_clock::now() - t0 < std::chrono::duration<double>(timeout_s)) {
       v = e.WaitForChange(owner, v, 500);
       tasks = e.Tasks(owner);
     }
     return tasks;
   }
-  std::vector<SlurmTaskStatus> WaitAllEnded(SlurmExecutor& e, const std::string& owner, double timeout_s = 180) {
-    return WaitFor(e, owner, timeout_s, [](const std::vector<SlurmTaskStatus>& ts) {
+  std::vector<TaskStatus> WaitAllEnded(SlurmExecutor& e, const std::string& owner, double timeout_s = 180) {
+    return WaitFor(e, owner, timeout_s, [](const std::vector<TaskStatus>& ts) {
       for (const auto& t : ts)
         if (!Terminal(t.state)) return false;
       return !ts.empty();
@@ -164,21 +164,21 @@ TEST_F(SlurmArrayTest, AnArraySharesItsSpacesComputedOnceAndMatchesInProcessRuns
   ASSERT_TRUE(e->SubmitTasks("study-a", b.requests).ok());
   // A leader (element 0) computes the spaces; the rest are one array after it.
   EXPECT_EQ(e->sbatch_count(), 2);
-  std::vector<SlurmTaskStatus> tasks = e->Tasks("study-a");
+  std::vector<TaskStatus> tasks = e->Tasks("study-a");
   ASSERT_EQ(tasks.size(), 4u);
   std::set<std::string> follower_masters;
   for (size_t i = 0; i < tasks.size(); ++i) {
     EXPECT_EQ(tasks[i].task_id, b.requests[i].task_id);
-    ASSERT_FALSE(tasks[i].slurm_id.empty());
-    EXPECT_EQ(tasks[i].slurm_id.substr(tasks[i].slurm_id.find('_') + 1), std::to_string(i)) << tasks[i].slurm_id;
-    if (i > 0) follower_masters.insert(Master(tasks[i].slurm_id));
+    ASSERT_FALSE(tasks[i].scheduler_id.empty());
+    EXPECT_EQ(tasks[i].scheduler_id.substr(tasks[i].scheduler_id.find('_') + 1), std::to_string(i)) << tasks[i].scheduler_id;
+    if (i > 0) follower_masters.insert(Master(tasks[i].scheduler_id));
   }
   ASSERT_EQ(follower_masters.size(), 1u);
-  EXPECT_NE(*follower_masters.begin(), Master(tasks[0].slurm_id));
+  EXPECT_NE(*follower_masters.begin(), Master(tasks[0].scheduler_id));
 
   tasks = WaitAllEnded(*e, "study-a");
   for (size_t i = 0; i < tasks.size(); ++i) {
-    ASSERT_EQ(tasks[i].state, SlurmTaskState::kSucceeded) << tasks[i].task_id << ": " << tasks[i].error;
+    ASSERT_EQ(tasks[i].state, TaskState::kSucceeded) << tasks[i].task_id << ": " << tasks[i].error;
     EXPECT_EQ(tasks[i].attempts, 1);
     absl::StatusOr<JobOutput> out = e->Collect(tasks[i].task_id);
     ASSERT_TRUE(out.ok()) << out.status();
@@ -207,7 +207,7 @@ TEST_F(SlurmArrayTest, AnArraySharesItsSpacesComputedOnceAndMatchesInProcessRuns
 
   // Released children leave the records and the spool.
   for (const auto& t : tasks) e->ReleaseTask(t.task_id);
-  WaitFor(*e, "study-a", 10, [](const std::vector<SlurmTaskStatus>& ts) { return ts.empty(); });
+  WaitFor(*e, "study-a", 10, [](const std::vector<TaskStatus>& ts) { return ts.empty(); });
   EXPECT_TRUE(e->Tasks("study-a").empty());
   EXPECT_FALSE(fs::exists(dir_ / "spool" / "tasks" / "a-0"));
   EXPECT_TRUE(fs::exists(dir_ / "spool" / "blobs"));
@@ -218,25 +218,25 @@ TEST_F(SlurmArrayTest, CancellingTheOwnerCancelsEveryElementInSlurm) {
   ASSERT_TRUE(e);
   Batch b("b", {Spec(1, 1000, 2000000), Spec(2, 1000, 2000000), Spec(3, 1000, 2000000)});
   ASSERT_TRUE(e->SubmitTasks("study-b", b.requests).ok());
-  auto tasks = WaitFor(*e, "study-b", 60, [](const std::vector<SlurmTaskStatus>& ts) {
+  auto tasks = WaitFor(*e, "study-b", 60, [](const std::vector<TaskStatus>& ts) {
     for (const auto& t : ts)
-      if (t.state == SlurmTaskState::kRunning) return true;
+      if (t.state == TaskState::kRunning) return true;
     return false;
   });
   ASSERT_EQ(tasks.size(), 3u);
   ASSERT_TRUE(e->Cancel("study-b").ok());
   tasks = e->Tasks("study-b");
   for (const auto& t : tasks) {
-    EXPECT_EQ(t.state, SlurmTaskState::kCancelled) << t.task_id;
+    EXPECT_EQ(t.state, TaskState::kCancelled) << t.task_id;
     std::string state;
     for (int i = 0; i < 100; ++i) {
       // Cancelled pending elements fold into their array's own record.
-      state = SlurmState(t.slurm_id);
-      if (state.empty()) state = SlurmState(Master(t.slurm_id));
+      state = SlurmState(t.scheduler_id);
+      if (state.empty()) state = SlurmState(Master(t.scheduler_id));
       if (state == "CANCELLED") break;
       std::this_thread::sleep_for(std::chrono::milliseconds(100));
     }
-    EXPECT_EQ(state, "CANCELLED") << t.slurm_id;
+    EXPECT_EQ(state, "CANCELLED") << t.scheduler_id;
   }
   EXPECT_FALSE(e->Collect(tasks[0].task_id).ok());
 }
@@ -246,20 +246,20 @@ TEST_F(SlurmArrayTest, AKilledElementIsSubmittedAgainAndTheArrayCompletes) {
   ASSERT_TRUE(e);
   Batch b("c", {Spec(1, 1000, 60000), Spec(2, 1000, 60000), Spec(3, 1000, 60000)});
   ASSERT_TRUE(e->SubmitTasks("study-c", b.requests).ok());
-  auto tasks = WaitFor(*e, "study-c", 90, [](const std::vector<SlurmTaskStatus>& ts) {
-    return ts.size() == 3 && ts[1].state == SlurmTaskState::kRunning && ts[1].stage == "find_path";
+  auto tasks = WaitFor(*e, "study-c", 90, [](const std::vector<TaskStatus>& ts) {
+    return ts.size() == 3 && ts[1].state == TaskState::kRunning && ts[1].stage == "find_path";
   });
-  ASSERT_EQ(tasks[1].state, SlurmTaskState::kRunning);
-  const std::string killed = tasks[1].slurm_id;
+  ASSERT_EQ(tasks[1].state, TaskState::kRunning);
+  const std::string killed = tasks[1].scheduler_id;
   ASSERT_EQ(RunProgram({"/usr/bin/scancel", "--signal=KILL", killed}, (dir_ / "scancel.log").string()), 0);
 
   tasks = WaitAllEnded(*e, "study-c");
-  for (const auto& t : tasks) ASSERT_EQ(t.state, SlurmTaskState::kSucceeded) << t.task_id << ": " << t.error;
+  for (const auto& t : tasks) ASSERT_EQ(t.state, TaskState::kSucceeded) << t.task_id << ": " << t.error;
   EXPECT_EQ(tasks[0].attempts, 1);
   EXPECT_EQ(tasks[1].attempts, 2);
   EXPECT_EQ(tasks[2].attempts, 1);
-  EXPECT_NE(tasks[1].slurm_id, killed);
-  EXPECT_EQ(tasks[1].slurm_id.substr(tasks[1].slurm_id.find('_')), "_1") << tasks[1].slurm_id;
+  EXPECT_NE(tasks[1].scheduler_id, killed);
+  EXPECT_EQ(tasks[1].scheduler_id.substr(tasks[1].scheduler_id.find('_')), "_1") << tasks[1].scheduler_id;
   EXPECT_NE(tasks[1].reason.find("Slurm job " + killed + " ended"), std::string::npos) << tasks[1].reason;
   absl::StatusOr<JobOutput> out = e->Collect(tasks[1].task_id);
   ASSERT_TRUE(out.ok()) << out.status();
@@ -274,21 +274,21 @@ TEST_F(SlurmArrayTest, ARestartedExecutorReattachesToARunningArray) {
     ASSERT_TRUE(e);
     ASSERT_TRUE(e->SubmitTasks("study-d", b.requests).ok());
     for (const auto& t : e->Tasks("study-d")) {
-      ASSERT_FALSE(t.slurm_id.empty());
-      before.push_back(t.slurm_id);
+      ASSERT_FALSE(t.scheduler_id.empty());
+      before.push_back(t.scheduler_id);
     }
   }  // detached: the array runs on
   std::unique_ptr<SlurmExecutor> e = Make();
   ASSERT_TRUE(e);
-  std::vector<SlurmTaskStatus> tasks = e->Tasks("study-d");
+  std::vector<TaskStatus> tasks = e->Tasks("study-d");
   ASSERT_EQ(tasks.size(), 3u);
-  for (size_t i = 0; i < tasks.size(); ++i) EXPECT_EQ(tasks[i].slurm_id, before[i]);
+  for (size_t i = 0; i < tasks.size(); ++i) EXPECT_EQ(tasks[i].scheduler_id, before[i]);
   ASSERT_TRUE(e->SubmitTasks("study-d", b.requests).ok());
   EXPECT_EQ(e->sbatch_count(), 0);
   tasks = WaitAllEnded(*e, "study-d");
   for (size_t i = 0; i < tasks.size(); ++i) {
-    ASSERT_EQ(tasks[i].state, SlurmTaskState::kSucceeded) << tasks[i].task_id << ": " << tasks[i].error;
-    EXPECT_EQ(tasks[i].slurm_id, before[i]);
+    ASSERT_EQ(tasks[i].state, TaskState::kSucceeded) << tasks[i].task_id << ": " << tasks[i].error;
+    EXPECT_EQ(tasks[i].scheduler_id, before[i]);
     EXPECT_EQ(tasks[i].attempts, 1);
     ASSERT_TRUE(e->Collect(tasks[i].task_id).ok());
   }
