@@ -147,10 +147,14 @@ class JobManager {
                                     const std::vector<std::string>& ids);
   absl::Status RunChildrenAsBatch(const std::string& id, const std::shared_ptr<Active>& a, BatchExecutor& batch,
                                   const std::vector<std::string>& ids);
-  // Updates the parent's progress over its children (done = left active_);
-  // returns {done, running}. Requires mu_.
-  std::pair<int, int> StudyProgressLocked(Active* a, const std::vector<std::string>& ids, int* last_done,
-                                          double* last_fraction);
+  // Updates the parent's progress over its children (done = left active_)
+  // when the counts changed or the fraction moved since `last`; returns the
+  // counts. Requires mu_.
+  struct StudyCounts {
+    int done = -1, running = -1;
+    double fraction = -1;
+  };
+  StudyCounts StudyProgressLocked(Active* a, const std::vector<std::string>& ids, StudyCounts* last);
   void CancelChildrenLocked(const std::string& parent_id);  // requires mu_
   absl::Status DeleteStudyChildren(const std::string& id);
 

@@ -81,46 +81,44 @@ absl::Status JobManager::DeleteStudyChildren(const std::string& id) {
   return absl::OkStatus();
 }
 
-std::pair<int, int> JobManager::StudyProgressLocked(Active* a, const std::vector<std::string>& ids, int* last_done,
-                                                    double* last_fraction) {
+JobManager::StudyCounts JobManager::StudyProgressLocked(Active* a, const std::vector<std::string>& ids,
+                                                       StudyCounts* last) {
   // A child is done once its record is written (it has left active_).
   const int n = static_cast<int>(ids.size());
-  int done = 0, running = 0;
+  StudyCounts now{0, 0, 0};
   double sum = 0;
   for (const std::string& cid : ids) {
     auto it = active_.find(cid);
     if (it == active_.end()) {
-      ++done;
+      ++now.done;
       continue;
     }
     const v1::Job& cj = it->second->job;
     if (cj.state() == v1::RUNNING) {
-      ++running;
+      ++now.running;
       sum += cj.progress().fraction();
     } else if (cj.state() != v1::PENDING) {
       sum += 1;  // ended; its record is being written
     }
   }
-  const double fraction = n > 0 ? (done + sum) / n : 1.0;
-  if (done != *last_done || fraction - *last_fraction >= 0.002) {
-    *last_done = done;
-    *last_fraction = fraction;
+  now.fraction = n > 0 ? (now.done + sum) / n : 1.0;
+  if (now.done != last->done || now.running != last->running || now.fraction - last->fraction >= 0.002) {
+    *last = now;
     v1::Progress* p = a->job.mutable_progress();
     p->set_stage("study");
-    p->set_fraction(std::min(fraction, 0.999));
+    p->set_fraction(std::min(now.fraction, 0.999));
     const double elapsed = SteadySeconds() - a->started;
-    p->set_eta_seconds(fraction > 0.01 ? elapsed / fraction * (1 - fraction) : 0.0);
-    p->set_detail(absl::StrCat(done, " of ", n, " child jobs done, ", running, " running"));
+    p->set_eta_seconds(now.fraction > 0.01 ? elapsed / now.fraction * (1 - now.fraction) : 0.0);
+    p->set_detail(absl::StrCat(now.done, " of ", n, " child jobs done, ", now.running, " running"));
     Touch(a);
   }
-  return {done, running};
+  return now;
 }
 
 absl::Status JobManager::RunChildrenOnWorkers(const std::string& id, const std::shared_ptr<Active>& a,
                                               const std::vector<std::string>& ids) {
   const int n = static_cast<int>(ids.size());
-  int last_done = -1;
-  double last_fraction = -1;
+  StudyCounts last;
   while (true) {
     std::string next;
     {
@@ -134,9 +132,9 @@ absl::Status JobManager::RunChildrenOnWorkers(const std::string& id, const std::
         change_cv_.wait_for(lock, std::chrono::milliseconds(50));
         continue;
       }
-      const auto [done, running] = StudyProgressLocked(a.get(), ids, &last_done, &last_fraction);
-      if (done == n) return absl::OkStatus();
-      if (draining_ && running == 0) {
+      const StudyCounts counts = StudyProgressLocked(a.get(), ids, &last);
+      if (counts.done == n) return absl::OkStatus();
+      if (draining_ && counts.running == 0) {
         // The drain starts no new job: the study stops here (PENDING) and resumes on the next start.
         return absl::UnavailableError("study: interrupted by the drain");
       }
@@ -244,8 +242,7 @@ absl::Status JobManager::RunChildrenAsBatch(const std::string& id, const std::sh
     }
   }
 
-  int last_done = -1;
-  double last_fraction = -1;
+  StudyCounts last;
   uint64_t seen = 0, handled = ~uint64_t{0};
   while (true) {
     if (batch.detached()) return shutdown;
@@ -333,7 +330,7 @@ absl::Status JobManager::RunChildrenAsBatch(const std::string& id, const std::sh
     }
     {
       std::lock_guard lock(mu_);
-      (void)StudyProgressLocked(a.get(), ids, &last_done, &last_fraction);
+      (void)StudyProgressLocked(a.get(), ids, &last);
     }
     if (open.empty()) return absl::OkStatus();
     // Wakes on task changes; the timeout bounds how late a cancel is seen.

@@ -31,6 +31,7 @@
 
 #include "gaga/v1/service.pb.h"
 #include "google/protobuf/util/json_util.h"
+#include "google/protobuf/util/message_differencer.h"
 #include "tests/server/http_client.h"
 #include "tests/server/process_util.h"
 
@@ -130,6 +131,14 @@ v1::StudyResult Table(v1::JobResult r) {
   v1::StudyResult t = r.study();
   for (auto& row : *t.mutable_rows()) row.clear_child_ids();
   return t;
+}
+
+// Field by field, doubles exactly (maps serialize in no fixed order); "" when equal.
+std::string Difference(const google::protobuf::Message& a, const google::protobuf::Message& b) {
+  google::protobuf::util::MessageDifferencer d;
+  std::string report;
+  d.ReportDifferencesToString(&report);
+  return d.Compare(a, b) ? "" : report.empty() ? "differ" : report;
 }
 
 int CountOf(const std::string& text, const std::string& needle) {
@@ -240,8 +249,7 @@ TEST_F(SlurmStudyTest, AStudyGoesInAsOneArrayAndItsTableMatchesTheLocalExecutors
   EXPECT_EQ(Export(slurm.port(), id, "study.csv"), local_csv);
   const v1::JobResult result = Result(slurm.port(), id);
   EXPECT_EQ(result.study().succeeded(), static_cast<uint32_t>(n));
-  EXPECT_EQ(Table(result).SerializeAsString(), Table(local_result).SerializeAsString())
-      << Table(result).ShortDebugString().substr(0, 600);
+  EXPECT_EQ(Difference(Table(result), Table(local_result)), "");
   for (int i = 0; i < n; ++i) {
     const v1::Job child = GetJob(slurm.port(), ChildId(id, i));
     EXPECT_EQ(child.state(), v1::SUCCEEDED) << child.id();
@@ -249,8 +257,7 @@ TEST_F(SlurmStudyTest, AStudyGoesInAsOneArrayAndItsTableMatchesTheLocalExecutors
     EXPECT_EQ(child.progress().fraction(), 1.0) << child.id();
     EXPECT_GT(child.start_time_ms(), 0) << child.id();
     EXPECT_GE(child.end_time_ms(), child.start_time_ms()) << child.id();
-    EXPECT_EQ(Stripped(Result(slurm.port(), child.id())).SerializeAsString(), local_children[i].SerializeAsString())
-        << child.id();
+    EXPECT_EQ(Difference(Stripped(Result(slurm.port(), child.id())), local_children[i]), "") << child.id();
     // Its exports came along from the spool.
     EXPECT_FALSE(Export(slurm.port(), child.id(), "animation.csv").empty()) << child.id();
   }
@@ -356,7 +363,7 @@ TEST_F(SlurmStudyTest, AChildKilledWithScancelSignalKillIsRetriedAndTheStudyComp
   std::vector<v1::JobResult> local_children;
   RunLocally(spec, n, &local_result, &local_csv, &local_children);
   EXPECT_EQ(Export(slurm.port(), id, "study.csv"), local_csv);
-  EXPECT_EQ(Stripped(Result(slurm.port(), ChildId(id, 0))).SerializeAsString(), local_children[0].SerializeAsString());
+  EXPECT_EQ(Difference(Stripped(Result(slurm.port(), ChildId(id, 0))), local_children[0]), "");
 }
 
 TEST_F(SlurmStudyTest, AServerKilledWhileChildrenRunReattachesAndIngestsEachResultOnce) {
