@@ -21,8 +21,10 @@
 // reproducible on its own.
 //
 // The job manager runs a study as a parent job whose children are ordinary
-// jobs (ids "{study id}-{index:05d}", Job.parent_id set) on the worker pool;
-// children with the same explore/organize inputs share the cached spaces.
+// jobs (ids "{study id}-{index:05d}", Job.parent_id set) on the worker pool,
+// or, with a batch executor (Slurm), as one submission (one sbatch --array;
+// server/job_manager.h); children with the same explore/organize inputs share
+// the cached spaces.
 // The parent's result is a StudyResult table (M and SD over the repeats of
 // every metric, MetricNames) and the exports study.csv and study.svg.
 //

@@ -209,7 +209,8 @@ absl::Status JobManager::RunChildrenAsBatch(const std::string& id, const std::sh
     requests.push_back({cid, std::move(spec), &resolved.back()});
   }
   absl::Status submitted = absl::OkStatus();
-  if (!requests.empty()) {
+  const bool cancelled = a->cancel;  // before anything went in: the loop below cancels the children
+  if (!requests.empty() && !cancelled) {
     {
       std::lock_guard lock(mu_);
       a->job.mutable_progress()->set_detail(
@@ -236,7 +237,7 @@ absl::Status JobManager::RunChildrenAsBatch(const std::string& id, const std::sh
     batch.ReleaseTask(t.task_id);
   }
   for (const std::string& cid : ids) {
-    if (open.contains(cid) && !recorded.contains(cid)) {
+    if (!cancelled && open.contains(cid) && !recorded.contains(cid)) {
       end(cid, submitted.ok() ? absl::InternalError("study: the executor recorded no task for this child") : submitted,
           "");
     }
@@ -323,7 +324,7 @@ absl::Status JobManager::RunChildrenAsBatch(const std::string& id, const std::sh
         }
       }
       for (const std::string& cid : ids) {
-        if (open.contains(cid) && !listed.contains(cid)) {
+        if (!cancelled && open.contains(cid) && !listed.contains(cid)) {
           end(cid, absl::AbortedError("study: this child's task was dropped while it ran"), "");
         }
       }
