@@ -75,6 +75,12 @@ v1::Job GetJob(int port, const std::string& id) {
   return Parse<v1::Job>(r.body);
 }
 
+// For polling: a child not created yet reads as an empty job (state unspecified).
+v1::Job PollJob(int port, const std::string& id) {
+  const auto r = HttpCall(port, "GET", "/v1/jobs/" + id);
+  return r.status == 200 ? Parse<v1::Job>(r.body) : v1::Job();
+}
+
 bool Ended(v1::JobState s) { return s == v1::SUCCEEDED || s == v1::FAILED || s == v1::CANCELLED; }
 
 template <typename F>
@@ -300,8 +306,8 @@ TEST_F(SlurmStudyTest, CancellingTheStudyCancelsItsArray) {
   // others wait in Slurm on its dependency, PENDING with Slurm's reason.
   v1::Job leader, follower;
   ASSERT_TRUE(WaitFor(60, [&] {
-    leader = GetJob(slurm.port(), ChildId(id, 0));
-    follower = GetJob(slurm.port(), ChildId(id, n - 1));
+    leader = PollJob(slurm.port(), ChildId(id, 0));
+    follower = PollJob(slurm.port(), ChildId(id, n - 1));
     return leader.state() == v1::RUNNING && leader.progress().detail().find(" running") != std::string::npos &&
            !leader.progress().stage().empty() && follower.progress().detail().find("pending") != std::string::npos;
   })) << leader.ShortDebugString() << "\n" << follower.ShortDebugString() << "\n" << slurm.stderr_text();
@@ -336,7 +342,7 @@ TEST_F(SlurmStudyTest, AChildKilledWithScancelSignalKillIsRetriedAndTheStudyComp
   const std::string id = Submit(slurm.port(), spec);
   v1::Job running;
   ASSERT_TRUE(WaitFor(60, [&] {
-    running = GetJob(slurm.port(), ChildId(id, 0));
+    running = PollJob(slurm.port(), ChildId(id, 0));
     return Ended(running.state()) || (running.state() == v1::RUNNING && running.progress().stage() == "find_path");
   })) << running.ShortDebugString() << slurm.stderr_text();
   ASSERT_EQ(running.state(), v1::RUNNING) << "the child ended before the kill; make it longer";
@@ -378,7 +384,7 @@ TEST_F(SlurmStudyTest, AServerKilledWhileChildrenRunReattachesAndIngestsEachResu
     ASSERT_TRUE(WaitFor(60, [&] {
       int in_slurm = 0, running = 0;
       for (int i = 0; i < n; ++i) {
-        const v1::Job c = GetJob(slurm.port(), ChildId(id, i));
+        const v1::Job c = PollJob(slurm.port(), ChildId(id, i));
         in_slurm += !SlurmIdIn(c.progress().detail()).empty();
         running += c.state() == v1::RUNNING;
       }
