@@ -57,7 +57,9 @@ int main(int argc, char** argv) {
   const double t3 = Now();
   std::fprintf(stderr, "trunk %.2f s (hind %lld -> %lld, fore %lld -> %lld)\n", t3 - t2, (long long)st.hind_before,
                (long long)st.hind_after, (long long)st.fore_before, (long long)st.fore_after);
-  absl::StatusOr<QuadPathResult> path = RunFindQuadPathStage(hind, hind_tc, fore, fore_tc, trunk, spec, threads, {});
+  QuadListCache lists;
+  absl::StatusOr<QuadPathResult> path =
+      RunFindQuadPathStage(hind, hind_tc, fore, fore_tc, trunk, spec, threads, {}, &lists, "bench");
   check(path.status());
   const double t4 = Now();
   absl::StatusOr<QuadAnimationResult> anim = RunAnimateQuadStage(*model, hind, hind_tc, fore, fore_tc, trunk, *path, spec);
@@ -74,6 +76,16 @@ int main(int argc, char** argv) {
               t5 - t0, t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4);
   std::printf("  warm: %.3f s (find quad path + animate); %zu fore lists memoised; fitness %.6g (%d-bit candidates)\n",
               t5 - t3, path->memoised_lists, path->ga.best_fitness, path->bits);
+  // A repeat (another seed, as in a study data point) with the first run's fore lists.
+  QuadSpec repeat = spec;
+  repeat.find_path.ga.seed = spec.find_path.ga.seed + 1;
+  const double t6 = Now();
+  absl::StatusOr<QuadPathResult> again =
+      RunFindQuadPathStage(hind, hind_tc, fore, fore_tc, trunk, repeat, threads, {}, &lists, "bench");
+  check(again.status());
+  const double t7 = Now();
+  std::printf("  repeat with reused lists: %.3f s find quad path (%zu reused, %zu computed; %.2fx the first run)\n",
+              t7 - t6, again->reused_lists, again->memoised_lists, (t4 - t3) / (t7 - t6));
   std::printf("  slip: hind %.2f cm, fore %.2f cm; trunk length change %.1f cm, bending dv %.1f ml %.1f deg\n",
               anim->animation.hind.max_stance_slip_cm, anim->animation.fore.max_stance_slip_cm,
               anim->trunk_observables.length_change_cm, anim->trunk_observables.dorsoventral_deg,

@@ -62,9 +62,11 @@ std::string ResultSummary(const v1::JobResult& r) {
   if (r.kind() == "quad") {
     const auto& q = r.quad();
     Appendf(&s, "%s quadrupedal walk, ipsilateral phase %.2f\n", r.model().c_str(), q.ipsilateral_phase());
-    Appendf(&s, "  gait      fitness %.6g (%u-bit candidates, best at iteration %u, %.3f s, %llu fore lists)\n",
+    Appendf(&s,
+            "  gait      fitness %.6g (%u-bit candidates, best at iteration %u, %.3f s, %llu fore lists computed, %llu "
+            "reused)\n",
             r.gait().fitness(), r.gait().candidate_bits(), r.gait().best_iteration(), r.gait().find_path_seconds(),
-            static_cast<unsigned long long>(q.memoised_lists()));
+            static_cast<unsigned long long>(q.memoised_lists()), static_cast<unsigned long long>(q.reused_lists()));
     s += "hind limbs\n";
     SystemSummary(r.explore(), r.has_organize() ? &r.organize() : nullptr, r.has_gait() ? &r.gait() : nullptr, false,
                   cached("explore"), cached("organize"), &s);

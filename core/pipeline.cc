@@ -104,7 +104,8 @@ absl::Status RunExploreTrunkStage(const Model& model, const LimbSpace& hind, con
 absl::StatusOr<QuadPathResult> RunFindQuadPathStage(const LimbSpace& hind, const ConstrainedSpace& hind_cs,
                                                     const LimbSpace& fore, const ConstrainedSpace& fore_cs,
                                                     const TrunkSpace& trunk, const QuadSpec& spec, int threads,
-                                                    const StageControl& control) {
+                                                    const StageControl& control, QuadListCache* list_cache,
+                                                    const std::string& list_key) {
   QuadProblemParams p;
   p.weights = spec.find_path.weights;
   p.hind_target_height_cm = spec.find_path.target_height_cm.value_or(hind.hip_height_cm);
@@ -114,7 +115,13 @@ absl::StatusOr<QuadPathResult> RunFindQuadPathStage(const LimbSpace& hind, const
   p.threads = threads;
   absl::StatusOr<QuadProblem> problem = QuadProblem::Build(hind, hind_cs, fore, fore_cs, trunk, p);
   if (!problem.ok()) return problem.status();
-  return FindQuadPath(*problem, spec.find_path.ga, control);
+  if (list_cache) {
+    // A snapshot of another shape (a key collision) is simply not used.
+    if (auto lists = list_cache->Get(list_key)) (void)problem->ImportLists(*lists);
+  }
+  absl::StatusOr<QuadPathResult> r = FindQuadPath(*problem, spec.find_path.ga, control);
+  if (list_cache && r.ok() && r->memoised_lists > 0) list_cache->Put(list_key, problem->ExportLists());
+  return r;
 }
 
 absl::StatusOr<QuadAnimationResult> RunAnimateQuadStage(const Model& model, const LimbSpace& hind,

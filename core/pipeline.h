@@ -117,10 +117,16 @@ TrunkMatch ResolveTrunkMatch(const QuadSpec& spec, const ConstrainedSpace& hind_
 absl::Status RunExploreTrunkStage(const Model& model, const LimbSpace& hind, const LimbSpace& fore,
                                   const TrunkSamplingParams& params, TrunkSpace* out);
 
+// With `list_cache`, the fore lists an earlier run stored under `list_key`
+// are reused and this run's are stored back; the caller's key must cover
+// every input of the lists (the trunk-constrained spaces' cache key, the
+// phase, the weights and both target heights). The result is the same with
+// or without it.
 absl::StatusOr<QuadPathResult> RunFindQuadPathStage(const LimbSpace& hind, const ConstrainedSpace& hind_cs,
                                                     const LimbSpace& fore, const ConstrainedSpace& fore_cs,
                                                     const TrunkSpace& trunk, const QuadSpec& spec, int threads,
-                                                    const StageControl& control);
+                                                    const StageControl& control, QuadListCache* list_cache = nullptr,
+                                                    const std::string& list_key = "");
 
 struct QuadAnimationResult {
   QuadAnimation animation;

@@ -1,6 +1,7 @@
 #include "core/quad.h"
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <cmath>
 #include <limits>
@@ -189,25 +190,38 @@ void BestMatches(const PoseIndex& index, const std::vector<Transform>& poses,
   const double r_pre = match.box_cm + 1e-3, tol_pre = match.tolerance_rad + 1e-5;
   const double min_trace = 1 + 2 * std::cos(tol_pre) - kPreMatchTraceSlack, exact_trace = match.MinTrace();
   const std::vector<PoseIndex::Entry>& entries = index.entries();
+  std::array<std::pair<uint32_t, uint32_t>, 256> cells;  // [begin, end) of the non-empty cells met so far
+  size_t n_cells = 0;
   for (const Transform& X_HF : trunk.X_HF) {
     const Transform X = H * X_HF;
     double q[5], Rq[9];
     PoseIndex::QueryVector(X, q, Rq);
     uint32_t best = kNoSample;
     float best_rank = std::numeric_limits<float>::infinity();
-    index.ForEachCell(X, r_pre, tol_pre, [&](int64_t, uint32_t b, uint32_t e) {
-      for (uint32_t k = b; k < e; ++k) {
-        const PoseIndex::Entry& en = entries[k];
-        if (en.rank > best_rank || (en.rank == best_rank && en.item > best)) break;  // the rest ranks lower still
-        if (!PoseIndex::PreMatch(en, q, Rq, r_pre, min_trace) ||
-            !TrunkPosesMatch(X, poses[en.item], match.box_cm, exact_trace))
-          continue;
-        best = en.item;
-        best_rank = en.rank;
-        break;
+    // Gather the query's cells first, prefetching each one's first entries,
+    // so the scan waits on memory less (the index is larger than cache).
+    auto scan = [&] {
+      for (size_t c = 0; c < n_cells; ++c) {
+        for (uint32_t k = cells[c].first; k < cells[c].second; ++k) {
+          const PoseIndex::Entry& en = entries[k];
+          if (en.rank > best_rank || (en.rank == best_rank && en.item > best)) break;  // the rest ranks lower still
+          if (!PoseIndex::PreMatch(en, q, Rq, r_pre, min_trace) ||
+              !TrunkPosesMatch(X, poses[en.item], match.box_cm, exact_trace))
+            continue;
+          best = en.item;
+          best_rank = en.rank;
+          break;
+        }
       }
+      n_cells = 0;
+    };
+    index.ForEachCell(X, r_pre, tol_pre, [&](int64_t, uint32_t b, uint32_t e) {
+      if (n_cells == cells.size()) scan();
+      __builtin_prefetch(&entries[b]);
+      cells[n_cells++] = {b, e};
       return true;
     });
+    scan();
     if (best != kNoSample) out->push_back(best);
   }
   std::sort(out->begin() + begin, out->end());
@@ -299,7 +313,9 @@ void QuadProblem::Prepare(const std::vector<uint64_t>& pop) const {
     }
     if (keys && keys->size() <= 3 * pop.size()) {
       // The other member of the pair only has to be a valid position: it gets weight 0.
-      for (uint32_t v : *keys) pending_.push_back({RdKey({v, v}), -1, {v, v}});
+      for (uint32_t v : *keys) {
+        if (!rd_memo_.Find(RdKey({v, v}))) pending_.push_back({RdKey({v, v}), -1, {v, v}});
+      }
     }
   }
   for (uint64_t c : pop) {
@@ -347,6 +363,56 @@ double QuadProblem::Fitness(uint64_t c) const {
   const Candidate k = Decode(c);
   if (k.hind.rlu == kNoSample || k.fore.rd == kNoSample || k.fore.rlu == kNoSample) return 0.0;
   return 1.0 / (1.0 + hind_.Terms(k.hind).Total() + fore_.Terms(k.fore).Total());
+}
+
+std::shared_ptr<const QuadProblem::Lists> QuadProblem::ExportLists() const {
+  auto out = std::make_shared<Lists>();
+  out->rd_memo = rd_memo_;
+  out->rlu_memo = rlu_memo_;
+  out->rd_items = rd_items_;
+  out->rlu_items = rlu_items_;
+  return out;
+}
+
+absl::Status QuadProblem::ImportLists(const Lists& lists) {
+  if (!lists.rd_memo.SameShape(rd_memo_) || !lists.rlu_memo.SameShape(rlu_memo_)) {
+    return absl::InvalidArgumentError("find quad path: the reused fore lists come from a problem of another shape");
+  }
+  const size_t m = fore_cs_->samples.size();
+  for (const std::vector<uint32_t>* items : {&lists.rd_items, &lists.rlu_items}) {
+    for (uint32_t f : *items) {
+      if (f >= m) return absl::InvalidArgumentError("find quad path: a reused fore list names a sample out of range");
+    }
+  }
+  rd_memo_ = lists.rd_memo;
+  rlu_memo_ = lists.rlu_memo;
+  rd_items_ = lists.rd_items;
+  rlu_items_ = lists.rlu_items;
+  imported_ = lists.size();
+  rd_all_tried_ = false;
+  return absl::OkStatus();
+}
+
+std::shared_ptr<const QuadProblem::Lists> QuadListCache::Get(const std::string& key) {
+  std::lock_guard lock(mu_);
+  auto it = slots_.find(key);
+  if (it == slots_.end()) return nullptr;
+  it->second.used = ++clock_;
+  return it->second.lists;
+}
+
+void QuadListCache::Put(const std::string& key, std::shared_ptr<const QuadProblem::Lists> lists) {
+  if (!lists || capacity_ == 0) return;
+  std::lock_guard lock(mu_);
+  Slot& slot = slots_[key];
+  if (!slot.lists || slot.lists->size() < lists->size()) slot.lists = std::move(lists);
+  slot.used = ++clock_;
+  while (slots_.size() > capacity_) {
+    auto oldest = slots_.begin();
+    for (auto it = slots_.begin(); it != slots_.end(); ++it)
+      if (it->second.used < oldest->second.used) oldest = it;
+    slots_.erase(oldest);
+  }
 }
 
 double QuadProblem::MemoisedFitness(uint64_t c) const {
@@ -397,7 +463,8 @@ absl::StatusOr<QuadPathResult> FindQuadPath(const QuadProblem& problem, const Ga
   out.ga = *std::move(r);
   out.best = problem.Decode(out.ga.best);
   out.bits = problem.bits();
-  out.memoised_lists = problem.MemoisedLists();
+  out.memoised_lists = problem.MemoisedLists() - problem.ImportedLists();
+  out.reused_lists = problem.ImportedLists();
   if (!(out.ga.best_fitness > 0) || out.best.fore.rlu == kNoSample) {
     return absl::FailedPreconditionError(
         "find quad path: no candidate satisfies the trunk constraint at the ipsilateral phase; raise "

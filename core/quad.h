@@ -10,7 +10,10 @@
 #define GAGA_CORE_QUAD_H_
 
 #include <cstdint>
+#include <map>
 #include <memory>
+#include <mutex>
+#include <string>
 #include <vector>
 
 #include "absl/container/flat_hash_map.h"
@@ -97,10 +100,9 @@ class QuadProblem {
   size_t MemoisedLists() const { return rd_memo_.size() + rlu_memo_.size(); }
   size_t MemoisedRdLists() const { return rd_memo_.size(); }
 
- private:
-  QuadProblem() = default;
+  // A list: a range of the RD or RLU items.
   struct List {
-    uint32_t begin = 0, count = 0;  // into rd_items_ or rlu_items_
+    uint32_t begin = 0, count = 0;  // into rd_items or rlu_items
   };
   // List key -> list: a dense array when the key space is small (a lookup
   // is one load), else a hash map.
@@ -110,6 +112,7 @@ class QuadProblem {
     const List* Find(uint64_t key) const;
     void Insert(uint64_t key, List list);
     size_t size() const { return size_; }
+    bool SameShape(const Memo& o) const { return dense_ == o.dense_ && table_.size() == o.table_.size(); }
 
    private:
     static constexpr uint32_t kAbsent = ~uint32_t{0};  // List::begin of an empty dense slot
@@ -118,6 +121,25 @@ class QuadProblem {
     absl::flat_hash_map<uint64_t, List> map_;
     size_t size_ = 0;
   };
+  // Every list memoised so far, detached from the problem (a copy). A later
+  // problem built from the same inputs (spaces, trunk space, phase, trunk
+  // rule, weights and target heights: the caller keys them, see
+  // QuadListCache) starts from them instead of computing them again.
+  struct Lists {
+    Memo rd_memo, rlu_memo;
+    std::vector<uint32_t> rd_items, rlu_items;  // positions into fore_cs.samples
+    size_t size() const { return rd_memo.size() + rlu_memo.size(); }
+  };
+  std::shared_ptr<const Lists> ExportLists() const;
+  // Replaces the memo with `lists`. INVALID_ARGUMENT (and no change) when
+  // they cannot come from a problem of this shape (memo key spaces, item
+  // positions). Fitness values do not change: a list is a function of its key.
+  absl::Status ImportLists(const Lists& lists);
+  // Lists taken over by ImportLists.
+  size_t ImportedLists() const { return imported_; }
+
+ private:
+  QuadProblem() = default;
   // The memo keys: the hind key poses a list depends on (and the fore slice).
   uint64_t RdKey(BipedProblem::Pair pair) const;
   uint64_t RluKey(BipedProblem::Pair pair, int fore_slice) const;
@@ -146,6 +168,7 @@ class QuadProblem {
   std::vector<PoseIndex> fore_slice_index_;  // (nz) the fore samples of each slice
   // Memo (grows during the GA; never shrinks).
   mutable Memo rd_memo_, rlu_memo_;
+  size_t imported_ = 0;
   mutable std::vector<uint32_t> rd_items_, rlu_items_;
   // Prepare's scratch: the missing lists of one phase and their items.
   struct Pending {
@@ -159,13 +182,37 @@ class QuadProblem {
   mutable std::unique_ptr<internal::WorkerPool> pool_;  // made by the first Prepare with threads > 1
 };
 
+// Fore lists kept between jobs in one process, by a key the caller makes of
+// every input the lists depend on (see QuadProblem::Lists): the repeats of a
+// study data point, or a rerun with another GA setting, compute them once.
+// Keeps the `capacity` most recently used keys (a snapshot is a few MB).
+// Thread-safe.
+class QuadListCache {
+ public:
+  explicit QuadListCache(size_t capacity = 8) : capacity_(capacity) {}
+  std::shared_ptr<const QuadProblem::Lists> Get(const std::string& key);
+  // Keeps `lists` under key unless a snapshot with at least as many lists is there.
+  void Put(const std::string& key, std::shared_ptr<const QuadProblem::Lists> lists);
+
+ private:
+  std::mutex mu_;
+  size_t capacity_;
+  uint64_t clock_ = 0;
+  struct Slot {
+    std::shared_ptr<const QuadProblem::Lists> lists;
+    uint64_t used = 0;
+  };
+  std::map<std::string, Slot> slots_;
+};
+
 // Find Quad Path result.
 struct QuadPathResult {
   GaResult ga;
   QuadProblem::Candidate best;
   ErrorTerms hind_terms, fore_terms;
   int bits = 0;
-  size_t memoised_lists = 0;
+  size_t memoised_lists = 0;  // lists this run computed
+  size_t reused_lists = 0;    // lists taken from a QuadListCache
 };
 absl::StatusOr<QuadPathResult> FindQuadPath(const QuadProblem& problem, const GaParams& ga, const StageControl& control);
 

@@ -156,6 +156,7 @@ class LocalExecutor : public Executor {
  private:
   StageStore* cache_;
   SingleFlight single_flight_;
+  QuadListCache quad_lists_;  // fore lists shared by this server's quadrupedal jobs
 };
 
 }  // namespace gaga

@@ -5,6 +5,7 @@
 #include <thread>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "core/export.h"
 #include "core/pipeline.h"
 #include "core/stage_keys.h"
@@ -315,9 +316,16 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
     tr->set_cache_key(tc_key);
     AddStage(&r, "trunk_constraint", t, cached);
   }
-  // Find Quad Path.
-  absl::StatusOr<QuadPathResult> path =
-      RunFindQuadPathStage(space[0], pruned[0], space[1], pruned[1], trunk, spec, threads, stage_control("find_path"));
+  // Find Quad Path, reusing the fore lists of an earlier job on the same
+  // trunk-constrained spaces, phase, weights and target heights.
+  const FitnessWeights& w = spec.find_path.weights;
+  const std::string list_key = absl::StrFormat(
+      "%s p=%.17g w=%.17g,%.17g,%.17g,%.17g,%.17g,%.17g h=%.17g f=%.17g", tc_key, spec.ipsilateral_phase, w.pitch,
+      w.yaw, w.roll, w.vertical, w.lateral, w.fdof, spec.find_path.target_height_cm.value_or(space[0].hip_height_cm),
+      spec.fore_target_height_cm.value_or(space[1].hip_height_cm));
+  absl::StatusOr<QuadPathResult> path = RunFindQuadPathStage(space[0], pruned[0], space[1], pruned[1], trunk, spec,
+                                                             threads, stage_control("find_path"), options.quad_lists,
+                                                             list_key);
   if (!path.ok()) return path.status();
   const double t_path = clock.Lap();
   AddStage(&r, "find_path", t_path, false);
@@ -351,6 +359,7 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
   to->set_length_change_cm(anim->trunk_observables.length_change_cm);
   qr->set_ipsilateral_phase(qa.ipsilateral_phase);
   qr->set_memoised_lists(path->memoised_lists);
+  qr->set_reused_lists(path->reused_lists);
 
   const std::string title = absl::StrCat(model.display_name.empty() ? model.name : model.display_name, ", quadrupedal walk");
   out.exports = {

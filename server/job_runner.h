@@ -12,6 +12,7 @@
 
 #include "absl/status/statusor.h"
 #include "core/explore.h"
+#include "core/quad.h"
 #include "gaga/v1/job.pb.h"
 #include "server/job_spec.h"
 
@@ -37,6 +38,10 @@ struct RunOptions {
   // Optional: called when a stage starts waiting for another job (`holder`)
   // that computes the same output, and with an empty holder when the wait ends.
   std::function<void(const char* stage, const std::string& holder)> on_wait;
+  // Optional (not owned): the fore lists of Find Quad Path kept between
+  // quadrupedal jobs in this process (core/quad.h), so repeats on the same
+  // spaces and phase reuse them. Results are the same without it.
+  QuadListCache* quad_lists = nullptr;
 };
 
 struct JobOutput {

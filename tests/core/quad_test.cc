@@ -403,6 +403,58 @@ TEST(QuadProblem, PrepareAndPopulationEvaluationMatchLazyFitness) {
   }
 }
 
+TEST(FindQuadPath, ReusedListsChangeNothingButWhatIsComputed) {
+  const Quad& d = TheQuad();
+  ASSERT_TRUE(d.ok);
+  QuadSpec spec = d.q.spec;
+  spec.find_path.ga.seed = 5;
+  QuadListCache cache;
+  auto run = [&](const std::string& key) {
+    return RunFindQuadPathStage(d.q.hind, d.hind_cs, d.q.fore, d.fore_cs, d.trunk, spec, 2, {}, &cache, key);
+  };
+  absl::StatusOr<QuadPathResult> a = run("k"), b = run("k");
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_EQ(a->reused_lists, 0u);
+  EXPECT_GT(a->memoised_lists, 0u);
+  EXPECT_EQ(b->reused_lists, a->memoised_lists);
+  EXPECT_EQ(b->memoised_lists, 0u);  // same seed: every list it needs was there
+  EXPECT_EQ(b->ga.best, a->ga.best);
+  EXPECT_EQ(b->ga.best_fitness, a->ga.best_fitness);
+  EXPECT_EQ(b->ga.trace.best, a->ga.trace.best);
+  EXPECT_EQ(b->ga.trace.mean, a->ga.trace.mean);
+  // Another seed on the same key computes only what it lacks; another key reuses nothing.
+  spec.find_path.ga.seed = 6;
+  absl::StatusOr<QuadPathResult> c = run("k"), fresh = run("other");
+  ASSERT_TRUE(c.ok() && fresh.ok());
+  EXPECT_EQ(c->reused_lists, a->memoised_lists);
+  EXPECT_LT(c->memoised_lists, fresh->memoised_lists);
+  EXPECT_EQ(fresh->reused_lists, 0u);
+  EXPECT_EQ(c->ga.best, fresh->ga.best);
+  EXPECT_EQ(c->ga.trace.mean, fresh->ga.trace.mean);
+}
+
+TEST(QuadProblem, ImportListsRejectsListsOfAnotherProblem) {
+  const Quad& d = TheQuad();
+  ASSERT_TRUE(d.ok);
+  absl::StatusOr<QuadProblem> problem =
+      QuadProblem::Build(d.q.hind, d.hind_cs, d.q.fore, d.fore_cs, d.trunk, ParamsFor(d, 0.5));
+  ASSERT_TRUE(problem.ok());
+  Rng rng(3);
+  std::vector<uint64_t> pop(50);
+  for (uint64_t& c : pop) c = rng.Next() & Mask(problem->bits());
+  problem->Prepare(pop);
+  QuadProblem::Lists bad = *problem->ExportLists();
+  ASSERT_FALSE(bad.rd_items.empty());
+  bad.rd_items[0] = static_cast<uint32_t>(d.fore_cs.samples.size());  // past the fore space
+  const size_t before = problem->MemoisedLists();
+  const absl::Status s = problem->ImportLists(bad);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << s;
+  EXPECT_EQ(problem->MemoisedLists(), before);
+  EXPECT_EQ(problem->ImportedLists(), 0u);
+  QuadProblem::Lists other;  // a default memo: another shape
+  EXPECT_EQ(problem->ImportLists(other).code(), absl::StatusCode::kInvalidArgument);
+}
+
 TEST(FindQuadPath, IsReproducibleForASeed) {
   const Quad& d = TheQuad();
   ASSERT_TRUE(d.ok);

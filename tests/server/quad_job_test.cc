@@ -214,6 +214,27 @@ TEST_F(QuadJobTest, ADogWalkSucceedsAndAPhaseChangeReusesEverySpace) {
   EXPECT_EQ(r2.quad().trunk().hind_after(), q.trunk().hind_after());
   EXPECT_EQ(r2.quad().trunk().fore_after(), q.trunk().fore_after());
   EXPECT_GT(r2.gait().fitness(), 0.0);
+  EXPECT_EQ(q.reused_lists(), 0u);
+  EXPECT_EQ(r2.quad().reused_lists(), 0u);  // another phase: other lists
+
+  // The first job again (a repeat of a study point, say): it starts from the
+  // first job's fore lists and finds the same gait, bit for bit.
+  v1::Job third;
+  ASSERT_TRUE(service.Submit(DogQuadJob("{}"), &third).ok());
+  const v1::Job third_done = service.WaitForEnd(third.id());
+  ASSERT_EQ(third_done.state(), v1::SUCCEEDED) << third_done.error().message();
+  const v1::JobResult r3 = service.Result(third.id());
+  EXPECT_EQ(r3.quad().reused_lists(), q.memoised_lists());
+  EXPECT_EQ(r3.quad().memoised_lists(), 0u);  // the same seed visits the same lists
+  EXPECT_EQ(r3.gait().fitness(), r.gait().fitness());
+  EXPECT_EQ(r3.gait().best_iteration(), r.gait().best_iteration());
+  auto untimed = [](v1::GaitResult g) {
+    g.clear_find_path_seconds();
+    g.clear_animate_seconds();
+    return g.SerializeAsString();
+  };
+  EXPECT_EQ(untimed(r3.gait()), untimed(r.gait()));
+  EXPECT_EQ(untimed(r3.quad().fore_gait()), untimed(q.fore_gait()));
 }
 
 TEST_F(QuadJobTest, BadQuadrupedalInputIsInvalidArgumentNamingTheField) {
