@@ -5,7 +5,9 @@
 // in-process jobs without a cache, one after the other, measured in the same
 // run (what a lab would script with `gaga-server run`).
 //
-//   study_bench [--spec FILE] [--repeats N] [--workers W] [--threads-per-job T]
+//   study_bench [--spec FILE] [--repeats N] [--workers W] [--threads-per-job T] [--baseline 0|1]
+//
+// --baseline 0 skips the baseline (for trying settings; the ratio needs it).
 //
 // Default spec: the Tyrannosaurus walk at its defaults (5 deg, 50 boxes,
 // population 1000 x 10,000 iterations). For the Apatosaurus quadrupedal point
@@ -40,7 +42,7 @@ int Fail(const absl::Status& s) {
 
 int main(int argc, char** argv) {
   std::string spec_json = R"({"model": "tyrannosaurus"})";
-  int repeats = 10, workers = 2, threads_per_job = 1;
+  int repeats = 10, workers = 2, threads_per_job = 1, baseline_runs = 1;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string a = argv[i];
     if (a == "--spec") {
@@ -54,8 +56,11 @@ int main(int argc, char** argv) {
       workers = std::atoi(argv[i + 1]);
     } else if (a == "--threads-per-job") {
       threads_per_job = std::atoi(argv[i + 1]);
+    } else if (a == "--baseline") {
+      baseline_runs = std::atoi(argv[i + 1]);
     } else {
-      std::fprintf(stderr, "usage: study_bench [--spec FILE] [--repeats N] [--workers W] [--threads-per-job T]\n");
+      std::fprintf(stderr,
+                   "usage: study_bench [--spec FILE] [--repeats N] [--workers W] [--threads-per-job T] [--baseline 0|1]\n");
       return 2;
     }
   }
@@ -115,6 +120,7 @@ int main(int argc, char** argv) {
     (*jobs)->Shutdown();
   }
   std::filesystem::remove_all(dir);
+  if (baseline_runs == 0) return 0;
 
   // Baseline: the same children as independent jobs, no cache, one after the other.
   const double t1 = Now();
