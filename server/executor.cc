@@ -24,6 +24,7 @@ absl::StatusOr<JobOutput> LocalExecutor::Run(const ExecutionRequest& request) {
   opts.cache = cache_;
   opts.single_flight = &single_flight_;
   opts.quad_lists = &quad_lists_;
+  opts.memory = &memory_;
   opts.holder = request.job_id;
   opts.on_stage = request.on_stage;
   if (request.on_detail) {

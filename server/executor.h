@@ -157,6 +157,9 @@ class LocalExecutor : public Executor {
   StageStore* cache_;
   SingleFlight single_flight_;
   QuadListCache quad_lists_;  // fore lists shared by this server's quadrupedal jobs
+  // Explored spaces shared by this server's jobs: 2 GiB holds the largest
+  // quadruped's two spaces (about 250 MB for a 10-million-sample forelimb) several times over.
+  MemoryCache memory_{size_t{2} << 30};
 };
 
 }  // namespace gaga

@@ -18,6 +18,11 @@
 namespace gaga {
 namespace {
 
+// About the memory an explored space holds (its float arrays).
+size_t LimbSpaceBytes(const LimbSpace& s) {
+  return (s.positions_cm.size() + s.angles_rad.size()) * sizeof(float);
+}
+
 class Stopwatch {
  public:
   double Lap() {
@@ -208,8 +213,10 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
     }
     return c;
   };
-  // Explore and Organize, per pair.
-  LimbSpace space[2];
+  // Explore and Organize, per pair. An explored space comes from the
+  // server's memory (shared with earlier jobs) when it is there, else from
+  // the stage cache or Explore Space, and is then kept in memory.
+  std::shared_ptr<const LimbSpace> space[2];
   ConstrainedSpace organized[2];
   std::string explore_key[2], organize_key[2];
   absl::StatusOr<OrganizeParams> hind_params = ResolveOrganizeParams(model.hind, spec.sampling, spec.hind_organize);
@@ -223,13 +230,21 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
     explore_key[k] = Sha256Hex(CanonicalExploreInputs(limb, spec.sampling));
     bool cached = false;
     if (options.on_stage) options.on_stage(explore_stage[k], 0.0);
-    absl::Status s = CachedStage(
-        options, "explore", explore_key[k], "", [&](std::string_view b) { return DecodeLimbSpace(b, &space[k]); },
-        [&] { return RunExploreStage(limb, spec.sampling, threads, stage_control(explore_stage[k]), &space[k]); },
-        [&] { return EncodeLimbSpace(space[k]); }, &cached);
-    if (!s.ok()) return s;
+    if (options.memory) space[k] = options.memory->Get<LimbSpace>(explore_key[k]);
+    if (space[k]) {
+      cached = true;
+    } else {
+      auto fresh = std::make_shared<LimbSpace>();
+      absl::Status s = CachedStage(
+          options, "explore", explore_key[k], "", [&](std::string_view b) { return DecodeLimbSpace(b, fresh.get()); },
+          [&] { return RunExploreStage(limb, spec.sampling, threads, stage_control(explore_stage[k]), fresh.get()); },
+          [&] { return EncodeLimbSpace(*fresh); }, &cached);
+      if (!s.ok()) return s;
+      if (options.memory) options.memory->Put<LimbSpace>(explore_key[k], fresh, LimbSpaceBytes(*fresh));
+      space[k] = std::move(fresh);
+    }
     const double t = clock.Lap();
-    FillExplore(limb, space[k], t, threads, k == 0 ? r.mutable_explore() : qr->mutable_fore_explore());
+    FillExplore(limb, *space[k], t, threads, k == 0 ? r.mutable_explore() : qr->mutable_fore_explore());
     (k == 0 ? r.mutable_explore() : qr->mutable_fore_explore())->set_cache_key(explore_key[k]);
     AddStage(&r, explore_stage[k], t, cached);
   }
@@ -244,14 +259,14 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
         options, "organize", organize_key[k], explore_key[k],
         [&](std::string_view b) {
           absl::Status d = DecodeConstrainedSpace(b, &organized[k]);
-          if (d.ok() && organized[k].explored_count != space[k].size()) return absl::DataLossError("size mismatch");
+          if (d.ok() && organized[k].explored_count != space[k]->size()) return absl::DataLossError("size mismatch");
           return d;
         },
         [&] {
           OrganizeParams p = *params;
           p.threads = threads;
           p.control = stage_control(organize_stage[k]);
-          absl::Status o = OrganizeSpace(space[k], p, &organized[k]);
+          absl::Status o = OrganizeSpace(*space[k], p, &organized[k]);
           if (!o.ok() && k == 1) {
             return absl::Status(o.code(), absl::StrCat("fore pair: ", std::string(o.message()),
                                                        " (the fore parameters are quad.fore.*)"));
@@ -261,20 +276,20 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
         [&] { return EncodeConstrainedSpace(organized[k]); }, &cached);
     if (!s.ok()) return s;
     const double t = clock.Lap();
-    FillOrganize(space[k], organized[k], t, k == 0 ? r.mutable_organize() : qr->mutable_fore_organize());
+    FillOrganize(*space[k], organized[k], t, k == 0 ? r.mutable_organize() : qr->mutable_fore_organize());
     (k == 0 ? r.mutable_organize() : qr->mutable_fore_organize())->set_cache_key(organize_key[k]);
     AddStage(&r, organize_stage[k], t, cached);
   }
   // Explore Trunk Space.
   TrunkSpace trunk;
-  const std::string trunk_key = Sha256Hex(CanonicalTrunkInputs(*model.trunk, space[0].hip_height_cm,
-                                                               space[1].hip_height_cm, spec.trunk_sampling));
+  const std::string trunk_key = Sha256Hex(CanonicalTrunkInputs(*model.trunk, space[0]->hip_height_cm,
+                                                               space[1]->hip_height_cm, spec.trunk_sampling));
   {
     bool cached = false;
     if (options.on_stage) options.on_stage("explore_trunk", 0.0);
     absl::Status s = CachedStage(
         options, "trunk", trunk_key, "", [&](std::string_view b) { return DecodeTrunkSpace(b, &trunk); },
-        [&] { return RunExploreTrunkStage(model, space[0], space[1], spec.trunk_sampling, &trunk); },
+        [&] { return RunExploreTrunkStage(model, *space[0], *space[1], spec.trunk_sampling, &trunk); },
         [&] { return EncodeTrunkSpace(trunk); }, &cached);
     if (!s.ok()) return s;
     AddStage(&r, "explore_trunk", clock.Lap(), cached);
@@ -292,7 +307,7 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
         options, "trunk_constraint", tc_key, organize_key[0],
         [&](std::string_view b) { return DecodeConstrainedPair(b, &pruned[0], &pruned[1]); },
         [&] {
-          return ApplyTrunkConstraint(space[0], organized[0], space[1], organized[1], trunk, match, threads,
+          return ApplyTrunkConstraint(*space[0], organized[0], *space[1], organized[1], trunk, match, threads,
                                       stage_control("trunk_constraint"), &pruned[0], &pruned[1], &stats);
         },
         [&] { return EncodeConstrainedPair(pruned[0], pruned[1]); }, &cached);
@@ -321,9 +336,9 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
   const FitnessWeights& w = spec.find_path.weights;
   const std::string list_key = absl::StrFormat(
       "%s p=%.17g w=%.17g,%.17g,%.17g,%.17g,%.17g,%.17g h=%.17g f=%.17g", tc_key, spec.ipsilateral_phase, w.pitch,
-      w.yaw, w.roll, w.vertical, w.lateral, w.fdof, spec.find_path.target_height_cm.value_or(space[0].hip_height_cm),
-      spec.fore_target_height_cm.value_or(space[1].hip_height_cm));
-  absl::StatusOr<QuadPathResult> path = RunFindQuadPathStage(space[0], pruned[0], space[1], pruned[1], trunk, spec,
+      w.yaw, w.roll, w.vertical, w.lateral, w.fdof, spec.find_path.target_height_cm.value_or(space[0]->hip_height_cm),
+      spec.fore_target_height_cm.value_or(space[1]->hip_height_cm));
+  absl::StatusOr<QuadPathResult> path = RunFindQuadPathStage(*space[0], pruned[0], *space[1], pruned[1], trunk, spec,
                                                              threads, stage_control("find_path"), options.quad_lists,
                                                              list_key);
   if (!path.ok()) return path.status();
@@ -333,7 +348,7 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
   if (options.on_stage) options.on_stage("animate", 0.0);
   if (options.control.IsCancelled()) return absl::CancelledError("animate: cancelled");
   absl::StatusOr<QuadAnimationResult> anim =
-      RunAnimateQuadStage(model, space[0], pruned[0], space[1], pruned[1], trunk, *path, spec);
+      RunAnimateQuadStage(model, *space[0], pruned[0], *space[1], pruned[1], trunk, *path, spec);
   if (!anim.ok()) return anim.status();
   const QuadAnimation& qa = anim->animation;
   const Trackway pes = ComputeTrackway(qa.hind);
@@ -369,8 +384,8 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
       {"key_poses.svg", SkeletonKeyPosesSvg(absl::StrCat(title, ": key poses"), qa.track)},
       {"trackway.svg", QuadTrackwaySvg(absl::StrCat(title, ": trackway"), pes, manus)},
       {"convergence.svg", ConvergenceSvg(absl::StrCat(title, ": GA convergence"), path->ga.trace)},
-      {"space.svg", SpaceSvg(absl::StrCat(title, ": hind constrained LROM space"), space[0], pruned[0])},
-      {"space_fore.svg", SpaceSvg(absl::StrCat(title, ": fore constrained LROM space"), space[1], pruned[1])},
+      {"space.svg", SpaceSvg(absl::StrCat(title, ": hind constrained LROM space"), *space[0], pruned[0])},
+      {"space_fore.svg", SpaceSvg(absl::StrCat(title, ": fore constrained LROM space"), *space[1], pruned[1])},
   };
   for (const auto& [name, text] : out.exports) r.add_exports(name);
   AddStage(&r, "export", clock.Lap(), false);

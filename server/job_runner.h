@@ -15,6 +15,7 @@
 #include "core/quad.h"
 #include "gaga/v1/job.pb.h"
 #include "server/job_spec.h"
+#include "server/memory_cache.h"
 
 namespace gaga {
 
@@ -42,6 +43,9 @@ struct RunOptions {
   // quadrupedal jobs in this process (core/quad.h), so repeats on the same
   // spaces and phase reuse them. Results are the same without it.
   QuadListCache* quad_lists = nullptr;
+  // Optional (not owned): decoded explored spaces kept in memory between the
+  // jobs of this process (server/memory_cache.h), looked up before `cache`.
+  MemoryCache* memory = nullptr;
 };
 
 struct JobOutput {
