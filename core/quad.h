@@ -78,8 +78,11 @@ class QuadProblem {
   double Fitness(uint64_t candidate) const;
   // Memoises every fore list the candidates of `pop` need (RD lists first,
   // then the RLU lists their fore RDs select), computing the missing ones in
-  // parallel. A list is a function of its key alone, so the fitness values,
-  // and the GA's result, do not depend on threads or on calling this.
+  // parallel. The first call also computes every RD list when they depend
+  // on one hind key pose and number at most three populations (the GA would
+  // visit most of them anyway). A list is a function of its key alone, so the
+  // fitness values, and the GA's result, do not depend on threads or on
+  // calling this.
   void Prepare(const std::vector<uint64_t>& pop) const;
   // Prepare, then fit[i] = Fitness(pop[i]) on params.threads threads (the
   // memo is only read then). `fit` is resized to pop.size().
@@ -98,7 +101,7 @@ class QuadProblem {
   std::vector<uint32_t> ForeRluList(BipedProblem::Pair hind, int fore_slice) const;
   // Distinct memoised lists so far (RD and RLU).
   size_t MemoisedLists() const { return rd_memo_.size() + rlu_memo_.size(); }
-  size_t MemoisedRdLists() const { return rd_memo_.size(); }
+  size_t MemoisedRdLists() const { return rd_memo_.size(); }  // of them, RD lists
 
   // A list: a range of the RD or RLU items.
   struct List {
