@@ -27,6 +27,7 @@
 #include "server/job_runner.h"
 #include "server/job_spec.h"
 #include "storage/stage_cache.h"
+#include "tests/deploy/slurm_test_util.h"
 #include "tests/server/process_util.h"
 
 namespace gaga {
@@ -70,33 +71,12 @@ struct Batch {
   }
 };
 
-// Cancels the Slurm jobs this test left queued or running (their working
-// directory is the test's spool), so a failed test does not hold the CPUs.
-void CancelJobsUnder(const fs::path& dir) {
-  const std::string log = (dir / "squeue_left.log").string();
-  if (RunProgram({"/usr/bin/squeue", "-h", "-o", "%i|%Z"}, log) != 0) return;
-  std::istringstream in(ReadText(log));
-  std::vector<std::string> argv = {"/usr/bin/scancel"};
-  for (std::string line; std::getline(in, line);) {
-    const size_t bar = line.find('|');
-    if (bar != std::string::npos && line.compare(bar + 1, dir.string().size(), dir.string()) == 0)
-      argv.push_back(line.substr(0, bar));
-  }
-  if (argv.size() > 1) RunProgram(argv, log);
-}
-
-class SlurmArrayTest : public ::testing::Test {
+class SlurmArrayTest : public gaga::testing::SlurmTest {
  protected:
+  SlurmArrayTest() : SlurmTest("gaga_slurm_array_") {}
   void SetUp() override {
-    if (!fs::exists("/usr/bin/sbatch") || !fs::exists("/usr/bin/sinfo")) {
-      GTEST_SKIP() << "Slurm is not installed (apt-get install slurm-wlm munge)";
-    }
-    dir_ = fs::temp_directory_path() / ("gaga_slurm_array_" + std::to_string(::getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_ / "spool");
-    ASSERT_EQ(RunProgram({"/usr/bin/sinfo", "-h", "-o", "%T"}, (dir_ / "sinfo.log").string()), 0)
-        << "Slurm is installed but not running: deploy/slurm/start-local.sh (ctest runs it as slurm_start)";
+    SlurmTest::SetUp();
+    if (IsSkipped() || HasFatalFailure()) return;
     auto cache = StageCache::Open(db());
     ASSERT_TRUE(cache.ok()) << cache.status();
     cache_ = *std::move(cache);
@@ -109,9 +89,7 @@ class SlurmArrayTest : public ::testing::Test {
   }
   void TearDown() override {
     cache_.reset();
-    if (dir_.empty()) return;
-    CancelJobsUnder(dir_);
-    fs::remove_all(dir_);
+    SlurmTest::TearDown();
   }
   std::string db() const { return (dir_ / "gaga.db").string(); }
   std::unique_ptr<SlurmExecutor> Make() {
@@ -152,7 +130,6 @@ class SlurmArrayTest : public ::testing::Test {
     return out.ok() ? out->result : v1::JobResult();
   }
 
-  fs::path dir_;
   std::unique_ptr<StageCache> cache_;
   SlurmSettings settings_;
 };

@@ -33,12 +33,14 @@
 #include "google/protobuf/util/json_util.h"
 #include "google/protobuf/util/message_differencer.h"
 #include "tests/server/http_client.h"
+#include "tests/deploy/slurm_test_util.h"
 #include "tests/server/process_util.h"
 
 namespace gaga {
 namespace {
 
 namespace fs = std::filesystem;
+using gaga::testing::CountOf;
 using gaga::testing::HttpCall;
 using gaga::testing::ReadText;
 using gaga::testing::RunProgram;
@@ -147,51 +149,9 @@ std::string Difference(const google::protobuf::Message& a, const google::protobu
   return d.Compare(a, b) ? "" : report.empty() ? "differ" : report;
 }
 
-int CountOf(const std::string& text, const std::string& needle) {
-  int n = 0;
-  for (size_t at = text.find(needle); at != std::string::npos; at = text.find(needle, at + 1)) ++n;
-  return n;
-}
-
-// Cancels the Slurm jobs this test left queued or running (their working
-// directory is the test's spool), so a failed test does not hold the CPUs.
-void CancelJobsUnder(const fs::path& dir) {
-  const std::string log = (dir / "squeue_left.log").string();
-  if (RunProgram({"/usr/bin/squeue", "-h", "-o", "%i|%Z"}, log) != 0) return;
-  std::istringstream in(ReadText(log));
-  std::vector<std::string> argv = {"/usr/bin/scancel"};
-  for (std::string line; std::getline(in, line);) {
-    const size_t bar = line.find('|');
-    if (bar != std::string::npos && line.compare(bar + 1, dir.string().size(), dir.string()) == 0)
-      argv.push_back(line.substr(0, bar));
-  }
-  if (argv.size() > 1) RunProgram(argv, log);
-}
-
-class SlurmStudyTest : public ::testing::Test {
+class SlurmStudyTest : public gaga::testing::SlurmTest {
  protected:
-  void SetUp() override {
-    if (!fs::exists("/usr/bin/sbatch") || !fs::exists("/usr/bin/sinfo")) {
-      GTEST_SKIP() << "Slurm is not installed (apt-get install slurm-wlm munge)";
-    }
-    dir_ = fs::temp_directory_path() / ("gaga_slurm_study_" + std::to_string(::getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(spool());
-    ASSERT_EQ(RunProgram({"/usr/bin/sinfo", "-h", "-o", "%T"}, (dir_ / "sinfo.log").string()), 0)
-        << "Slurm is installed but not running: deploy/slurm/start-local.sh (ctest runs it as slurm_start)";
-  }
-  void TearDown() override {
-    if (dir_.empty()) return;
-    CancelJobsUnder(dir_);
-    fs::remove_all(dir_);
-  }
-  std::string spool() const { return (dir_ / "spool").string(); }
-  std::string Db(const std::string& name) const { return (dir_ / name).string(); }
-  std::vector<std::string> SlurmArgs() const {
-    return {"--executor", "slurm", "--slurm-spool", spool(), "--slurm-cpus-per-task", "1", "--slurm-poll-ms", "200",
-            "--threads-per-job", "1"};
-  }
+  SlurmStudyTest() : SlurmTest("gaga_slurm_study_") {}
   // The task lists in the spool: arrays/<batch>.tasks -> its lines.
   std::map<std::string, std::vector<std::string>> TaskLists() const {
     std::map<std::string, std::vector<std::string>> lists;
@@ -231,7 +191,6 @@ class SlurmStudyTest : public ::testing::Test {
     *csv = Export(local.port(), id, "study.csv");
     for (int i = 0; i < n; ++i) children->push_back(Stripped(Result(local.port(), ChildId(id, i))));
   }
-  fs::path dir_;
 };
 
 TEST_F(SlurmStudyTest, AStudyGoesInAsOneArrayAndItsTableMatchesTheLocalExecutors) {

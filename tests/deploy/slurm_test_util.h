@@ -1,0 +1,79 @@
+// Shared by the tests on the one-node Slurm cluster (ctest fixture "slurm"):
+// a per-test directory with a spool, skipped when Slurm is not installed and
+// failed when it is not running; the Slurm jobs a test leaves behind are
+// cancelled in TearDown so they do not hold the CPUs.
+#ifndef GAGA_TESTS_DEPLOY_SLURM_TEST_UTIL_H_
+#define GAGA_TESTS_DEPLOY_SLURM_TEST_UTIL_H_
+
+#include <unistd.h>
+
+#include <filesystem>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "tests/server/process_util.h"
+
+namespace gaga::testing {
+
+// Occurrences of `needle` in `text` (log lines, say).
+inline int CountOf(const std::string& text, const std::string& needle) {
+  int n = 0;
+  for (size_t at = text.find(needle); at != std::string::npos; at = text.find(needle, at + 1)) ++n;
+  return n;
+}
+
+// Cancels the Slurm jobs whose working directory is under `dir`.
+inline void CancelJobsUnder(const std::filesystem::path& dir) {
+  const std::string log = (dir / "squeue_left.log").string();
+  if (RunProgram({"/usr/bin/squeue", "-h", "-o", "%i|%Z"}, log) != 0) return;
+  std::istringstream in(ReadText(log));
+  std::vector<std::string> argv = {"/usr/bin/scancel"};
+  for (std::string line; std::getline(in, line);) {
+    const size_t bar = line.find('|');
+    if (bar != std::string::npos && line.compare(bar + 1, dir.string().size(), dir.string()) == 0)
+      argv.push_back(line.substr(0, bar));
+  }
+  if (argv.size() > 1) RunProgram(argv, log);
+}
+
+class SlurmTest : public ::testing::Test {
+ protected:
+  // `prefix` names the test's directory under the temp directory.
+  explicit SlurmTest(std::string prefix) : prefix_(std::move(prefix)) {}
+  void SetUp() override {
+    namespace fs = std::filesystem;
+    if (!fs::exists("/usr/bin/sbatch") || !fs::exists("/usr/bin/sinfo")) {
+      GTEST_SKIP() << "Slurm is not installed (apt-get install slurm-wlm munge)";
+    }
+    dir_ = fs::temp_directory_path() / (prefix_ + std::to_string(::getpid()) + "_" +
+                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(spool());
+    ASSERT_EQ(RunProgram({"/usr/bin/sinfo", "-h", "-o", "%T"}, (dir_ / "sinfo.log").string()), 0)
+        << "Slurm is installed but not running: deploy/slurm/start-local.sh (ctest runs it as slurm_start)";
+  }
+  void TearDown() override {
+    if (dir_.empty()) return;
+    CancelJobsUnder(dir_);
+    std::filesystem::remove_all(dir_);
+  }
+  std::string spool() const { return (dir_ / "spool").string(); }
+  std::string Db(const std::string& name) const { return (dir_ / name).string(); }
+  // `gaga-server serve` flags for the Slurm executor on this test's spool.
+  std::vector<std::string> SlurmArgs() const {
+    return {"--executor", "slurm", "--slurm-spool", spool(), "--slurm-cpus-per-task", "1", "--slurm-poll-ms", "200",
+            "--threads-per-job", "1"};
+  }
+
+  std::filesystem::path dir_;
+
+ private:
+  std::string prefix_;
+};
+
+}  // namespace gaga::testing
+
+#endif  // GAGA_TESTS_DEPLOY_SLURM_TEST_UTIL_H_
