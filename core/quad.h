@@ -101,7 +101,6 @@ class QuadProblem {
   std::vector<uint32_t> ForeRluList(BipedProblem::Pair hind, int fore_slice) const;
   // Distinct memoised lists so far (RD and RLU).
   size_t MemoisedLists() const { return rd_memo_.size() + rlu_memo_.size(); }
-  size_t MemoisedRdLists() const { return rd_memo_.size(); }  // of them, RD lists
 
   // A list: a range of the RD or RLU items.
   struct List {

@@ -29,27 +29,20 @@
 #include "storage/stage_cache.h"
 #include "tests/deploy/slurm_test_util.h"
 #include "tests/server/process_util.h"
+#include "tests/server/rest_json.h"
 
 namespace gaga {
 namespace {
 
 namespace fs = std::filesystem;
 using gaga::testing::ReadText;
+using gaga::testing::Stripped;
 using gaga::testing::RunProgram;
 
 std::string Spec(int seed, int population = 200, int iterations = 300) {
   return R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 8}, "ga": {"population": )" +
          std::to_string(population) + R"(, "iterations": )" + std::to_string(iterations) +
          R"(, "seed": )" + std::to_string(seed) + "}}";
-}
-
-v1::JobResult Stripped(v1::JobResult r) {
-  r.mutable_explore()->clear_seconds();
-  r.mutable_organize()->clear_seconds();
-  r.mutable_gait()->clear_find_path_seconds();
-  r.mutable_gait()->clear_animate_seconds();
-  for (auto& s : *r.mutable_stages()) s.clear_seconds(), s.clear_cached();
-  return r;
 }
 
 std::string Master(const std::string& slurm_id) { return slurm_id.substr(0, slurm_id.find('_')); }

@@ -28,6 +28,7 @@
 #include "gaga/v1/service.pb.h"
 #include "google/protobuf/util/json_util.h"
 #include "tests/server/http_client.h"
+#include "tests/server/rest_json.h"
 #include "tests/deploy/slurm_test_util.h"
 #include "tests/server/process_util.h"
 
@@ -37,7 +38,11 @@ namespace {
 namespace fs = std::filesystem;
 using gaga::testing::CountOf;
 using gaga::testing::HttpCall;
+using gaga::testing::GetJob;
+using gaga::testing::Parse;
 using gaga::testing::ReadText;
+using gaga::testing::Stripped;
+using gaga::testing::Submit;
 using gaga::testing::RunProgram;
 using gaga::testing::ServerProcess;
 
@@ -45,27 +50,6 @@ std::string Spec(int seed, int population = 200, int iterations = 300) {
   return R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 8}, "ga": {"population": )" +
          std::to_string(population) + R"(, "iterations": )" + std::to_string(iterations) +
          R"(, "seed": )" + std::to_string(seed) + "}}";
-}
-
-template <typename M>
-M Parse(const std::string& json) {
-  M m;
-  google::protobuf::util::JsonParseOptions o;
-  o.ignore_unknown_fields = true;
-  EXPECT_TRUE(google::protobuf::util::JsonStringToMessage(json, &m, o).ok()) << json;
-  return m;
-}
-
-std::string Submit(int port, const std::string& spec) {
-  const auto r = HttpCall(port, "POST", "/v1/jobs", spec);
-  EXPECT_EQ(r.status, 200) << r.body;
-  return Parse<v1::Job>(r.body).id();
-}
-
-v1::Job GetJob(int port, const std::string& id) {
-  const auto r = HttpCall(port, "GET", "/v1/jobs/" + id);
-  EXPECT_EQ(r.status, 200) << id << ": " << r.body;
-  return Parse<v1::Job>(r.body);
 }
 
 bool Ended(v1::JobState s) { return s == v1::SUCCEEDED || s == v1::FAILED || s == v1::CANCELLED; }
@@ -97,16 +81,6 @@ v1::JobResult Result(int port, const std::string& id) {
   const auto r = HttpCall(port, "GET", "/v1/jobs/" + id + "/result");
   EXPECT_EQ(r.status, 200) << r.body;
   return Parse<v1::JobResult>(r.body);
-}
-
-// What legitimately differs between two runs: wall times, cache hits.
-v1::JobResult Stripped(v1::JobResult r) {
-  r.mutable_explore()->clear_seconds();
-  r.mutable_organize()->clear_seconds();
-  r.mutable_gait()->clear_find_path_seconds();
-  r.mutable_gait()->clear_animate_seconds();
-  for (auto& s : *r.mutable_stages()) s.clear_seconds(), s.clear_cached();
-  return r;
 }
 
 class SlurmExecutorTest : public gaga::testing::SlurmTest {

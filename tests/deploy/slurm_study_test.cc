@@ -33,6 +33,7 @@
 #include "google/protobuf/util/json_util.h"
 #include "google/protobuf/util/message_differencer.h"
 #include "tests/server/http_client.h"
+#include "tests/server/rest_json.h"
 #include "tests/deploy/slurm_test_util.h"
 #include "tests/server/process_util.h"
 
@@ -42,7 +43,11 @@ namespace {
 namespace fs = std::filesystem;
 using gaga::testing::CountOf;
 using gaga::testing::HttpCall;
+using gaga::testing::GetJob;
+using gaga::testing::Parse;
 using gaga::testing::ReadText;
+using gaga::testing::Stripped;
+using gaga::testing::Submit;
 using gaga::testing::RunProgram;
 using gaga::testing::ServerProcess;
 
@@ -54,27 +59,6 @@ std::string StudySpec(int population, int iterations, int repeats = 2) {
              "sweep": [{"field": "ga.mutation", "values": [0.5, 1.0]}],
              "repeats": )" +
          std::to_string(repeats) + R"(, "best_fitness_at": [10, 100]})";
-}
-
-template <typename M>
-M Parse(const std::string& json) {
-  M m;
-  google::protobuf::util::JsonParseOptions o;
-  o.ignore_unknown_fields = true;
-  EXPECT_TRUE(google::protobuf::util::JsonStringToMessage(json, &m, o).ok()) << json;
-  return m;
-}
-
-std::string Submit(int port, const std::string& spec) {
-  const auto r = HttpCall(port, "POST", "/v1/jobs", spec);
-  EXPECT_EQ(r.status, 200) << r.body;
-  return Parse<v1::Job>(r.body).id();
-}
-
-v1::Job GetJob(int port, const std::string& id) {
-  const auto r = HttpCall(port, "GET", "/v1/jobs/" + id);
-  EXPECT_EQ(r.status, 200) << id << ": " << r.body;
-  return Parse<v1::Job>(r.body);
 }
 
 // For polling: a child not created yet reads as an empty job (state unspecified).
@@ -125,15 +109,6 @@ std::string Export(int port, const std::string& id, const std::string& name) {
   return r.body;
 }
 
-// What legitimately differs between two runs of a child: wall times, cache hits.
-v1::JobResult Stripped(v1::JobResult r) {
-  r.mutable_explore()->clear_seconds();
-  r.mutable_organize()->clear_seconds();
-  r.mutable_gait()->clear_find_path_seconds();
-  r.mutable_gait()->clear_animate_seconds();
-  for (auto& s : *r.mutable_stages()) s.clear_seconds(), s.clear_cached();
-  return r;
-}
 // A study's table without its child ids (they carry the study's id).
 v1::StudyResult Table(v1::JobResult r) {
   v1::StudyResult t = r.study();
