@@ -189,6 +189,13 @@ void BestMatches(const PoseIndex& index, const std::vector<Transform>& poses,
   const size_t begin = out->size();
   const double r_pre = match.box_cm + 1e-3, tol_pre = match.tolerance_rad + 1e-5;
   const double min_trace = 1 + 2 * std::cos(tol_pre) - kPreMatchTraceSlack, exact_trace = match.MinTrace();
+  // A branch-free float test of all five index components first (a rotation
+  // within angle a moves each axis component by at most a): its radii are
+  // wider than PreMatch's by far more than float round-off, so it only
+  // drops entries PreMatch would drop.
+  const float rf[5] = {static_cast<float>(r_pre + 1e-3), static_cast<float>(r_pre + 1e-3),
+                       static_cast<float>(tol_pre + 1e-4), static_cast<float>(tol_pre + 1e-4),
+                       static_cast<float>(tol_pre + 1e-4)};
   const std::vector<PoseIndex::Entry>& entries = index.entries();
   std::array<std::pair<uint32_t, uint32_t>, 256> cells;  // [begin, end) of the non-empty cells met so far
   size_t n_cells = 0;
@@ -196,6 +203,8 @@ void BestMatches(const PoseIndex& index, const std::vector<Transform>& poses,
     const Transform X = H * X_HF;
     double q[5], Rq[9];
     PoseIndex::QueryVector(X, q, Rq);
+    float qf[5];
+    for (int k = 0; k < 5; ++k) qf[k] = static_cast<float>(q[k]);
     uint32_t best = kNoSample;
     float best_rank = std::numeric_limits<float>::infinity();
     // Gather the query's cells first, prefetching each one's first entries,
@@ -205,6 +214,9 @@ void BestMatches(const PoseIndex& index, const std::vector<Transform>& poses,
         for (uint32_t k = cells[c].first; k < cells[c].second; ++k) {
           const PoseIndex::Entry& en = entries[k];
           if (en.rank > best_rank || (en.rank == best_rank && en.item > best)) break;  // the rest ranks lower still
+          bool in = true;
+          for (int d = 0; d < 5; ++d) in &= std::fabs(en.v[d] - qf[d]) <= rf[d];
+          if (!in) continue;
           if (!PoseIndex::PreMatch(en, q, Rq, r_pre, min_trace) ||
               !TrunkPosesMatch(X, poses[en.item], match.box_cm, exact_trace))
             continue;

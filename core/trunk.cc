@@ -286,7 +286,7 @@ absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace&
   std::vector<uint32_t> open(all_f);
   // Few predictions: index them all once and look every fore sample up
   // (stopping at its first match); the rule is a symmetric distance.
-  if (!kept_h.empty() && kept_h.size() * static_cast<size_t>(trunk.size()) <= (size_t{1} << 20)) {
+  if (!kept_h.empty() && kept_h.size() * static_cast<size_t>(trunk.size()) <= (size_t{1} << 22)) {
     std::vector<Transform> preds;
     std::vector<uint32_t> ids;
     preds.reserve(kept_h.size() * trunk.size());
