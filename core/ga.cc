@@ -104,7 +104,7 @@ int64_t Mutation::Apply(std::span<uint64_t> pop, int bits, Rng& rng) {
 }
 
 int64_t ApplyTournament(std::span<const uint64_t> pop, std::span<const double> fit, double p_fitter, Rng& rng,
-                        std::span<uint64_t> next, int64_t* contested) {
+                        std::span<uint64_t> next, int64_t* contested, std::span<double> next_fit) {
   const uint64_t n = pop.size();
   int64_t fitter_picks = 0, pairs = 0;
   const uint64_t threshold = Rng::Threshold(p_fitter);
@@ -112,7 +112,9 @@ int64_t ApplyTournament(std::span<const uint64_t> pop, std::span<const double> f
     const size_t j = rng.Below(n);
     const bool i_fitter = fit[i] >= fit[j];
     const bool pick_fitter = rng.ChanceBelow(threshold);
-    next[i] = (i_fitter == pick_fitter) ? pop[i] : pop[j];
+    const size_t k = (i_fitter == pick_fitter) ? i : j;
+    next[i] = pop[k];
+    if (!next_fit.empty()) next_fit[i] = fit[k];
     if (fit[i] != fit[j]) {
       ++pairs;
       fitter_picks += pick_fitter;

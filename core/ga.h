@@ -62,7 +62,8 @@ struct GaResult {
   uint64_t best = 0;            // the global best candidate
   double best_fitness = 0;
   int best_iteration = 0;       // first iteration that found it
-  int64_t evaluations = 0;
+  int64_t evaluations = 0;       // candidates scored: population x iterations
+  int64_t fitness_computed = 0;  // of which computed (the rest kept an unchanged candidate's fitness)
   ConvergenceTrace trace;
 };
 
@@ -75,7 +76,10 @@ concept GaProblem = requires(const P& p, uint64_t c) {
 // A problem that evaluates a whole population at once (to fill lazily
 // computed tables for it first, or to use threads): EvaluatePopulation(pop,
 // &fit) sets fit[i] = Fitness(pop[i]) for every i, bit for bit, so RunGa's
-// result is the same as with one Fitness call per candidate.
+// result is the same as with one Fitness call per candidate. For such a
+// problem RunGa passes only the candidates that crossover or mutation changed
+// since they were last scored (the others keep their fitness: Fitness is
+// pure), so `pop` may be any subset of the population.
 template <typename P>
 concept PopulationGaProblem =
     GaProblem<P> && requires(const P& p, const std::vector<uint64_t>& pop, std::vector<double>* fit) {
@@ -108,9 +112,10 @@ class Mutation {
 
 // (e) Tournament selection: next[i] is the fitter of pop[i] and a random
 // rival with probability `p_fitter`, else the other. Returns how many of the
-// picks were the fitter of a pair with different fitness.
+// picks were the fitter of a pair with different fitness. When `next_fit` is
+// not empty (then of pop's size), next_fit[i] is the picked one's fitness.
 int64_t ApplyTournament(std::span<const uint64_t> pop, std::span<const double> fit, double p_fitter, Rng& rng,
-                        std::span<uint64_t> next, int64_t* contested = nullptr);
+                        std::span<uint64_t> next, int64_t* contested = nullptr, std::span<double> next_fit = {});
 
 // Validates GA parameters, naming the ga.* field (INVALID_ARGUMENT).
 absl::Status ValidateGaParams(const GaParams& params, int bits);

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <cstdint>
 #include <type_traits>
@@ -65,9 +66,17 @@ class WorkerPool {
   void RunErased(int64_t n, Call call, void* fn);
   // Takes indices of a loop until none is left.
   void Work(Call call, void* fn, int64_t n);
+  // Returns when done() holds or after kSpin.
+  template <typename Done>
+  static void SpinUntil(Done&& done);
   std::mutex mu_;
   std::condition_variable start_, done_;
   std::vector<std::thread> workers_;
+  // Loops come every few tens of microseconds in a GA: a worker (and the
+  // caller, waiting for the workers) first spins this long on gen_ (busy_)
+  // before sleeping, which saves a futex wake-up per loop.
+  static constexpr std::chrono::microseconds kSpin{50};
+  std::atomic<uint64_t> gen_{0};  // generation_, readable without mu_
   // The current loop, guarded by mu_; workers copy it when they wake, and a
   // new loop starts only when no worker is still inside the previous one.
   Call call_ = nullptr;
@@ -75,7 +84,7 @@ class WorkerPool {
   int64_t n_ = 0;
   std::atomic<int64_t> next_{0};
   uint64_t generation_ = 0;  // bumped per Run
-  int busy_ = 0;             // workers inside a loop
+  std::atomic<int> busy_{0}; // workers inside a loop (changed under mu_)
   bool stop_ = false;
 };
 
@@ -85,6 +94,11 @@ inline WorkerPool::WorkerPool(int threads) {
       uint64_t seen = 0;
       std::unique_lock lock(mu_);
       while (true) {
+        if (!stop_ && generation_ == seen) {
+          lock.unlock();
+          SpinUntil([&] { return gen_.load(std::memory_order_acquire) != seen; });
+          lock.lock();
+        }
         start_.wait(lock, [&] { return stop_ || generation_ != seen; });
         if (stop_) return;
         seen = generation_;
@@ -110,6 +124,19 @@ inline WorkerPool::~WorkerPool() {
   for (std::thread& t : workers_) t.join();
 }
 
+template <typename Done>
+void WorkerPool::SpinUntil(Done&& done) {
+  const auto until = std::chrono::steady_clock::now() + kSpin;
+  while (!done()) {
+    for (int k = 0; k < 64; ++k) {
+#if defined(__x86_64__) || defined(__i386__)
+      __builtin_ia32_pause();
+#endif
+    }
+    if (std::chrono::steady_clock::now() > until) return;
+  }
+}
+
 inline void WorkerPool::Work(Call call, void* fn, int64_t n) {
   for (int64_t i = next_.fetch_add(1); i < n; i = next_.fetch_add(1)) call(fn, i);
 }
@@ -128,9 +155,11 @@ inline void WorkerPool::RunErased(int64_t n, Call call, void* fn) {
     n_ = n;
     next_.store(0);
     ++generation_;
+    gen_.store(generation_, std::memory_order_release);
   }
   start_.notify_all();
   Work(call, fn, n);
+  SpinUntil([&] { return next_.load(std::memory_order_relaxed) >= n && busy_.load(std::memory_order_acquire) == 0; });
   std::unique_lock lock(mu_);
   done_.wait(lock, [&] { return busy_ == 0; });
   call_ = nullptr;

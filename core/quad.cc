@@ -180,13 +180,14 @@ uint64_t QuadProblem::RluKey(BipedProblem::Pair pair, int fore_slice) const {
 
 namespace {
 
-// For every trunk sample, the matching indexed sample with the smallest
-// rank (its own §8 body error; ties to the lower position) for H * X_HF(s);
-// appended to `out`, then made distinct and ascending. Cells are ordered by
-// rank, so each cell is scanned only up to its first match.
-void BestMatches(const PoseIndex& index, const std::vector<Transform>& poses,
-                 const TrunkSpace& trunk, const Transform& H, const TrunkMatch& match, std::vector<uint32_t>* out) {
-  const size_t begin = out->size();
+// For every trunk sample s in [s_begin, s_end), the matching indexed sample
+// with the smallest rank (its own §8 body error; ties to the lower position)
+// for H * X_HF(s), appended to `out` (in s order; callers make the list
+// distinct and ascending). Cells are ordered by rank, so each cell is scanned
+// only up to its first match.
+void BestMatches(const PoseIndex& index, const std::vector<Transform>& poses, const TrunkSpace& trunk,
+                 const Transform& H, const TrunkMatch& match, size_t s_begin, size_t s_end,
+                 std::vector<uint32_t>* out) {
   const double r_pre = match.box_cm + 1e-3, tol_pre = match.tolerance_rad + 1e-5;
   const double min_trace = 1 + 2 * std::cos(tol_pre) - kPreMatchTraceSlack, exact_trace = match.MinTrace();
   // A branch-free float test of all five index components first (a rotation
@@ -199,8 +200,8 @@ void BestMatches(const PoseIndex& index, const std::vector<Transform>& poses,
   const std::vector<PoseIndex::Entry>& entries = index.entries();
   std::array<std::pair<uint32_t, uint32_t>, 256> cells;  // [begin, end) of the non-empty cells met so far
   size_t n_cells = 0;
-  for (const Transform& X_HF : trunk.X_HF) {
-    const Transform X = H * X_HF;
+  for (size_t s = s_begin; s < s_end; ++s) {
+    const Transform X = H * trunk.X_HF[s];
     double q[5], Rq[9];
     PoseIndex::QueryVector(X, q, Rq);
     float qf[5];
@@ -236,6 +237,10 @@ void BestMatches(const PoseIndex& index, const std::vector<Transform>& poses,
     scan();
     if (best != kNoSample) out->push_back(best);
   }
+}
+
+// Sorts out[begin, end) and drops repeats there.
+void MakeDistinct(size_t begin, std::vector<uint32_t>* out) {
   std::sort(out->begin() + begin, out->end());
   out->erase(std::unique(out->begin() + begin, out->end()), out->end());
 }
@@ -243,7 +248,9 @@ void BestMatches(const PoseIndex& index, const std::vector<Transform>& poses,
 }  // namespace
 
 void QuadProblem::ComputeList(const PoseIndex& index, const Transform& H, std::vector<uint32_t>* out) const {
-  BestMatches(index, fore_pose_, *trunk_, H, params_.match, out);
+  const size_t begin = out->size();
+  BestMatches(index, fore_pose_, *trunk_, H, params_.match, 0, trunk_->X_HF.size(), out);
+  MakeDistinct(begin, out);
 }
 
 QuadProblem::List QuadProblem::RdFor(BipedProblem::Pair pair) const {
@@ -269,12 +276,17 @@ QuadProblem::List QuadProblem::RluFor(BipedProblem::Pair pair, int fore_slice) c
   return list;
 }
 
+// Parts a list is split into when a phase has fewer than four lists per thread.
+constexpr int64_t kListParts = 8;
+
 void QuadProblem::Prepare(const std::vector<uint64_t>& pop) const {
   if (params_.threads > 1 && !pool_) pool_ = std::make_unique<internal::WorkerPool>(params_.threads);
   const int bh = hind_.bits();
   const uint64_t hind_mask = Mask(bh), rd_mask = Mask(bits_fore_rd_);
-  // Computes pending_ (sorted, distinct) into pending_items_ on the worker
-  // threads, then appends them to the memo in key order.
+  // Computes pending_ (sorted, distinct) on the worker threads, then appends
+  // the lists to the memo in key order. With few lists each is split into
+  // parts over the trunk samples, so the threads stay busy (a part's queries
+  // are independent; the parts are joined and made distinct).
   auto compute = [&](bool rlu) {
     std::sort(pending_.begin(), pending_.end(), [](const Pending& a, const Pending& b) { return a.key < b.key; });
     pending_.erase(std::unique(pending_.begin(), pending_.end(),
@@ -282,28 +294,39 @@ void QuadProblem::Prepare(const std::vector<uint64_t>& pop) const {
                    pending_.end());
     const int64_t m = static_cast<int64_t>(pending_.size());
     if (m == 0) return;
-    if (pending_items_.size() < pending_.size()) pending_items_.resize(pending_.size());
-    auto run = [&](int64_t i) {
-      const Pending& w = pending_[i];
-      std::vector<uint32_t>& items = pending_items_[i];
+    const int64_t threads = pool_ ? pool_->threads() : 1;
+    const int64_t parts = m >= 4 * threads ? 1 : kListParts;
+    const size_t n_trunk = trunk_->X_HF.size();
+    if (pending_items_.size() < static_cast<size_t>(m * parts)) pending_items_.resize(m * parts);
+    auto run = [&](int64_t u) {
+      const Pending& w = pending_[u / parts];
+      const size_t part = static_cast<size_t>(u % parts);
+      std::vector<uint32_t>& items = pending_items_[u];
       items.clear();
+      const size_t s0 = n_trunk * part / parts, s1 = n_trunk * (part + 1) / parts;
       if (!rlu) {
-        ComputeList(fore_back_index_, HindBodyPoseAt(*hind_space_, *hind_cs_, w.hind, t_fore_rd_), &items);
+        BestMatches(fore_back_index_, fore_pose_, *trunk_, HindBodyPoseAt(*hind_space_, *hind_cs_, w.hind, t_fore_rd_),
+                    params_.match, s0, s1, &items);
       } else if (w.slice >= 0 && w.slice < static_cast<int32_t>(fore_slice_index_.size())) {
-        ComputeList(fore_slice_index_[w.slice], HindBodyPoseAt(*hind_space_, *hind_cs_, w.hind, t_fore_rlu_),
-                    &items);
+        BestMatches(fore_slice_index_[w.slice], fore_pose_, *trunk_,
+                    HindBodyPoseAt(*hind_space_, *hind_cs_, w.hind, t_fore_rlu_), params_.match, s0, s1, &items);
       }
     };
-    // A list takes 0.1-1 ms: worth handing to the pool from two on.
+    // A list takes 0.1-1 ms: worth handing to the pool from one part on.
     if (pool_) {
-      pool_->Run(m, run);
+      pool_->Run(m * parts, run);
     } else {
-      for (int64_t i = 0; i < m; ++i) run(i);
+      for (int64_t u = 0; u < m * parts; ++u) run(u);
     }
     std::vector<uint32_t>& all = rlu ? rlu_items_ : rd_items_;
     for (int64_t i = 0; i < m; ++i) {
-      const List list{static_cast<uint32_t>(all.size()), static_cast<uint32_t>(pending_items_[i].size())};
-      all.insert(all.end(), pending_items_[i].begin(), pending_items_[i].end());
+      const size_t begin = all.size();
+      for (int64_t part = 0; part < parts; ++part) {
+        const std::vector<uint32_t>& items = pending_items_[i * parts + part];
+        all.insert(all.end(), items.begin(), items.end());
+      }
+      MakeDistinct(begin, &all);
+      const List list{static_cast<uint32_t>(begin), static_cast<uint32_t>(all.size() - begin)};
       (rlu ? rlu_memo_ : rd_memo_).Insert(pending_[i].key, list);
     }
   };

@@ -488,6 +488,55 @@ TEST(RunGa, TheSameSeedGivesTheIdenticalResult) {
   EXPECT_NE(a->trace.mean, c->trace.mean);  // a different seed explores differently
 }
 
+// The rugged problem scored a population at a time, recording what RunGa
+// passes: RunGa hands it only the candidates crossover or mutation changed.
+struct RuggedPopulation {
+  RuggedProblem inner;
+  mutable int64_t calls = 0, scored = 0;
+  int bits() const { return inner.bits(); }
+  double Fitness(uint64_t c) const { return inner.Fitness(c); }
+  void EvaluatePopulation(const std::vector<uint64_t>& pop, std::vector<double>* fit) const {
+    ++calls;
+    scored += static_cast<int64_t>(pop.size());
+    fit->resize(pop.size());
+    for (size_t i = 0; i < pop.size(); ++i) (*fit)[i] = inner.Fitness(pop[i]);
+  }
+};
+static_assert(PopulationGaProblem<RuggedPopulation>);
+
+TEST(RunGa, APopulationProblemGetsOnlyChangedCandidatesAndTheSameResult) {
+  GaParams p;
+  p.population = 300;
+  p.iterations = 150;
+  p.seed = 99;
+  for (double mutation : {0.5, 4.0}) {
+    SCOPED_TRACE(::testing::Message() << "mutation " << mutation);
+    p.mutation = mutation;
+    const RuggedProblem plain;
+    const RuggedPopulation population;
+    auto a = RunGa(plain, p), b = RunGa(population, p);
+    ASSERT_TRUE(a.ok() && b.ok());
+    ExpectSameResult(*a, *b);
+    EXPECT_EQ(b->evaluations, a->evaluations);
+    EXPECT_EQ(a->fitness_computed, a->evaluations);
+    EXPECT_EQ(b->fitness_computed, population.scored);
+    EXPECT_EQ(population.calls, p.iterations);
+    // The first population is scored whole; later ones only where a
+    // candidate changed: with mutation 0.5 per 16-bit string about
+    // exp(-0.5) = 61 % escape mutation and crossover (0.1 per candidate,
+    // both partners) changes some of those, so about half are rescored;
+    // with mutation 4 about 98 %.
+    const double later = static_cast<double>(b->fitness_computed - p.population) /
+                         (static_cast<double>(p.population) * (p.iterations - 1));
+    if (mutation < 1) {
+      EXPECT_GT(later, 0.3);
+      EXPECT_LT(later, 0.7);
+    } else {
+      EXPECT_GT(later, 0.9);
+    }
+  }
+}
+
 void ExpectConsistentTrace(const GaResult& r, const GaParams& p) {
   const ConvergenceTrace& tr = r.trace;
   ASSERT_FALSE(tr.iteration.empty());
