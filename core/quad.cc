@@ -123,7 +123,7 @@ absl::StatusOr<QuadProblem> QuadProblem::Build(const LimbSpace& hind, const Cons
   for (size_t i = 0; i < fore_cs.samples.size(); ++i) q.fore_slice_[i] = fore_cs.SliceOf(fore, fore_cs.samples[i]);
   q.fore_rank_.resize(fore_cs.samples.size());
   for (size_t i = 0; i < fore_cs.samples.size(); ++i) q.fore_rank_[i] = q.fore_.SampleError(static_cast<uint32_t>(i));
-  q.fore_back_index_.Build(fore, fore_cs, fore_cs.back, params.match.box_cm, params.match.tolerance_rad, &q.fore_rank_);
+  q.fore_back_index_.Build(fore, fore_cs, fore_cs.back, params.match.box_cm, params.match.tolerance_rad, q.fore_rank_);
   const int nz = static_cast<int>(fore_cs.slice_start.size()) - 1;
   const uint64_t m = hind_cs.samples.size();
   q.rd_memo_.Init((q.rd_dep_rd_ ? m : 1) * (q.rd_dep_rlu_ ? m : 1));
@@ -132,7 +132,7 @@ absl::StatusOr<QuadProblem> QuadProblem::Build(const LimbSpace& hind, const Cons
   for (int z = 0; z < nz; ++z) {
     const std::vector<uint32_t> items(fore_cs.slice_items.begin() + fore_cs.slice_start[z],
                                       fore_cs.slice_items.begin() + fore_cs.slice_start[z + 1]);
-    q.fore_slice_index_[z].Build(fore, fore_cs, items, params.match.box_cm, params.match.tolerance_rad, &q.fore_rank_);
+    q.fore_slice_index_[z].Build(fore, fore_cs, items, params.match.box_cm, params.match.tolerance_rad, q.fore_rank_);
   }
   return q;
 }
@@ -183,59 +183,36 @@ namespace {
 // For every trunk sample s in [s_begin, s_end), the matching indexed sample
 // with the smallest rank (its own §8 body error; ties to the lower position)
 // for H * X_HF(s), appended to `out` (in s order; callers make the list
-// distinct and ascending). Cells are ordered by rank, so each cell is scanned
-// only up to its first match.
-void BestMatches(const PoseIndex& index, const std::vector<Transform>& poses, const TrunkSpace& trunk,
-                 const Transform& H, const TrunkMatch& match, size_t s_begin, size_t s_end,
-                 std::vector<uint32_t>* out) {
-  const double r_pre = match.box_cm + 1e-3, tol_pre = match.tolerance_rad + 1e-5;
-  const double min_trace = 1 + 2 * std::cos(tol_pre) - kPreMatchTraceSlack, exact_trace = match.MinTrace();
-  // A branch-free float test of all five index components first (a rotation
-  // within angle a moves each axis component by at most a): its radii are
-  // wider than PreMatch's by far more than float round-off, so it only
-  // drops entries PreMatch would drop.
-  const float rf[5] = {static_cast<float>(r_pre + 1e-3), static_cast<float>(r_pre + 1e-3),
-                       static_cast<float>(tol_pre + 1e-4), static_cast<float>(tol_pre + 1e-4),
-                       static_cast<float>(tol_pre + 1e-4)};
-  const std::vector<PoseIndex::Entry>& entries = index.entries();
-  std::array<std::pair<uint32_t, uint32_t>, 256> cells;  // [begin, end) of the non-empty cells met so far
-  size_t n_cells = 0;
+// distinct and ascending). A query starts from the choice of the previous
+// trunk sample, or of the one a row before, when that matches it too
+// (neighbouring samples mostly share their choice), so the tree prunes on
+// rank from the start. `poses` and `rank` are indexed by item.
+void BestMatches(const RankedPoseTree& tree, const std::vector<Transform>& poses, const std::vector<float>& rank,
+                 const TrunkSpace& trunk, const Transform& H, const TrunkMatch& match, size_t s_begin,
+                 size_t s_end, std::vector<uint32_t>* out) {
+  // Trunk samples are mediolateral-major: s - dv_samples is the same
+  // dorsoventral bend one mediolateral step back.
+  const size_t ndv = static_cast<size_t>(trunk.dv_samples);
+  std::array<uint32_t, 256> row;  // row[j]: the choice of the latest sample with dorsoventral index j
+  row.fill(kNoSample);
+  uint32_t previous = kNoSample;  // the previous sample's, within a row
   for (size_t s = s_begin; s < s_end; ++s) {
-    const Transform X = H * trunk.X_HF[s];
-    double q[5], Rq[9];
-    PoseIndex::QueryVector(X, q, Rq);
-    float qf[5];
-    for (int k = 0; k < 5; ++k) qf[k] = static_cast<float>(q[k]);
+    const RankedPoseTree::Query w(H * trunk.X_HF[s], match);
     uint32_t best = kNoSample;
     float best_rank = std::numeric_limits<float>::infinity();
-    // Gather the query's cells first, prefetching each one's first entries,
-    // so the scan waits on memory less (the index is larger than cache).
-    auto scan = [&] {
-      for (size_t c = 0; c < n_cells; ++c) {
-        for (uint32_t k = cells[c].first; k < cells[c].second; ++k) {
-          const PoseIndex::Entry& en = entries[k];
-          if (en.rank > best_rank || (en.rank == best_rank && en.item > best)) break;  // the rest ranks lower still
-          bool in = true;
-          for (int d = 0; d < 5; ++d) in &= std::fabs(en.v[d] - qf[d]) <= rf[d];
-          if (!in) continue;
-          if (!PoseIndex::PreMatch(en, q, Rq, r_pre, min_trace) ||
-              !TrunkPosesMatch(X, poses[en.item], match.box_cm, exact_trace))
-            continue;
-          best = en.item;
-          best_rank = en.rank;
-          break;
-        }
+    const uint32_t above = ndv <= row.size() ? row[s % ndv] : kNoSample;
+    for (uint32_t seed : {previous, above}) {
+      if (seed == kNoSample || seed == best) continue;
+      if ((rank[seed] < best_rank || (rank[seed] == best_rank && seed < best)) &&
+          TrunkPosesMatch(w.X, poses[seed], w.box_cm, w.min_trace)) {
+        best = seed;
+        best_rank = rank[seed];
       }
-      n_cells = 0;
-    };
-    index.ForEachCell(X, r_pre, tol_pre, [&](int64_t, uint32_t b, uint32_t e) {
-      if (n_cells == cells.size()) scan();
-      __builtin_prefetch(&entries[b]);
-      cells[n_cells++] = {b, e};
-      return true;
-    });
-    scan();
+    }
+    tree.Best(w, poses, &best, &best_rank);
     if (best != kNoSample) out->push_back(best);
+    previous = (s + 1) % ndv == 0 ? kNoSample : best;
+    if (ndv <= row.size()) row[s % ndv] = best;
   }
 }
 
@@ -247,9 +224,9 @@ void MakeDistinct(size_t begin, std::vector<uint32_t>* out) {
 
 }  // namespace
 
-void QuadProblem::ComputeList(const PoseIndex& index, const Transform& H, std::vector<uint32_t>* out) const {
+void QuadProblem::ComputeList(const RankedPoseTree& index, const Transform& H, std::vector<uint32_t>* out) const {
   const size_t begin = out->size();
-  BestMatches(index, fore_pose_, *trunk_, H, params_.match, 0, trunk_->X_HF.size(), out);
+  BestMatches(index, fore_pose_, fore_rank_, *trunk_, H, params_.match, 0, trunk_->X_HF.size(), out);
   MakeDistinct(begin, out);
 }
 
@@ -305,10 +282,10 @@ void QuadProblem::Prepare(const std::vector<uint64_t>& pop) const {
       items.clear();
       const size_t s0 = n_trunk * part / parts, s1 = n_trunk * (part + 1) / parts;
       if (!rlu) {
-        BestMatches(fore_back_index_, fore_pose_, *trunk_, HindBodyPoseAt(*hind_space_, *hind_cs_, w.hind, t_fore_rd_),
+        BestMatches(fore_back_index_, fore_pose_, fore_rank_, *trunk_, HindBodyPoseAt(*hind_space_, *hind_cs_, w.hind, t_fore_rd_),
                     params_.match, s0, s1, &items);
       } else if (w.slice >= 0 && w.slice < static_cast<int32_t>(fore_slice_index_.size())) {
-        BestMatches(fore_slice_index_[w.slice], fore_pose_, *trunk_,
+        BestMatches(fore_slice_index_[w.slice], fore_pose_, fore_rank_, *trunk_,
                     HindBodyPoseAt(*hind_space_, *hind_cs_, w.hind, t_fore_rlu_), params_.match, s0, s1, &items);
       }
     };

@@ -151,7 +151,7 @@ class QuadProblem {
   // Fitness of a candidate whose lists are memoised (read-only: safe on many threads).
   double MemoisedFitness(uint64_t candidate) const;
   // One list: the best matches in `index` for every trunk sample at body pose H.
-  void ComputeList(const PoseIndex& index, const Transform& H, std::vector<uint32_t>* out) const;
+  void ComputeList(const RankedPoseTree& index, const Transform& H, std::vector<uint32_t>* out) const;
 
   BipedProblem hind_, fore_;
   const LimbSpace* hind_space_ = nullptr;
@@ -166,8 +166,8 @@ class QuadProblem {
   std::vector<int32_t> fore_slice_;  // (fore m) slice of each fore constrained sample
   std::vector<Transform> fore_pose_;  // (fore m) BodyPose of each fore constrained sample
   std::vector<float> fore_rank_;      // (fore m) the sample's own §8 body error
-  PoseIndex fore_back_index_;
-  std::vector<PoseIndex> fore_slice_index_;  // (nz) the fore samples of each slice
+  RankedPoseTree fore_back_index_;                // the fore back data (RD candidates)
+  std::vector<RankedPoseTree> fore_slice_index_;  // (nz) the fore samples of each slice
   // Memo (grows during the GA; never shrinks).
   mutable Memo rd_memo_, rlu_memo_;
   size_t imported_ = 0;

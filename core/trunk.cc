@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <limits>
 #include <numeric>
 
 #include "absl/strings/str_cat.h"
@@ -166,6 +167,160 @@ void PoseIndex::BuildFromPoses(const std::vector<Transform>& poses, const std::v
       return x.rank < y.rank || (x.rank == y.rank && x.item < y.item);
     });
   }
+}
+
+void RankedPoseTree::Build(const LimbSpace& space, const ConstrainedSpace& cs, const std::vector<uint32_t>& items,
+                           double position_radius_cm, double tolerance_rad, const std::vector<float>& rank) {
+  std::vector<Transform> poses;
+  poses.reserve(items.size());
+  for (uint32_t item : items) poses.push_back(BodyPose(space, cs, cs.samples[item]));
+  BuildFromPoses(poses, items, position_radius_cm, tolerance_rad, rank);
+}
+
+void RankedPoseTree::BuildFromPoses(const std::vector<Transform>& poses, const std::vector<uint32_t>& items,
+                                    double position_radius_cm, double tolerance_rad, const std::vector<float>& rank) {
+  for (int k = 0; k < 5; ++k) scale_[k] = 1.0 / std::max(k < 2 ? position_radius_cm : tolerance_rad, 1e-9);
+  entries_.clear();
+  entries_.reserve(items.size());
+  for (size_t n = 0; n < items.size(); ++n) {
+    double q[5], Rq[9];
+    PoseIndex::QueryVector(poses[n], q, Rq);
+    Entry e{};
+    for (int k = 0; k < 5; ++k) e.v[k] = static_cast<float>(q[k]);
+    e.item = items[n];
+    e.rank = rank[items[n]];
+    entries_.push_back(e);
+  }
+  nodes_.clear();
+  nodes_.reserve(2 * (entries_.size() / kLeaf + 1));
+  if (!entries_.empty()) BuildNode(0, static_cast<uint32_t>(entries_.size()));
+  // The rotations in tree order.
+  uint32_t max_item = 0;
+  for (uint32_t item : items) max_item = std::max(max_item, item);
+  std::vector<uint32_t> input_of(items.empty() ? 0 : size_t{max_item} + 1);
+  for (size_t n = 0; n < items.size(); ++n) input_of[items[n]] = static_cast<uint32_t>(n);
+  rot_.resize(entries_.size());
+  for (size_t k = 0; k < entries_.size(); ++k) {
+    const Transform& X = poses[input_of[entries_[k].item]];
+    for (int m = 0; m < 9; ++m) rot_[k][m] = static_cast<float>(X.R.m[m]);
+  }
+}
+
+uint32_t RankedPoseTree::BuildNode(uint32_t begin, uint32_t end) {
+  const uint32_t id = static_cast<uint32_t>(nodes_.size());
+  nodes_.emplace_back();
+  Node node{};
+  for (int k = 0; k < 5; ++k) {
+    node.lo[k] = std::numeric_limits<float>::infinity();
+    node.hi[k] = -std::numeric_limits<float>::infinity();
+  }
+  node.min_rank = std::numeric_limits<float>::infinity();
+  node.min_item = kNoSample;
+  for (uint32_t i = begin; i < end; ++i) {
+    const Entry& e = entries_[i];
+    for (int k = 0; k < 5; ++k) {
+      node.lo[k] = std::min(node.lo[k], e.v[k]);
+      node.hi[k] = std::max(node.hi[k], e.v[k]);
+    }
+    if (e.rank < node.min_rank || (e.rank == node.min_rank && e.item < node.min_item)) {
+      node.min_rank = e.rank;
+      node.min_item = e.item;
+    }
+  }
+  node.begin = begin;
+  node.end = end;
+  node.right = 0;
+  if (end - begin <= static_cast<uint32_t>(kLeaf)) {
+    // A leaf: its entries by (rank, item), so a scan stops at the first match.
+    std::sort(entries_.begin() + begin, entries_.begin() + end, [](const Entry& a, const Entry& b) {
+      return a.rank < b.rank || (a.rank == b.rank && a.item < b.item);
+    });
+  } else {
+    // Split at the median of the component widest in units of the match radii.
+    int axis = 0;
+    double widest = -1;
+    for (int k = 0; k < 5; ++k) {
+      const double w = (static_cast<double>(node.hi[k]) - node.lo[k]) * scale_[k];
+      if (w > widest) {
+        widest = w;
+        axis = k;
+      }
+    }
+    const uint32_t mid = begin + (end - begin) / 2;
+    std::nth_element(entries_.begin() + begin, entries_.begin() + mid, entries_.begin() + end,
+                     [axis](const Entry& a, const Entry& b) {
+                       return a.v[axis] < b.v[axis] || (a.v[axis] == b.v[axis] && a.item < b.item);
+                     });
+    BuildNode(begin, mid);
+    node.right = BuildNode(mid, end);
+  }
+  nodes_[id] = node;
+  return id;
+}
+
+RankedPoseTree::Query::Query(const Transform& X_in, const TrunkMatch& match) : X(X_in) {
+  PoseIndex::QueryVector(X, q, Rq);
+  // PoseIndex::ForEachMatch's widened radii, and float pre-test radii wider
+  // still by far more than float round-off (a rotation within angle a moves
+  // each axis component by at most a), so the float tests only drop entries
+  // PreMatch would drop.
+  r_pre = match.box_cm + 1e-3;
+  const double tol_pre = match.tolerance_rad + 1e-5;
+  min_trace_pre = 1 + 2 * std::cos(tol_pre) - kPreMatchTraceSlack;
+  box_cm = match.box_cm;
+  min_trace = match.MinTrace();
+  for (int k = 0; k < 5; ++k) {
+    const double rad = k < 2 ? r_pre + 1e-3 : tol_pre + 1e-4;
+    qf_lo[k] = static_cast<float>(q[k] - rad);
+    qf_hi[k] = static_cast<float>(q[k] + rad);
+  }
+}
+
+void RankedPoseTree::Best(const Query& w, const std::vector<Transform>& poses, uint32_t* best_out,
+                          float* best_rank_out) const {
+  if (nodes_.empty()) return;
+  uint32_t best = *best_out;
+  float best_rank = *best_rank_out;
+  auto improves = [&](float rank, uint32_t item) { return rank < best_rank || (rank == best_rank && item < best); };
+  auto meets = [&](const Node& n) {
+    bool in = true;
+    for (int k = 0; k < 5; ++k) in &= (n.lo[k] <= w.qf_hi[k]) & (n.hi[k] >= w.qf_lo[k]);
+    return in;
+  };
+  uint32_t stack[128];
+  int top = 0;
+  stack[top++] = 0;
+  while (top > 0) {
+    const Node& n = nodes_[stack[--top]];
+    if (!improves(n.min_rank, n.min_item) || !meets(n)) continue;
+    if (n.right == 0) {
+      for (uint32_t k = n.begin; k < n.end; ++k) {
+        const Entry& en = entries_[k];
+        if (!improves(en.rank, en.item)) break;  // the rest ranks lower still
+        bool in = true;
+        for (int d = 0; d < 5; ++d) in &= (en.v[d] >= w.qf_lo[d]) & (en.v[d] <= w.qf_hi[d]);
+        if (!in) continue;
+        // PoseIndex::PreMatch's tests, then the exact rule in double.
+        if (std::fabs(en.v[0] - w.q[0]) > w.r_pre || std::fabs(en.v[1] - w.q[1]) > w.r_pre) continue;
+        double tr = 0;
+        for (int m = 0; m < 9; ++m) tr += w.Rq[m] * rot_[k][m];
+        if (tr < w.min_trace_pre || !TrunkPosesMatch(w.X, poses[en.item], w.box_cm, w.min_trace)) continue;
+        best = en.item;
+        best_rank = en.rank;
+        break;
+      }
+      continue;
+    }
+    // The child with the better smallest rank goes on top (is visited first).
+    const uint32_t left = static_cast<uint32_t>(&n - nodes_.data()) + 1, right = n.right;
+    const Node& l = nodes_[left];
+    const Node& r = nodes_[right];
+    const bool left_first = l.min_rank < r.min_rank || (l.min_rank == r.min_rank && l.min_item < r.min_item);
+    stack[top++] = left_first ? right : left;
+    stack[top++] = left_first ? left : right;
+  }
+  *best_out = best;
+  *best_rank_out = best_rank;
 }
 
 absl::Status PruneConstrainedSpace(const LimbSpace& space, const ConstrainedSpace& in, const std::vector<uint8_t>& keep,

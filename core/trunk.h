@@ -11,6 +11,7 @@
 #ifndef GAGA_CORE_TRUNK_H_
 #define GAGA_CORE_TRUNK_H_
 
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <vector>
@@ -133,6 +134,68 @@ class PoseIndex {
   int64_t n_[5] = {1, 1, 1, 1, 1};
   std::vector<Entry> entries_;        // grouped by cell
   std::vector<uint32_t> cell_start_;  // (cells + 1) CSR offsets into entries_
+};
+
+// The best-ranked match of a pose among some samples of a constrained space:
+// the query of the fore candidate lists (§11). A k-d tree over the same five
+// components as PoseIndex (x, y, forward x, forward y, up x), split on the
+// component widest in units of the match radii, with at most kLeaf entries a
+// leaf; each node keeps its entries' bounding box and their smallest
+// (rank, item). A query visits only nodes whose box meets the query's box and
+// that could improve on the best match so far, children with the better
+// smallest rank first, so it finds the best match early and then prunes on
+// rank, and an empty neighbourhood costs a few box tests. Immutable after
+// Build; queries are thread-safe.
+class RankedPoseTree {
+ public:
+  static constexpr int kLeaf = 8;
+  // Indexes cs.samples[items[k]] (poses by BodyPose; items distinct) with rank[item] (indexed
+  // by item; entries of a leaf are ordered by (rank, item)). The radii are
+  // the rule's (they only shape the splits; any query radii work).
+  void Build(const LimbSpace& space, const ConstrainedSpace& cs, const std::vector<uint32_t>& items,
+             double position_radius_cm, double tolerance_rad, const std::vector<float>& rank);
+  // Indexes arbitrary poses; entry k gets item = items[k].
+  void BuildFromPoses(const std::vector<Transform>& poses, const std::vector<uint32_t>& items,
+                      double position_radius_cm, double tolerance_rad, const std::vector<float>& rank);
+  // The query: predicted pose X, the trunk rule's radii (box_cm, tolerance_rad).
+  struct Query {
+    Query(const Transform& X, const TrunkMatch& match);
+    Transform X;
+    double q[5], Rq[9];
+    float qf_lo[5], qf_hi[5];  // q -/+ the float pre-test radii (wider than PreMatch's)
+    double r_pre, min_trace_pre, box_cm, min_trace;
+  };
+  // Lowers (*best_rank, *best) to the smallest (rank, item) of an entry whose
+  // pose matches query.X under the trunk rule (TrunkPosesMatch with `poses`,
+  // indexed by item), if one is smaller; *best == kNoSample with
+  // *best_rank == +inf means none yet. `poses` must hold the indexed poses.
+  void Best(const Query& query, const std::vector<Transform>& poses, uint32_t* best, float* best_rank) const;
+  size_t size() const { return entries_.size(); }
+
+ private:
+  struct Node {
+    float lo[5], hi[5];   // bounding box of the node's entries' components
+    float min_rank;       // smallest (rank, item) of its entries
+    uint32_t min_item;
+    uint32_t begin, end;  // entries_[begin, end)
+    uint32_t right;       // right child (the left one follows the node); 0 for a leaf
+    uint32_t pad;
+  };
+  static_assert(sizeof(Node) == 64, "one cache line per node");
+  // An entry: what a leaf scan tests first (half a cache line); the rotation
+  // for the trace test lies apart, in rot_.
+  struct Entry {
+    float v[5];     // x, y (cm), forward x, forward y, up x
+    float rank;     // rank[item]
+    uint32_t item;  // position into cs.samples
+    uint32_t pad;
+  };
+  static_assert(sizeof(Entry) == 32, "two entries per cache line");
+  uint32_t BuildNode(uint32_t begin, uint32_t end);
+  std::vector<Entry> entries_;             // in tree order
+  std::vector<std::array<float, 9>> rot_;  // (entries) R_WB row-major, in tree order
+  std::vector<Node> nodes_;                // preorder; nodes_[0] is the root
+  double scale_[5] = {1, 1, 1, 1, 1};      // per component: 1 / match radius, for choosing splits
 };
 
 // Body pose of a stored sample: X_WB from its position and angles.

@@ -15,6 +15,7 @@
 #include <numbers>
 #include <numeric>
 #include <random>
+#include <limits>
 #include <set>
 #include <string>
 #include <vector>
@@ -392,6 +393,58 @@ TEST(PoseIndex, ForEachMatchFindsExactlyTheBruteForceMatches) {
   // Both outcomes occur, so the comparison is not vacuous.
   EXPECT_GT(all_with, 500);
   EXPECT_GT(all_without, 500);
+}
+
+// The tree's best match is the brute-force minimum (rank, item) over the
+// exact matches, from an empty start and from a seed (a matching item, which
+// Best may only lower), with many equal ranks so the item tie-break counts.
+TEST(RankedPoseTree, BestIsTheBruteForceMinimumRankMatch) {
+  const RandomPoses rp = MakeRandomPoses(20261216, 150, 20, 800);
+  std::vector<uint32_t> items(rp.items.size());
+  for (size_t k = 0; k < items.size(); ++k) items[k] = static_cast<uint32_t>(3 * k + 7);  // ids != positions
+  std::vector<float> rank(3 * rp.items.size() + 7, -1.0f);
+  std::mt19937_64 rng(5);
+  for (uint32_t item : items) rank[item] = static_cast<float>(rng() % 40);  // about 90 items per rank
+  std::vector<Transform> by_item(rank.size());
+  for (size_t k = 0; k < items.size(); ++k) by_item[items[k]] = rp.items[k];
+  RankedPoseTree tree;
+  tree.BuildFromPoses(rp.items, items, 1.0, 0.03, rank);
+  ASSERT_EQ(tree.size(), rp.items.size());
+  int64_t found = 0, empty = 0, seeded = 0;
+  for (const TrunkMatch& m : {TrunkMatch{0.03, 1.0}, TrunkMatch{0.08, 2.5}, TrunkMatch{0.01, 0.4}, TrunkMatch{0.3, 10.0}}) {
+    SCOPED_TRACE(::testing::Message() << "tolerance " << m.tolerance_rad << " rad, box " << m.box_cm << " cm");
+    for (size_t q = 0; q < rp.queries.size(); ++q) {
+      const Transform& X = rp.queries[q];
+      uint32_t want = kNoSample, any = kNoSample;
+      for (size_t k = 0; k < items.size(); ++k) {
+        if (!TrunkPosesMatch(X, rp.items[k], m)) continue;
+        const uint32_t it = items[k];
+        if (want == kNoSample || rank[it] < rank[want] || (rank[it] == rank[want] && it < want)) want = it;
+        any = it;  // some matching item: the last one
+      }
+      const RankedPoseTree::Query query(X, m);
+      uint32_t best = kNoSample;
+      float best_rank = std::numeric_limits<float>::infinity();
+      tree.Best(query, by_item, &best, &best_rank);
+      EXPECT_EQ(best, want) << "query " << q;
+      if (want == kNoSample) {
+        EXPECT_EQ(best_rank, std::numeric_limits<float>::infinity());
+        ++empty;
+        continue;
+      }
+      ++found;
+      EXPECT_EQ(best_rank, rank[want]);
+      // Seeded with a matching item: the same answer.
+      uint32_t from_seed = any;
+      float seed_rank = rank[any];
+      tree.Best(query, by_item, &from_seed, &seed_rank);
+      EXPECT_EQ(from_seed, want) << "query " << q << " seeded with " << any;
+      seeded += any != want;
+    }
+  }
+  EXPECT_GT(found, 800);
+  EXPECT_GT(empty, 400);
+  EXPECT_GT(seeded, 200);  // seeds that were not already the answer
 }
 
 TEST(PoseIndex, TheMatchRuleIsTheGeodesicAngleAndTheXyBox) {
