@@ -196,15 +196,16 @@ void BestMatches(const RankedPoseTree& tree, const std::vector<Transform>& poses
   std::array<uint32_t, 256> row;  // row[j]: the choice of the latest sample with dorsoventral index j
   row.fill(kNoSample);
   uint32_t previous = kNoSample;  // the previous sample's, within a row
+  const RankedPoseTree::Rule rule(match);
   for (size_t s = s_begin; s < s_end; ++s) {
-    const RankedPoseTree::Query w(H * trunk.X_HF[s], match);
+    const RankedPoseTree::Query w(H * trunk.X_HF[s], rule);
     uint32_t best = kNoSample;
     float best_rank = std::numeric_limits<float>::infinity();
     const uint32_t above = ndv <= row.size() ? row[s % ndv] : kNoSample;
     for (uint32_t seed : {previous, above}) {
       if (seed == kNoSample || seed == best) continue;
       if ((rank[seed] < best_rank || (rank[seed] == best_rank && seed < best)) &&
-          TrunkPosesMatch(w.X, poses[seed], w.box_cm, w.min_trace)) {
+          TrunkPosesMatch(w.X, poses[seed], rule.box_cm, rule.min_trace)) {
         best = seed;
         best_rank = rank[seed];
       }

@@ -258,8 +258,9 @@ uint32_t RankedPoseTree::BuildNode(uint32_t begin, uint32_t end) {
   return id;
 }
 
-RankedPoseTree::Query::Query(const Transform& X_in, const TrunkMatch& match) : X(X_in) {
-  PoseIndex::QueryVector(X, q, Rq);
+RankedPoseTree::Rule::Rule(const TrunkMatch& match) {
+  box_cm = match.box_cm;
+  min_trace = match.MinTrace();
   // PoseIndex::ForEachMatch's widened radii, and float pre-test radii wider
   // still by far more than float round-off (a rotation within angle a moves
   // each axis component by at most a), so the float tests only drop entries
@@ -267,12 +268,14 @@ RankedPoseTree::Query::Query(const Transform& X_in, const TrunkMatch& match) : X
   r_pre = match.box_cm + 1e-3;
   const double tol_pre = match.tolerance_rad + 1e-5;
   min_trace_pre = 1 + 2 * std::cos(tol_pre) - kPreMatchTraceSlack;
-  box_cm = match.box_cm;
-  min_trace = match.MinTrace();
+  for (int k = 0; k < 5; ++k) rad_f[k] = k < 2 ? r_pre + 1e-3 : tol_pre + 1e-4;
+}
+
+RankedPoseTree::Query::Query(const Transform& X_in, const Rule& r) : X(X_in), rule(&r) {
+  PoseIndex::QueryVector(X, q, Rq);
   for (int k = 0; k < 5; ++k) {
-    const double rad = k < 2 ? r_pre + 1e-3 : tol_pre + 1e-4;
-    qf_lo[k] = static_cast<float>(q[k] - rad);
-    qf_hi[k] = static_cast<float>(q[k] + rad);
+    qf_lo[k] = static_cast<float>(q[k] - r.rad_f[k]);
+    qf_hi[k] = static_cast<float>(q[k] + r.rad_f[k]);
   }
 }
 
@@ -301,10 +304,11 @@ void RankedPoseTree::Best(const Query& w, const std::vector<Transform>& poses, u
         for (int d = 0; d < 5; ++d) in &= (en.v[d] >= w.qf_lo[d]) & (en.v[d] <= w.qf_hi[d]);
         if (!in) continue;
         // PoseIndex::PreMatch's tests, then the exact rule in double.
-        if (std::fabs(en.v[0] - w.q[0]) > w.r_pre || std::fabs(en.v[1] - w.q[1]) > w.r_pre) continue;
+        const Rule& rule = *w.rule;
+        if (std::fabs(en.v[0] - w.q[0]) > rule.r_pre || std::fabs(en.v[1] - w.q[1]) > rule.r_pre) continue;
         double tr = 0;
         for (int m = 0; m < 9; ++m) tr += w.Rq[m] * rot_[k][m];
-        if (tr < w.min_trace_pre || !TrunkPosesMatch(w.X, poses[en.item], w.box_cm, w.min_trace)) continue;
+        if (tr < rule.min_trace_pre || !TrunkPosesMatch(w.X, poses[en.item], rule.box_cm, rule.min_trace)) continue;
         best = en.item;
         best_rank = en.rank;
         break;

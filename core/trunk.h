@@ -157,13 +157,20 @@ class RankedPoseTree {
   // Indexes arbitrary poses; entry k gets item = items[k].
   void BuildFromPoses(const std::vector<Transform>& poses, const std::vector<uint32_t>& items,
                       double position_radius_cm, double tolerance_rad, const std::vector<float>& rank);
-  // The query: predicted pose X, the trunk rule's radii (box_cm, tolerance_rad).
+  // The trunk rule's constants for queries (computed once for many).
+  struct Rule {
+    explicit Rule(const TrunkMatch& match);
+    double box_cm, min_trace;       // the exact rule (TrunkPosesMatch)
+    double r_pre, min_trace_pre;    // PoseIndex::PreMatch's widened pre-test
+    double rad_f[5];                // the float pre-test's radii, wider still
+  };
+  // A query: the predicted pose X under `rule` (not owned; must outlive the query).
   struct Query {
-    Query(const Transform& X, const TrunkMatch& match);
+    Query(const Transform& X, const Rule& rule);
     Transform X;
+    const Rule* rule;
     double q[5], Rq[9];
-    float qf_lo[5], qf_hi[5];  // q -/+ the float pre-test radii (wider than PreMatch's)
-    double r_pre, min_trace_pre, box_cm, min_trace;
+    float qf_lo[5], qf_hi[5];  // q -/+ rule.rad_f
   };
   // Lowers (*best_rank, *best) to the smallest (rank, item) of an entry whose
   // pose matches query.X under the trunk rule (TrunkPosesMatch with `poses`,

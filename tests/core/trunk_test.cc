@@ -422,7 +422,8 @@ TEST(RankedPoseTree, BestIsTheBruteForceMinimumRankMatch) {
         if (want == kNoSample || rank[it] < rank[want] || (rank[it] == rank[want] && it < want)) want = it;
         any = it;  // some matching item: the last one
       }
-      const RankedPoseTree::Query query(X, m);
+      const RankedPoseTree::Rule rule(m);
+      const RankedPoseTree::Query query(X, rule);
       uint32_t best = kNoSample;
       float best_rank = std::numeric_limits<float>::infinity();
       tree.Best(query, by_item, &best, &best_rank);
