@@ -154,23 +154,22 @@ absl::StatusOr<BipedProblem> BipedProblem::Build(const LimbSpace& space, const C
     return absl::FailedPreconditionError("find path: the constrained space has a single candidate or needs > 64 bits");
   }
   const size_t m = cs.samples.size();
-  p.record_ = 1 + p.fdofs_;
+  p.record_ = kFdofAt + p.fdofs_;
   p.records_.resize(m * p.record_);
-  p.terms_.resize(5 * m);
   // Per-sample body terms of §8: L (wp |p| + wy |y| + wr |r|) + wv |y_pos - H| + wl |x - x_s|.
   for (size_t i = 0; i < m; ++i) {
     const size_t s = cs.samples[i];
     const float* a = &space.angles_rad[3 * s];
     const float* x = &space.positions_cm[3 * s];
-    float* t = &p.terms_[5 * i];
+    float* rec = &p.records_[i * p.record_];
+    float* t = rec + 1;
     t[0] = static_cast<float>(L * w.pitch * std::fabs(a[0]));
     t[1] = static_cast<float>(L * w.yaw * std::fabs(a[1]));
     t[2] = static_cast<float>(L * w.roll * std::fabs(a[2]));
     t[3] = static_cast<float>(w.vertical * std::fabs(x[1] - target_height_cm));
     t[4] = static_cast<float>(w.lateral * std::fabs(x[0] + cs.grid.shift_x_cm - sagittal_x_cm));
-    float* rec = &p.records_[i * p.record_];
     rec[0] = t[0] + t[1] + t[2] + t[3] + t[4];
-    for (int f = 0; f < p.fdofs_; ++f) rec[1 + f] = static_cast<float>(space.grid.Value(f, static_cast<int64_t>(s)));
+    for (int f = 0; f < p.fdofs_; ++f) rec[kFdofAt + f] = static_cast<float>(space.grid.Value(f, static_cast<int64_t>(s)));
   }
   p.back_.resize(cs.back.size());
   for (size_t i = 0; i < cs.back.size(); ++i) {
@@ -213,7 +212,7 @@ double BipedProblem::Fitness(uint64_t c) const {
   const float* a = &records_[static_cast<size_t>(pair.rd) * record_];
   const float* b = &records_[static_cast<size_t>(pair.rlu) * record_];
   float df = 0;
-  for (int f = 1; f <= fdofs_; ++f) df += std::fabs(a[f] - b[f]);
+  for (int f = kFdofAt; f < kFdofAt + fdofs_; ++f) df += std::fabs(a[f] - b[f]);
   const double e = static_cast<double>(a[0]) + b[0] + fdof_scale_ * df;
   return 1.0 / (1.0 + e);
 }
@@ -221,18 +220,15 @@ double BipedProblem::Fitness(uint64_t c) const {
 ErrorTerms BipedProblem::Terms(Pair pair) const {
   ErrorTerms t;
   if (pair.rlu == kNoSample) return t;
-  const float* a = &terms_[5 * static_cast<size_t>(pair.rd)];
-  const float* b = &terms_[5 * static_cast<size_t>(pair.rlu)];
-  t.pitch = a[0] + b[0];
-  t.yaw = a[1] + b[1];
-  t.roll = a[2] + b[2];
-  t.vertical = a[3] + b[3];
-  t.lateral = a[4] + b[4];
+  const float* a = &records_[static_cast<size_t>(pair.rd) * record_];
+  const float* b = &records_[static_cast<size_t>(pair.rlu) * record_];
+  t.pitch = a[1] + b[1];
+  t.yaw = a[2] + b[2];
+  t.roll = a[3] + b[3];
+  t.vertical = a[4] + b[4];
+  t.lateral = a[5] + b[5];
   float df = 0;
-  for (int f = 0; f < fdofs_; ++f) {
-    df += std::fabs(records_[static_cast<size_t>(pair.rd) * record_ + 1 + f] -
-                    records_[static_cast<size_t>(pair.rlu) * record_ + 1 + f]);
-  }
+  for (int f = kFdofAt; f < kFdofAt + fdofs_; ++f) df += std::fabs(a[f] - b[f]);
   t.fdof = fdof_scale_ * df;
   return t;
 }

@@ -189,9 +189,13 @@ class BipedProblem {
     uint64_t rlu_magic;   // ~0 / rlu_count + 1
   };
   std::vector<BackEntry> back_;          // (n_back)
-  int record_ = 0;                       // floats per record: 1 + n_fdof
-  std::vector<float> records_;           // (m x record_) body error term, then normalised FDOF values
-  std::vector<float> terms_;             // (m x 5) pitch, yaw, roll, vertical, lateral terms
+  // One record per constrained sample, so a candidate's fitness and terms
+  // read one record per key pose: [0] the body error (the sum of [1..5]),
+  // [1..5] the pitch, yaw, roll, vertical and lateral terms, then the
+  // normalised FDOF values.
+  static constexpr int kFdofAt = 6;
+  int record_ = 0;                       // floats per record: kFdofAt + n_fdof
+  std::vector<float> records_;           // (m x record_)
 };
 
 // Number of bits that index a list of n items: ceil(log2 n), 0 for n <= 1.
