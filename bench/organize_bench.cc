@@ -6,6 +6,7 @@
 //   organize_bench [--model NAME] [--limb hind|fore] [--res DEG] [--rule spec|dissertation] [--threads N]
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <string>
@@ -16,6 +17,39 @@
 #include "server/model_io.h"
 
 namespace {
+// FNV-1a over the bytes of every output array (and the grid), so two builds
+// can be checked for bit-identical results from the printed digest.
+struct Digest {
+  uint64_t h = 1469598103934665603ull;
+  void Bytes(const void* p, size_t n) {
+    const unsigned char* b = static_cast<const unsigned char*>(p);
+    for (size_t i = 0; i < n; ++i) h = (h ^ b[i]) * 1099511628211ull;
+  }
+  template <typename T>
+  void Vec(const std::vector<T>& v) {
+    const uint64_t n = v.size();
+    Bytes(&n, sizeof n);
+    Bytes(v.data(), v.size() * sizeof(T));
+  }
+};
+
+uint64_t DigestOf(const gaga::ConstrainedSpace& cs) {
+  Digest d;
+  const gaga::BoxGrid& g = cs.grid;
+  const double grid[] = {g.min_cm.x, g.min_cm.y, g.min_cm.z, g.max_cm.x, g.max_cm.y, g.max_cm.z, g.box_cm, g.shift_x_cm};
+  const int counts[] = {g.nx, g.ny, g.nz, cs.swing_boxes, cs.dual_support_slices};
+  d.Bytes(grid, sizeof grid);
+  d.Bytes(counts, sizeof counts);
+  d.Vec(cs.samples);
+  d.Vec(cs.siblings);
+  d.Vec(cs.sibling_rms_rad);
+  d.Vec(cs.back);
+  d.Vec(cs.slice_start);
+  d.Vec(cs.slice_items);
+  d.Vec(cs.box_min_rms_rad);
+  return d.h;
+}
+
 double Now() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
@@ -41,11 +75,12 @@ int main(int argc, char** argv) {
   if (!gaga::RunExploreStage(limb, {res, 5.0, rule}, threads, {}, &space).ok()) return 1;
   gaga::OrganizeSpec spec;
   gaga::ConstrainedSpace cs;
-  double best = 1e300;
+  double best = 1e300, worst = 0;
   for (int r = 0; r < 3; ++r) {
     const double t0 = Now();
     const absl::Status s = gaga::RunOrganizeStage(limb, space, spec, threads, {}, &cs);
     best = std::min(best, Now() - t0);
+    worst = std::max(worst, Now() - t0);
     if (!s.ok()) {
       std::printf("organize failed: %s\n", s.ToString().c_str());
       return 1;
@@ -54,9 +89,11 @@ int main(int argc, char** argv) {
   std::printf("Organize Space: %s %s at %.2f deg (%s rule), %lld samples, %d threads\n", model_name.c_str(),
               limb_name.c_str(), res, rule == gaga::SamplingRule::kSpec ? "spec" : "dissertation",
               static_cast<long long>(space.size()), threads);
-  std::printf("  indexed: %.3f s (%.3e samples/s); constrained %lld, back %zu, max slice %lld\n", best,
-              static_cast<double>(space.size()) / best, static_cast<long long>(cs.ConstrainedCount()), cs.back.size(),
-              static_cast<long long>(cs.MaxSliceCount()));
+  std::printf("  indexed: %.3f s best of 3 (worst %.3f s; %.3e samples/s); constrained %lld, back %zu, max slice %lld\n",
+              best, worst, static_cast<double>(space.size()) / best, static_cast<long long>(cs.ConstrainedCount()),
+              cs.back.size(), static_cast<long long>(cs.MaxSliceCount()));
+  std::printf("  output digest (FNV-1a of samples, siblings, RMS, back, slices, box summary, grid): %016llx\n",
+              static_cast<unsigned long long>(DigestOf(cs)));
 
   // Baseline: all-pairs within the target box for the first `sub` samples,
   // using the box runs the indexed stage would build (built here, untimed).
