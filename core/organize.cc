@@ -4,8 +4,17 @@
 #include <array>
 #include <atomic>
 #include <cmath>
+#include <cstring>
+#include <new>
 #include <numeric>
 #include <thread>
+
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include "absl/strings/str_cat.h"
 #include "core/parallel.h"
@@ -45,6 +54,231 @@ double MirroredRmsOffset(const float* a, const float* b) {
 
 using internal::ParallelFor;
 
+namespace {
+
+constexpr uintptr_t kHugePage = uintptr_t{2} << 20;
+
+// Asks the kernel to back [p, p + bytes) with transparent huge pages before it
+// is first touched (only the 2 MiB-aligned interior can be). A first touch of
+// a fresh 4 KiB page costs about 15 us on this project's VMs, so a stage that
+// writes hundreds of MB of new memory spends more time in page faults than in
+// its own work without this. Best effort: a no-op where unsupported.
+void AdviseHugePages(void* p, size_t bytes) {
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+  const uintptr_t begin = (reinterpret_cast<uintptr_t>(p) + kHugePage - 1) & ~(kHugePage - 1);
+  const uintptr_t end = (reinterpret_cast<uintptr_t>(p) + bytes) & ~(kHugePage - 1);
+  if (end > begin) madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
+#else
+  (void)p;
+  (void)bytes;
+#endif
+}
+
+// An uninitialised array of trivially copyable T for the stage's scratch,
+// 2 MiB-aligned and advised for huge pages on Linux. Not copyable.
+template <typename T>
+class ScratchArray {
+ public:
+  explicit ScratchArray(size_t n) : n_(n) {
+    if (n == 0) return;
+    bytes_ = (n * sizeof(T) + kHugePage - 1) & ~(kHugePage - 1);
+#if defined(__linux__)
+    void* m = mmap(nullptr, bytes_, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+    if (m != MAP_FAILED) {
+      mapped_ = true;
+      AdviseHugePages(m, bytes_);
+      data_ = static_cast<T*>(m);
+      return;
+    }
+#endif
+    data_ = static_cast<T*>(::operator new(bytes_, std::align_val_t{alignof(T)}));
+  }
+  ~ScratchArray() {
+    if (!data_) return;
+#if defined(__linux__)
+    if (mapped_) {
+      munmap(data_, bytes_);
+      return;
+    }
+#endif
+    ::operator delete(data_, std::align_val_t{alignof(T)});
+  }
+  ScratchArray(const ScratchArray&) = delete;
+  ScratchArray& operator=(const ScratchArray&) = delete;
+  T* data() { return data_; }
+  T& operator[](size_t i) { return data_[i]; }
+  size_t size() const { return n_; }
+
+ private:
+  T* data_ = nullptr;
+  size_t n_ = 0, bytes_ = 0;
+  bool mapped_ = false;
+};
+
+// Sizes a std::vector to n value-initialised elements with its buffer advised
+// for huge pages first.
+template <typename T>
+void ResizeAdvised(std::vector<T>& v, size_t n) {
+  v.clear();
+  v.reserve(n);
+  AdviseHugePages(v.data(), n * sizeof(T));
+  v.resize(n);
+}
+
+// A sample's angles and index: one 16-byte record of the box-ordered arrays.
+struct Entry {
+  float pitch, yaw, roll;
+  uint32_t sample;
+};
+// A found pair, written over the query's own Entry slot once it is read.
+struct Found {
+  uint32_t sample, sibling;
+  float rms;
+  uint32_t unused;
+};
+static_assert(sizeof(Entry) == sizeof(Found));
+
+// One axis of a target box's orientation grid: cells of width c from lo.
+struct CellAxis {
+  double lo = 0, c = 1, inv_c = 1;
+  int n = 1;
+  // The cell of an angle; monotone in v, so a value range maps to a cell range.
+  int Cell(double v) const {
+    const double f = std::floor((v - lo) * inv_c);
+    if (!(f >= 0)) return 0;  // also NaN
+    return f >= n - 1 ? n - 1 : static_cast<int>(f);
+  }
+  // Cells overlapping [v0, v1] (empty when first > last).
+  void Range(double v0, double v1, int* first, int* last) const {
+    const double f0 = std::floor((v0 - lo) * inv_c), f1 = std::floor((v1 - lo) * inv_c);
+    if (!(f1 >= 0) || !(f0 <= n - 1)) {
+      *first = 1;
+      *last = 0;
+      return;
+    }
+    *first = f0 <= 0 ? 0 : static_cast<int>(f0);
+    *last = f1 >= n - 1 ? n - 1 : static_cast<int>(f1);
+  }
+  // Squared distance from v to cell k's interval (0 inside), slightly under.
+  double Dist2(double v, int k) const {
+    constexpr double kFuzz = 1e-9;  // rad; double rounding of the cell bounds is ~1e-16
+    const double a = lo + k * c - kFuzz, b = lo + (k + 1) * c + kFuzz;
+    const double d = v < a ? a - v : (v > b ? v - b : 0.0);
+    return d * d;
+  }
+};
+
+// Per-thread scratch of the sibling search: one target box's entries sorted
+// by orientation cell (yaw, roll column, then pitch cell), as separate arrays.
+struct TargetIndex {
+  CellAxis pitch, yaw, roll;
+  std::vector<float> p, y, r;
+  std::vector<uint32_t> s;
+  std::vector<uint32_t> cell_of;     // (m) cell of each entry, in box order
+  std::vector<uint32_t> cell_start;  // (cells + 1)
+
+  void Reserve(size_t max_entries, size_t max_cells) {
+    p.resize(max_entries);
+    y.resize(max_entries);
+    r.resize(max_entries);
+    s.resize(max_entries);
+    cell_of.resize(max_entries);
+    cell_start.resize(max_cells + 1);
+  }
+};
+
+constexpr size_t CellBudget(size_t entries) { return std::max<size_t>(4096, 4 * entries); }
+
+// Builds the orientation grid of one target box: cells of width `cell` (the
+// search radius over kCellsPerRadius), coarsened until the grid has at most
+// CellBudget(m) cells.
+void BuildTargetIndex(const Entry* e, size_t m, double cell, TargetIndex* ix) {
+  float lo[3] = {std::numeric_limits<float>::infinity(), std::numeric_limits<float>::infinity(),
+                 std::numeric_limits<float>::infinity()};
+  float hi[3] = {-lo[0], -lo[1], -lo[2]};
+  for (size_t j = 0; j < m; ++j) {
+    const float v[3] = {e[j].pitch, e[j].yaw, e[j].roll};
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = std::min(lo[a], v[a]);
+      hi[a] = std::max(hi[a], v[a]);
+    }
+  }
+  CellAxis* axes[3] = {&ix->pitch, &ix->yaw, &ix->roll};
+  const size_t budget = CellBudget(m);
+  while (true) {
+    size_t cells = 1;
+    for (int a = 0; a < 3; ++a) {
+      CellAxis& ax = *axes[a];
+      const double extent = static_cast<double>(hi[a]) - lo[a];
+      ax.lo = std::isfinite(lo[a]) ? lo[a] : 0.0;
+      ax.c = cell;
+      ax.inv_c = 1.0 / cell;
+      const double count = std::isfinite(extent) ? std::floor(extent * ax.inv_c) + 1 : 1;
+      ax.n = count > static_cast<double>(budget) ? static_cast<int>(budget) + 1 : static_cast<int>(count);
+      if (!std::isfinite(extent)) ax.c = ax.inv_c = std::numeric_limits<double>::infinity(), ax.n = 1;
+      cells *= static_cast<size_t>(ax.n);
+      if (cells > budget) break;
+    }
+    if (cells <= budget) break;
+    cell *= 1.5;  // coarser cells stay correct: a query scans a superset
+  }
+  // Cells ordered (yaw, roll, pitch): a (yaw, roll) column is one pitch-sorted run of cells.
+  const int np = ix->pitch.n, nr = ix->roll.n;
+  const size_t cells = static_cast<size_t>(ix->yaw.n) * nr * np;
+  uint32_t* start = ix->cell_start.data();
+  std::fill(start, start + cells + 1, 0u);
+  for (size_t j = 0; j < m; ++j) {
+    const uint32_t k = static_cast<uint32_t>(
+        (static_cast<size_t>(ix->yaw.Cell(e[j].yaw)) * nr + ix->roll.Cell(e[j].roll)) * np + ix->pitch.Cell(e[j].pitch));
+    ix->cell_of[j] = k;
+    ++start[k + 1];
+  }
+  for (size_t k = 0; k < cells; ++k) start[k + 1] += start[k];
+  // Scatter with the cursors in start[k] (shifted back afterwards).
+  for (size_t j = 0; j < m; ++j) {
+    const uint32_t at = start[ix->cell_of[j]]++;
+    ix->p[at] = e[j].pitch;
+    ix->y[at] = e[j].yaw;
+    ix->r[at] = e[j].roll;
+    ix->s[at] = e[j].sample;
+  }
+  for (size_t k = cells; k > 0; --k) start[k] = start[k - 1];
+  start[0] = 0;
+}
+
+// Smallest float sum of squares (dp^2 + dy^2 + dr^2) from (qp, qy, qr) over
+// entries [j0, j1), folded into m.
+inline float MinSquares(const TargetIndex& ix, uint32_t j0, uint32_t j1, float qp, float qy, float qr, float m) {
+  const float* p = ix.p.data();
+  const float* y = ix.y.data();
+  const float* r = ix.r.data();
+  uint32_t j = j0;
+#if defined(__SSE2__)
+  if (j1 - j0 >= 4) {
+    const __m128 vp = _mm_set1_ps(qp), vy = _mm_set1_ps(qy), vr = _mm_set1_ps(qr);
+    __m128 vm = _mm_set1_ps(m);
+    for (; j + 4 <= j1; j += 4) {
+      const __m128 dp = _mm_sub_ps(_mm_loadu_ps(p + j), vp);
+      const __m128 dy = _mm_sub_ps(_mm_loadu_ps(y + j), vy);
+      const __m128 dr = _mm_sub_ps(_mm_loadu_ps(r + j), vr);
+      const __m128 x = _mm_add_ps(_mm_add_ps(_mm_mul_ps(dp, dp), _mm_mul_ps(dy, dy)), _mm_mul_ps(dr, dr));
+      vm = _mm_min_ps(x, vm);  // NaN x keeps vm
+    }
+    alignas(16) float lanes[4];
+    _mm_store_ps(lanes, vm);
+    for (float v : lanes) m = v < m ? v : m;
+  }
+#endif
+  for (; j < j1; ++j) {
+    const float dp = p[j] - qp, dy = y[j] - qy, dr = r[j] - qr;
+    const float x = dp * dp + dy * dy + dr * dr;
+    m = x < m ? x : m;
+  }
+  return m;
+}
+
+}  // namespace
+
 absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, ConstrainedSpace* out) {
   if (!(p.duty_factor > 0.5 && p.duty_factor < 1.0)) {
     return absl::InvalidArgumentError("organize.duty_factor: must be in (0.5, 1) for a walk");
@@ -65,6 +299,18 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
   const int threads = std::max(1, p.threads > 0 ? p.threads : static_cast<int>(std::thread::hardware_concurrency()));
   const float* pos = space.positions_cm.data();
   const float* ang = space.angles_rad.data();
+  auto run_threads = [&](auto&& fn) {
+    std::vector<std::thread> pool;
+    for (int t = 1; t < threads; ++t) pool.emplace_back([&, t] { fn(t); });
+    fn(0);
+    for (auto& th : pool) th.join();
+  };
+  // Contiguous sample ranges, one per thread.
+  const int64_t per = (n + threads - 1) / threads;
+  auto range_of = [&](int t, int64_t* s0, int64_t* s1) {
+    *s0 = std::min(n, t * per);
+    *s1 = std::min(n, *s0 + per);
+  };
 
   ConstrainedSpace& cs = *out;
   cs = ConstrainedSpace{};
@@ -81,7 +327,28 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
       return absl::InvalidArgumentError("organize: the given box grid is empty");
     }
   } else {
-    const Aabb box = BoundingBox(space);
+    // BoundingBox(space), in parallel (min and max are exact in any order).
+    std::vector<Aabb> part(threads);
+    run_threads([&](int t) {
+      int64_t s0, s1;
+      range_of(t, &s0, &s1);
+      float lo[3], hi[3];
+      for (int a = 0; a < 3; ++a) lo[a] = std::numeric_limits<float>::infinity(), hi[a] = -lo[a];
+      for (int64_t s = s0; s < s1; ++s) {
+        for (int a = 0; a < 3; ++a) {
+          lo[a] = std::min(lo[a], pos[3 * s + a]);
+          hi[a] = std::max(hi[a], pos[3 * s + a]);
+        }
+      }
+      part[t] = {{lo[0], lo[1], lo[2]}, {hi[0], hi[1], hi[2]}};
+    });
+    Aabb box = part[0];
+    for (int t = 1; t < threads; ++t) {
+      for (int a = 0; a < 3; ++a) {
+        box.min[a] = std::min(box.min[a], part[t].min[a]);
+        box.max[a] = std::max(box.max[a], part[t].max[a]);
+      }
+    }
     double shift = 0;
     if (p.step_width_cm >= 0) {
       // Foot print at x_F = root_x(neutral) - foot offset. With the root at x = 0
@@ -103,197 +370,260 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
   }
   cs.swing_boxes = static_cast<int>(std::lround(cs.timing.swing_cm / g.box_cm));
   cs.dual_support_slices = static_cast<int>(std::lround(cs.timing.dual_support_cm / g.box_cm));
-  const int nboxes = g.BoxCount();
+  const int64_t nboxes = g.BoxCount();
 
-  // Index (§7 search): samples are counting-sorted by (box, yaw cell) with yaw
-  // cells of width w >= sqrt(3) * epsilon (stable: sample order within a key),
-  // then each run is sorted by pitch. RMS < epsilon implies |dy| < w, so a
-  // query visits the three yaw cells around its mirrored yaw; and since
-  // RMS >= |dp| / sqrt(3), it scans each run outwards from its pitch and stops
-  // on each side once |dp| / sqrt(3) exceeds the best offset so far. Entries
-  // carry their angles for locality.
+  // Box membership (§5) and the sibling's target box (§7): the mirrored
+  // lateral box of the sample's own position, the same vertical box,
+  // swing_boxes forward; -1 when that lies outside the grid.
   const double eps = cs.tolerance_rad;
   const double inv_box = 1.0 / g.box_cm;
   auto coord = [&](int axis, double v, int count) {
     return std::clamp(static_cast<int>(std::floor((v - g.min_cm[axis]) * inv_box)), 0, count - 1);
   };
-  float yaw_abs = 0;
-  for (int64_t s = 0; s < n; ++s) yaw_abs = std::max(yaw_abs, std::fabs(ang[3 * s + 1]));
-  double ycell = eps * std::sqrt(3.0) * (1 + 1e-6);
-  int yaw_cells = static_cast<int>(std::floor(2 * yaw_abs / ycell)) + 1;
-  constexpr int64_t kMaxKeys = int64_t{1} << 22;  // keeps the histograms small
-  while (static_cast<int64_t>(yaw_cells) * nboxes > kMaxKeys && yaw_cells > 1) {
-    ycell *= 1.5;  // coarser cells stay correct: the scan covers more than the window
-    yaw_cells = static_cast<int>(std::floor(2 * yaw_abs / ycell)) + 1;
-  }
-  const double inv_ycell = 1.0 / ycell;
-  // Yaw cells cover [-yaw_abs, yaw_abs], the mirrored range included.
-  auto yaw_cell = [&](double yaw) {
-    return std::clamp(static_cast<int>((yaw + yaw_abs) * inv_ycell), 0, yaw_cells - 1);
+  auto boxes_of = [&](const float* pq, int64_t* box, int64_t* target) {
+    const int ix = coord(0, pq[0] + g.shift_x_cm, g.nx), iy = coord(1, pq[1], g.ny), iz = coord(2, pq[2], g.nz);
+    *box = g.Index(ix, iy, iz);
+    *target = -1;
+    const int tz = iz + cs.swing_boxes;
+    if (tz < 0 || tz >= g.nz) return;
+    const double xm = -(pq[0] + g.shift_x_cm);
+    const int ixm = static_cast<int>(std::floor((xm - g.min_cm.x) * inv_box));
+    if (ixm < 0 || ixm >= g.nx) return;
+    *target = g.Index(ixm, iy, tz);
   };
-  const int64_t nkeys = static_cast<int64_t>(nboxes) * yaw_cells;
-  std::vector<uint32_t> key(n);
-  std::atomic<bool> cancelled{false};
-  // Parallel counting sort: per-thread histograms over contiguous sample
-  // ranges, then offsets in (key, thread) order keep the result stable.
-  const int64_t per = (n + threads - 1) / threads;
-  std::vector<std::vector<uint32_t>> hist(threads);
-  auto run_threads = [&](auto&& fn) {
-    std::vector<std::thread> pool;
-    for (int t = 0; t < threads; ++t) pool.emplace_back([&, t] { fn(t); });
-    for (auto& th : pool) th.join();
-  };
+
+  // Pass 1: per thread, the samples per box and the queries per target box.
+  // hist[t][0][b]: samples of thread t in box b; hist[t][1][b]: its queries into b.
+  std::vector<uint32_t> hist(static_cast<size_t>(threads) * 2 * nboxes);
+  auto hist_of = [&](int t, int kind) { return hist.data() + (static_cast<size_t>(t) * 2 + kind) * nboxes; };
   run_threads([&](int t) {
-    hist[t].assign(nkeys, 0);
-    const int64_t s0 = t * per, s1 = std::min(n, s0 + per);
+    int64_t s0, s1;
+    range_of(t, &s0, &s1);
+    uint32_t* in_box = hist_of(t, 0);
+    uint32_t* queries = hist_of(t, 1);
     for (int64_t s = s0; s < s1; ++s) {
       if ((s & 0xffff) == 0 && p.control.IsCancelled()) return;
-      const int box = g.Index(coord(0, pos[3 * s] + g.shift_x_cm, g.nx), coord(1, pos[3 * s + 1], g.ny),
-                              coord(2, pos[3 * s + 2], g.nz));
-      const uint32_t k = static_cast<uint32_t>(static_cast<int64_t>(box) * yaw_cells + yaw_cell(ang[3 * s + 1]));
-      key[s] = k;
-      ++hist[t][k];
+      int64_t b, tb;
+      boxes_of(pos + 3 * s, &b, &tb);
+      ++in_box[b];
+      if (tb >= 0) ++queries[tb];
     }
   });
   if (p.control.IsCancelled()) return absl::CancelledError("organize: cancelled");
-  std::vector<uint32_t> key_start(nkeys + 1, 0);
+
+  // Target boxes that are non-empty and queried. Their entries (A) and the
+  // queries into them (Q) are laid out box by box, thread by thread: in
+  // ascending sample order within a box. hist becomes the write cursors
+  // (kNoSample: not kept).
+  std::vector<uint32_t> targets;  // box index of each target, ascending
+  std::vector<uint64_t> a_start{0}, q_start{0};
   {
-    uint32_t run = 0;
-    for (int64_t k = 0; k < nkeys; ++k) {
-      key_start[k] = run;
+    uint64_t a = 0, q = 0;
+    for (int64_t b = 0; b < nboxes; ++b) {
+      uint64_t in_box = 0, queries = 0;
+      for (int t = 0; t < threads; ++t) in_box += hist_of(t, 0)[b], queries += hist_of(t, 1)[b];
+      const bool kept = in_box > 0 && queries > 0;
       for (int t = 0; t < threads; ++t) {
-        const uint32_t c = hist[t][k];
-        hist[t][k] = run;  // becomes this thread's write cursor for key k
-        run += c;
+        uint32_t& ca = hist_of(t, 0)[b];
+        uint32_t& cq = hist_of(t, 1)[b];
+        const uint32_t na = ca, nq = cq;
+        ca = kept ? static_cast<uint32_t>(a) : kNoSample;
+        cq = kept ? static_cast<uint32_t>(q) : kNoSample;
+        if (kept) a += na, q += nq;
+      }
+      if (kept) {
+        targets.push_back(static_cast<uint32_t>(b));
+        a_start.push_back(a);
+        q_start.push_back(q);
       }
     }
-    key_start[nkeys] = run;
   }
-  struct Entry {
-    float pitch, yaw, roll;
-    uint32_t sample;
-  };
-  std::vector<Entry> sorted(n);
+  const size_t n_targets = targets.size();
+  const uint64_t n_entries = a_start.back(), n_queries = q_start.back();
+
+  // Pass 2: scatter angles into A and Q; the visual summary per box on the way.
+  ScratchArray<Entry> entries(n_entries), queries(n_queries);
+  std::vector<float> box_best(static_cast<size_t>(threads) * nboxes, std::numeric_limits<float>::infinity());
   run_threads([&](int t) {
-    const int64_t s0 = t * per, s1 = std::min(n, s0 + per);
+    int64_t s0, s1;
+    range_of(t, &s0, &s1);
+    uint32_t* ca = hist_of(t, 0);
+    uint32_t* cq = hist_of(t, 1);
+    float* best = box_best.data() + static_cast<size_t>(t) * nboxes;
     for (int64_t s = s0; s < s1; ++s) {
       if ((s & 0xffff) == 0 && p.control.IsCancelled()) return;
-      sorted[hist[t][key[s]]++] = {ang[3 * s], ang[3 * s + 1], ang[3 * s + 2], static_cast<uint32_t>(s)};
+      int64_t b, tb;
+      boxes_of(pos + 3 * s, &b, &tb);
+      const Entry e{ang[3 * s], ang[3 * s + 1], ang[3 * s + 2], static_cast<uint32_t>(s)};
+      best[b] = std::min(best[b], e.pitch * e.pitch + e.yaw * e.yaw + e.roll * e.roll);
+      if (ca[b] != kNoSample) entries[ca[b]++] = e;
+      if (tb >= 0 && cq[tb] != kNoSample) queries[cq[tb]++] = e;
     }
   });
-  hist.clear();
-  std::vector<uint32_t>().swap(key);
+  std::vector<uint32_t>().swap(hist);
   if (p.control.IsCancelled()) return absl::CancelledError("organize: cancelled");
-  ParallelFor(threads, nkeys, 16, p.control, &cancelled, [&](int64_t k0, int64_t k1) {
-    for (int64_t k = k0; k < k1; ++k) {
-      std::sort(sorted.begin() + key_start[k], sorted.begin() + key_start[k + 1], [](const Entry& x, const Entry& y) {
-        return x.pitch < y.pitch || (x.pitch == y.pitch && x.sample < y.sample);
-      });
-    }
-  });
-  if (cancelled) return absl::CancelledError("organize: cancelled");
-
   // Visual summary: smallest RMS orientation change from neutral per box.
   cs.box_min_rms_rad.assign(nboxes, std::numeric_limits<float>::quiet_NaN());
-  for (int b = 0; b < nboxes; ++b) {
-    const uint32_t i0 = key_start[static_cast<int64_t>(b) * yaw_cells];
-    const uint32_t i1 = key_start[static_cast<int64_t>(b + 1) * yaw_cells];
-    float best = std::numeric_limits<float>::infinity();
-    for (uint32_t i = i0; i < i1; ++i) {
-      const Entry& e = sorted[i];
-      best = std::min(best, e.pitch * e.pitch + e.yaw * e.yaw + e.roll * e.roll);
-    }
-    if (i1 > i0) cs.box_min_rms_rad[b] = std::sqrt(best / 3.0f);
+  for (int64_t b = 0; b < nboxes; ++b) {
+    float best = box_best[b];
+    for (int t = 1; t < threads; ++t) best = std::min(best, box_best[static_cast<size_t>(t) * nboxes + b]);
+    if (best != std::numeric_limits<float>::infinity()) cs.box_min_rms_rad[b] = std::sqrt(best / 3.0f);
   }
+  std::vector<float>().swap(box_best);
 
-  // Sibling search (§7): target box = mirrored lateral box, same vertical box,
-  // swing_boxes forward; nearest mirrored orientation under epsilon wins (ties:
-  // the lower sample index).
-  // Queries run per source box: all its samples share one target box, so the
-  // target's entries stay in cache. Found pairs are collected per source box
-  // and merged in sample order afterwards (deterministic for any thread count).
-  struct Found {
-    uint32_t sample, sibling;
-    float rms;
-  };
-  std::vector<std::vector<Found>> found(nboxes);
-  std::atomic<int64_t> progress_done{0};
-  ParallelFor(threads, nboxes, 16, p.control, &cancelled, [&](int64_t b0, int64_t b1) {
-    int64_t done_here = 0;
-    for (int64_t bs = b0; bs < b1; ++bs) {
-      const uint32_t i0 = key_start[bs * yaw_cells], i1 = key_start[(bs + 1) * yaw_cells];
-      done_here += i1 - i0;
-      if (i0 == i1) continue;
-      const int iy = static_cast<int>((bs / g.nx) % g.ny);
-      const int iz = static_cast<int>(bs / (static_cast<int64_t>(g.nx) * g.ny)) + cs.swing_boxes;
-      if (iz < 0 || iz >= g.nz) continue;
-      for (uint32_t i = i0; i < i1; ++i) {
-        const Entry& q = sorted[i];
-        const float* pq = pos + 3 * static_cast<size_t>(q.sample);
-        // The mirrored lateral box of this sample's own position (§7).
-        const double xm = -(pq[0] + g.shift_x_cm);
-        const int ixm = static_cast<int>(std::floor((xm - g.min_cm.x) * inv_box));
-        if (ixm < 0 || ixm >= g.nx) continue;
-        const int64_t b = g.Index(ixm, iy, iz);
-        const float* a = &q.pitch;
-        double best = eps;
-        uint32_t best_s = kNoSample;
-        auto consider = [&](const Entry& e) {
-          const double d = MirroredRmsOffset(a, &e.pitch);
-          if (d < best || (d == best && best_s != kNoSample && e.sample < best_s)) {
-            best = d;
-            best_s = e.sample;
-          }
-        };
-        constexpr double kInvSqrt3 = 0.57735026918962576;
-        const int yc = yaw_cell(-a[1]);
-        for (int yi = std::max(0, yc - 1); yi <= std::min(yaw_cells - 1, yc + 1); ++yi) {
-          const Entry* lo = sorted.data() + key_start[b * yaw_cells + yi];
-          const Entry* hi = sorted.data() + key_start[b * yaw_cells + yi + 1];
-          const Entry* mid = std::lower_bound(lo, hi, a[0], [](const Entry& e, float v) { return e.pitch < v; });
-          // Outward scan; a side stops once |dp| / sqrt(3) > best (nothing as close beyond).
-          const Entry* up = mid;
-          const Entry* down = mid;
-          bool up_open = up != hi, down_open = down != lo;
-          while (up_open || down_open) {
-            if (up_open) {
-              if ((up->pitch - a[0]) * kInvSqrt3 > best) {
-                up_open = false;
-              } else {
-                consider(*up);
-                up_open = ++up != hi;
-              }
-            }
-            if (down_open) {
-              const Entry& e = *(down - 1);
-              if ((a[0] - e.pitch) * kInvSqrt3 > best) {
-                down_open = false;
-              } else {
-                consider(e);
-                down_open = --down != lo;
-              }
-            }
+  // Sibling search (§7), per target box: its entries are indexed by an
+  // orientation grid (cells of a fraction of the search radius R = sqrt(3)
+  // eps, since RMS < eps means dp^2 + dy^2 + dr^2 < 3 eps^2), and each query
+  // scans only the (yaw, roll) columns within R of its mirrored orientation
+  // and, in each, the pitch cells within the rest of the radius. The scan
+  // keeps the smallest float sum of squares (nearest column first, shrinking
+  // the radius); a second scan applies the exact double rule (nearest
+  // MirroredRmsOffset below eps, ties: the lower sample index) to the
+  // candidates within a relative 1e-5 of that minimum, so the choice is the
+  // exhaustive search's. Found pairs overwrite the query slots in order.
+  constexpr double kCellsPerRadius = 2.0;
+  const double r2_eps = 3.0 * eps * eps;
+  const double cell = std::sqrt(r2_eps) / kCellsPerRadius;
+  std::vector<uint32_t> found_count(n_targets, 0);
+  size_t max_entries = 0;
+  for (size_t k = 0; k < n_targets; ++k) max_entries = std::max<size_t>(max_entries, a_start[k + 1] - a_start[k]);
+  // Largest boxes first, for balance.
+  std::vector<uint32_t> order(n_targets);
+  std::iota(order.begin(), order.end(), 0u);
+  std::sort(order.begin(), order.end(), [&](uint32_t x, uint32_t y) {
+    const uint64_t wx = (a_start[x + 1] - a_start[x]) + (q_start[x + 1] - q_start[x]);
+    const uint64_t wy = (a_start[y + 1] - a_start[y]) + (q_start[y + 1] - q_start[y]);
+    return wx > wy || (wx == wy && x < y);
+  });
+  std::atomic<size_t> next_target{0};
+  std::atomic<uint64_t> queries_done{0};
+  std::atomic<bool> cancelled{false};
+  run_threads([&](int) {
+    TargetIndex ix;
+    ix.Reserve(max_entries, CellBudget(max_entries));
+    for (size_t o = next_target.fetch_add(1); o < n_targets; o = next_target.fetch_add(1)) {
+      if (cancelled.load(std::memory_order_relaxed)) return;
+      if (p.control.IsCancelled()) {
+        cancelled = true;
+        return;
+      }
+      const size_t k = order[o];
+      BuildTargetIndex(entries.data() + a_start[k], a_start[k + 1] - a_start[k], cell, &ix);
+      const int np = ix.pitch.n, nr = ix.roll.n;
+      const uint32_t* start = ix.cell_start.data();
+      Entry* q_begin = queries.data() + q_start[k];
+      const size_t nq = q_start[k + 1] - q_start[k];
+      uint32_t found = 0;
+      // Calls visit(j0, j1) for the pitch runs of every column within radius^2 r2 of (qp, qy, qr).
+      auto for_each_run = [&](double qp, double qy, double qr, double r2, auto&& visit) {
+        const double radius = std::sqrt(r2) + 1e-9;
+        int y0, y1, r0, r1;
+        ix.yaw.Range(qy - radius, qy + radius, &y0, &y1);
+        ix.roll.Range(qr - radius, qr + radius, &r0, &r1);
+        for (int cy = y0; cy <= y1; ++cy) {
+          const double dy2 = ix.yaw.Dist2(qy, cy);
+          if (dy2 > r2) continue;
+          for (int cr = r0; cr <= r1; ++cr) {
+            const double d2 = dy2 + ix.roll.Dist2(qr, cr);
+            if (d2 > r2) continue;
+            const double h = std::sqrt(r2 - d2) + 1e-9;
+            int p0, p1;
+            ix.pitch.Range(qp - h, qp + h, &p0, &p1);
+            if (p0 > p1) continue;
+            const size_t col = (static_cast<size_t>(cy) * nr + cr) * np;
+            const uint32_t j0 = start[col + p0], j1 = start[col + p1 + 1];
+            if (j0 < j1) r2 = visit(j0, j1, r2);
           }
         }
-        if (best_s != kNoSample) found[bs].push_back({q.sample, best_s, static_cast<float>(best)});
+      };
+      for (size_t i = 0; i < nq; ++i) {
+        const Entry q = q_begin[i];
+        // The mirrored orientation: pitch as is, yaw and roll negated (exact in float).
+        const float qp = q.pitch, qy = -q.yaw, qr = -q.roll;
+        float min_f = std::numeric_limits<float>::infinity();
+        for_each_run(qp, qy, qr, r2_eps * (1 + 2e-5), [&](uint32_t j0, uint32_t j1, double r2) {
+          min_f = MinSquares(ix, j0, j1, qp, qy, qr, min_f);
+          return std::min(r2, static_cast<double>(min_f) * (1 + 2e-5) + 1e-30);
+        });
+        if (!(static_cast<double>(min_f) <= r2_eps * (1 + 1e-5))) continue;
+        const double keep = static_cast<double>(min_f) * (1 + 1e-5) + 1e-30;
+        const float a[3] = {q.pitch, q.yaw, q.roll};
+        double best = eps;
+        uint32_t best_s = kNoSample;
+        for_each_run(qp, qy, qr, std::min(r2_eps * (1 + 2e-5), static_cast<double>(min_f) * (1 + 2e-5) + 1e-30),
+                     [&](uint32_t j0, uint32_t j1, double r2) {
+                       for (uint32_t j = j0; j < j1; ++j) {
+                         const float dp = ix.p[j] - qp, dy = ix.y[j] - qy, dr = ix.r[j] - qr;
+                         if (!(static_cast<double>(dp * dp + dy * dy + dr * dr) <= keep)) continue;
+                         const float b[3] = {ix.p[j], ix.y[j], ix.r[j]};
+                         const double d = MirroredRmsOffset(a, b);
+                         if (d < best || (d == best && best_s != kNoSample && ix.s[j] < best_s)) {
+                           best = d;
+                           best_s = ix.s[j];
+                         }
+                       }
+                       return r2;
+                     });
+        if (best_s == kNoSample) continue;
+        const Found f{q.sample, best_s, static_cast<float>(best), 0};
+        std::memcpy(q_begin + found++, &f, sizeof f);  // slot <= i: already read
+      }
+      found_count[k] = found;
+      const uint64_t done = queries_done.fetch_add(nq) + nq;
+      if (p.control.on_progress && n_queries > 0) {
+        p.control.on_progress(static_cast<double>(done) / static_cast<double>(n_queries));
       }
     }
-    const int64_t done = progress_done.fetch_add(done_here) + done_here;
-    if (p.control.on_progress) p.control.on_progress(static_cast<double>(done) / static_cast<double>(n));
   });
   if (cancelled || p.control.IsCancelled()) return absl::CancelledError("organize: cancelled");
+  std::vector<uint32_t>().swap(targets);
+
+  // Found pairs into sample order: an LSD radix sort in two passes of `half`
+  // bits each (sample < n < 2^32); the first pass reads the query slots.
+  uint64_t m = 0;
+  for (size_t k = 0; k < n_targets; ++k) m += found_count[k];
   {
-    std::vector<Found> all;
-    for (auto& f : found) all.insert(all.end(), f.begin(), f.end());
-    std::vector<std::vector<Found>>().swap(found);
-    std::sort(all.begin(), all.end(), [](const Found& x, const Found& y) { return x.sample < y.sample; });
-    cs.samples.reserve(all.size());
-    cs.siblings.reserve(all.size());
-    cs.sibling_rms_rad.reserve(all.size());
-    for (const Found& f : all) {
-      cs.samples.push_back(f.sample);
-      cs.siblings.push_back(f.sibling);
-      cs.sibling_rms_rad.push_back(f.rms);
+    int bits = 1;
+    while (bits < 32 && (uint64_t{1} << bits) < static_cast<uint64_t>(n)) ++bits;
+    const int half = (bits + 1) / 2;
+    const uint32_t mask = (uint32_t{1} << half) - 1;
+    std::vector<uint32_t> count(size_t{1} << half);
+    auto read_found = [&](auto&& fn) {
+      for (size_t k = 0; k < n_targets; ++k) {
+        const Entry* slots = queries.data() + q_start[k];
+        for (uint32_t i = 0; i < found_count[k]; ++i) {
+          Found f;
+          std::memcpy(&f, slots + i, sizeof f);
+          fn(f);
+        }
+      }
+    };
+    read_found([&](const Found& f) { ++count[f.sample & mask]; });
+    uint32_t run = 0;
+    for (uint32_t& c : count) {
+      const uint32_t x = c;
+      c = run;
+      run += x;
+    }
+    ScratchArray<Found> low(m);
+    read_found([&](const Found& f) { low[count[f.sample & mask]++] = f; });
+    std::fill(count.begin(), count.end(), 0u);
+    for (uint64_t i = 0; i < m; ++i) ++count[low[i].sample >> half];
+    run = 0;
+    for (uint32_t& c : count) {
+      const uint32_t x = c;
+      c = run;
+      run += x;
+    }
+    ResizeAdvised(cs.samples, m);
+    ResizeAdvised(cs.siblings, m);
+    ResizeAdvised(cs.sibling_rms_rad, m);
+    for (uint64_t i = 0; i < m; ++i) {
+      const Found& f = low[i];
+      const uint32_t at = count[f.sample >> half]++;
+      cs.samples[at] = f.sample;
+      cs.siblings[at] = f.sibling;
+      cs.sibling_rms_rad[at] = f.rms;
     }
   }
   if (cs.samples.empty()) {
