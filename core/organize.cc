@@ -143,20 +143,21 @@ struct CellAxis {
   double lo = 0, c = 1, inv_c = 1;
   int n = 1;
   // The cell of an angle; monotone in v, so a value range maps to a cell range.
+  // (Truncation is floor for the non-negative values it sees.)
   int Cell(double v) const {
-    const double f = std::floor((v - lo) * inv_c);
+    const double f = (v - lo) * inv_c;
     if (!(f >= 0)) return 0;  // also NaN
     return f >= n - 1 ? n - 1 : static_cast<int>(f);
   }
   // Cells overlapping [v0, v1] (empty when first > last).
   void Range(double v0, double v1, int* first, int* last) const {
-    const double f0 = std::floor((v0 - lo) * inv_c), f1 = std::floor((v1 - lo) * inv_c);
-    if (!(f1 >= 0) || !(f0 <= n - 1)) {
+    const double f0 = (v0 - lo) * inv_c, f1 = (v1 - lo) * inv_c;
+    if (!(f1 >= 0) || !(f0 < n)) {
       *first = 1;
       *last = 0;
       return;
     }
-    *first = f0 <= 0 ? 0 : static_cast<int>(f0);
+    *first = f0 < 0 ? 0 : static_cast<int>(f0);
     *last = f1 >= n - 1 ? n - 1 : static_cast<int>(f1);
   }
   // Squared distance from v to cell k's interval (0 inside), slightly under.
@@ -176,8 +177,15 @@ struct TargetIndex {
   std::vector<uint32_t> s;
   std::vector<uint32_t> cell_of;     // (m) cell of each entry, in box order
   std::vector<uint32_t> cell_start;  // (cells + 1)
+  // The box's queries in cell order of their mirrored orientations, so that
+  // consecutive queries read neighbouring cells.
+  std::vector<Entry> queries;
+  std::vector<uint32_t> query_cell, query_start;
 
-  void Reserve(size_t max_entries, size_t max_cells) {
+  void Reserve(size_t max_entries, size_t max_cells, size_t max_queries) {
+    queries.resize(max_queries);
+    query_cell.resize(max_queries);
+    query_start.resize(max_cells + 1);
     p.resize(max_entries);
     y.resize(max_entries);
     r.resize(max_entries);
@@ -246,6 +254,23 @@ void BuildTargetIndex(const Entry* e, size_t m, double cell, TargetIndex* ix) {
   start[0] = 0;
 }
 
+// Orders the box's queries by the cell of their mirrored orientation (pitch,
+// -yaw, -roll) into ix->queries.
+void SortQueries(const Entry* q, size_t nq, TargetIndex* ix) {
+  const int np = ix->pitch.n, nr = ix->roll.n;
+  const size_t cells = static_cast<size_t>(ix->yaw.n) * nr * np;
+  uint32_t* start = ix->query_start.data();
+  std::fill(start, start + cells + 1, 0u);
+  for (size_t i = 0; i < nq; ++i) {
+    const uint32_t k = static_cast<uint32_t>(
+        (static_cast<size_t>(ix->yaw.Cell(-q[i].yaw)) * nr + ix->roll.Cell(-q[i].roll)) * np + ix->pitch.Cell(q[i].pitch));
+    ix->query_cell[i] = k;
+    ++start[k + 1];
+  }
+  for (size_t k = 0; k < cells; ++k) start[k + 1] += start[k];
+  for (size_t i = 0; i < nq; ++i) ix->queries[start[ix->query_cell[i]]++] = q[i];
+}
+
 // Smallest float sum of squares (dp^2 + dy^2 + dr^2) from (qp, qy, qr) over
 // entries [j0, j1), folded into m.
 inline float MinSquares(const TargetIndex& ix, uint32_t j0, uint32_t j1, float qp, float qy, float qr, float m) {
@@ -275,6 +300,36 @@ inline float MinSquares(const TargetIndex& ix, uint32_t j0, uint32_t j1, float q
     m = x < m ? x : m;
   }
   return m;
+}
+
+// Calls fn(j) for the entries j in [j0, j1) whose float sum of squares from
+// (qp, qy, qr) is <= keep.
+template <typename Fn>
+inline void ForEachWithin(const TargetIndex& ix, uint32_t j0, uint32_t j1, float qp, float qy, float qr, float keep,
+                          Fn&& fn) {
+  const float* p = ix.p.data();
+  const float* y = ix.y.data();
+  const float* r = ix.r.data();
+  uint32_t j = j0;
+#if defined(__SSE2__)
+  const __m128 vp = _mm_set1_ps(qp), vy = _mm_set1_ps(qy), vr = _mm_set1_ps(qr), vk = _mm_set1_ps(keep);
+  for (; j + 4 <= j1; j += 4) {
+    const __m128 dp = _mm_sub_ps(_mm_loadu_ps(p + j), vp);
+    const __m128 dy = _mm_sub_ps(_mm_loadu_ps(y + j), vy);
+    const __m128 dr = _mm_sub_ps(_mm_loadu_ps(r + j), vr);
+    const __m128 x = _mm_add_ps(_mm_add_ps(_mm_mul_ps(dp, dp), _mm_mul_ps(dy, dy)), _mm_mul_ps(dr, dr));
+    int mask = _mm_movemask_ps(_mm_cmple_ps(x, vk));
+    while (mask) {
+      const int lane = __builtin_ctz(static_cast<unsigned>(mask));
+      fn(j + lane);
+      mask &= mask - 1;
+    }
+  }
+#endif
+  for (; j < j1; ++j) {
+    const float dp = p[j] - qp, dy = y[j] - qy, dr = r[j] - qr;
+    if (dp * dp + dy * dy + dr * dr <= keep) fn(j);
+  }
 }
 
 }  // namespace
@@ -377,8 +432,14 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
   // swing_boxes forward; -1 when that lies outside the grid.
   const double eps = cs.tolerance_rad;
   const double inv_box = 1.0 / g.box_cm;
+  // floor((v - min) * inv_box) clamped into [0, count): truncation is floor
+  // once the value is known to be non-negative (std::floor is a libm call
+  // without SSE4.1, and this runs twice per sample).
+  const double min_cm[3] = {g.min_cm.x, g.min_cm.y, g.min_cm.z};
   auto coord = [&](int axis, double v, int count) {
-    return std::clamp(static_cast<int>(std::floor((v - g.min_cm[axis]) * inv_box)), 0, count - 1);
+    const double f = (v - min_cm[axis]) * inv_box;
+    if (!(f >= 0)) return 0;  // also NaN
+    return f >= count ? count - 1 : static_cast<int>(f);
   };
   auto boxes_of = [&](const float* pq, int64_t* box, int64_t* target) {
     const int ix = coord(0, pq[0] + g.shift_x_cm, g.nx), iy = coord(1, pq[1], g.ny), iz = coord(2, pq[2], g.nz);
@@ -387,9 +448,9 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
     const int tz = iz + cs.swing_boxes;
     if (tz < 0 || tz >= g.nz) return;
     const double xm = -(pq[0] + g.shift_x_cm);
-    const int ixm = static_cast<int>(std::floor((xm - g.min_cm.x) * inv_box));
-    if (ixm < 0 || ixm >= g.nx) return;
-    *target = g.Index(ixm, iy, tz);
+    const double fm = (xm - min_cm[0]) * inv_box;
+    if (!(fm >= 0) || fm >= g.nx) return;
+    *target = g.Index(static_cast<int>(fm), iy, tz);
   };
 
   // Pass 1: per thread, the samples per box and the queries per target box.
@@ -481,12 +542,15 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
   // MirroredRmsOffset below eps, ties: the lower sample index) to the
   // candidates within a relative 1e-5 of that minimum, so the choice is the
   // exhaustive search's. Found pairs overwrite the query slots in order.
-  constexpr double kCellsPerRadius = 2.0;
+  constexpr double kCellsPerRadius = 1.0;
   const double r2_eps = 3.0 * eps * eps;
   const double cell = std::sqrt(r2_eps) / kCellsPerRadius;
   std::vector<uint32_t> found_count(n_targets, 0);
-  size_t max_entries = 0;
-  for (size_t k = 0; k < n_targets; ++k) max_entries = std::max<size_t>(max_entries, a_start[k + 1] - a_start[k]);
+  size_t max_entries = 0, max_queries = 0;
+  for (size_t k = 0; k < n_targets; ++k) {
+    max_entries = std::max<size_t>(max_entries, a_start[k + 1] - a_start[k]);
+    max_queries = std::max<size_t>(max_queries, q_start[k + 1] - q_start[k]);
+  }
   // Largest boxes first, for balance.
   std::vector<uint32_t> order(n_targets);
   std::iota(order.begin(), order.end(), 0u);
@@ -500,7 +564,7 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
   std::atomic<bool> cancelled{false};
   run_threads([&](int) {
     TargetIndex ix;
-    ix.Reserve(max_entries, CellBudget(max_entries));
+    ix.Reserve(max_entries, CellBudget(max_entries), max_queries);
     for (size_t o = next_target.fetch_add(1); o < n_targets; o = next_target.fetch_add(1)) {
       if (cancelled.load(std::memory_order_relaxed)) return;
       if (p.control.IsCancelled()) {
@@ -536,8 +600,9 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
           }
         }
       };
+      SortQueries(q_begin, nq, &ix);
       for (size_t i = 0; i < nq; ++i) {
-        const Entry q = q_begin[i];
+        const Entry q = ix.queries[i];
         // The mirrored orientation: pitch as is, yaw and roll negated (exact in float).
         const float qp = q.pitch, qy = -q.yaw, qr = -q.roll;
         float min_f = std::numeric_limits<float>::infinity();
@@ -546,27 +611,27 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
           return std::min(r2, static_cast<double>(min_f) * (1 + 2e-5) + 1e-30);
         });
         if (!(static_cast<double>(min_f) <= r2_eps * (1 + 1e-5))) continue;
-        const double keep = static_cast<double>(min_f) * (1 + 1e-5) + 1e-30;
+        // A float at or above min_f (1 + 1e-5) + 1e-30: a superset of the candidates is harmless.
+        const float keep = std::nextafter(static_cast<float>(static_cast<double>(min_f) * (1 + 1e-5) + 1e-30),
+                                          std::numeric_limits<float>::infinity());
         const float a[3] = {q.pitch, q.yaw, q.roll};
         double best = eps;
         uint32_t best_s = kNoSample;
         for_each_run(qp, qy, qr, std::min(r2_eps * (1 + 2e-5), static_cast<double>(min_f) * (1 + 2e-5) + 1e-30),
                      [&](uint32_t j0, uint32_t j1, double r2) {
-                       for (uint32_t j = j0; j < j1; ++j) {
-                         const float dp = ix.p[j] - qp, dy = ix.y[j] - qy, dr = ix.r[j] - qr;
-                         if (!(static_cast<double>(dp * dp + dy * dy + dr * dr) <= keep)) continue;
+                       ForEachWithin(ix, j0, j1, qp, qy, qr, keep, [&](uint32_t j) {
                          const float b[3] = {ix.p[j], ix.y[j], ix.r[j]};
                          const double d = MirroredRmsOffset(a, b);
                          if (d < best || (d == best && best_s != kNoSample && ix.s[j] < best_s)) {
                            best = d;
                            best_s = ix.s[j];
                          }
-                       }
+                       });
                        return r2;
                      });
         if (best_s == kNoSample) continue;
         const Found f{q.sample, best_s, static_cast<float>(best), 0};
-        std::memcpy(q_begin + found++, &f, sizeof f);  // slot <= i: already read
+        std::memcpy(q_begin + found++, &f, sizeof f);  // the queries were copied out
       }
       found_count[k] = found;
       const uint64_t done = queries_done.fetch_add(nq) + nq;
