@@ -58,16 +58,26 @@ namespace {
 
 constexpr uintptr_t kHugePage = uintptr_t{2} << 20;
 
-// Asks the kernel to back [p, p + bytes) with transparent huge pages before it
-// is first touched (only the 2 MiB-aligned interior can be). A first touch of
-// a fresh 4 KiB page costs about 15 us on this project's VMs, so a stage that
-// writes hundreds of MB of new memory spends more time in page faults than in
-// its own work without this. Best effort: a no-op where unsupported.
-void AdviseHugePages(void* p, size_t bytes) {
-#if defined(__linux__) && defined(MADV_HUGEPAGE)
-  const uintptr_t begin = (reinterpret_cast<uintptr_t>(p) + kHugePage - 1) & ~(kHugePage - 1);
-  const uintptr_t end = (reinterpret_cast<uintptr_t>(p) + bytes) & ~(kHugePage - 1);
-  if (end > begin) madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
+// Asks the kernel to back [p, p + bytes) with transparent huge pages (only
+// the 2 MiB-aligned interior can be) and to map all of it now, in one call.
+// A page fault costs about 15 us on this project's VMs (a trap per 4 KiB
+// page), so first-touching the stage's few hundred MB of new memory page by
+// page costs more than the stage's own work; populating in the kernel is
+// about 14x cheaper, and huge pages cut the count 512-fold. Best effort: a
+// no-op where unsupported (MADV_POPULATE_WRITE needs Linux 5.14).
+void PrepareMemory(void* p, size_t bytes) {
+#if defined(__linux__)
+  if (bytes == 0) return;
+  const uintptr_t a = reinterpret_cast<uintptr_t>(p);
+#if defined(MADV_HUGEPAGE)
+  const uintptr_t huge_begin = (a + kHugePage - 1) & ~(kHugePage - 1);
+  const uintptr_t huge_end = (a + bytes) & ~(kHugePage - 1);
+  if (huge_end > huge_begin) madvise(reinterpret_cast<void*>(huge_begin), huge_end - huge_begin, MADV_HUGEPAGE);
+#endif
+  constexpr int kPopulateWrite = 23;  // MADV_POPULATE_WRITE, absent from older headers
+  constexpr uintptr_t kPage = 4096;
+  const uintptr_t begin = a & ~(kPage - 1), end = (a + bytes + kPage - 1) & ~(kPage - 1);
+  if (bytes >= 16 * kPage) madvise(reinterpret_cast<void*>(begin), end - begin, kPopulateWrite);
 #else
   (void)p;
   (void)bytes;
@@ -86,7 +96,7 @@ class ScratchArray {
     void* m = mmap(nullptr, bytes_, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
     if (m != MAP_FAILED) {
       mapped_ = true;
-      AdviseHugePages(m, bytes_);
+      PrepareMemory(m, bytes_);
       data_ = static_cast<T*>(m);
       return;
     }
@@ -115,14 +125,13 @@ class ScratchArray {
   bool mapped_ = false;
 };
 
-// Sizes a std::vector to n value-initialised elements with its buffer advised
-// for huge pages first.
+// Sizes a std::vector to n copies of value, its buffer prepared first.
 template <typename T>
-void ResizeAdvised(std::vector<T>& v, size_t n) {
+void AssignPrepared(std::vector<T>& v, size_t n, T value = T{}) {
   v.clear();
   v.reserve(n);
-  AdviseHugePages(v.data(), n * sizeof(T));
-  v.resize(n);
+  PrepareMemory(v.data(), n * sizeof(T));
+  v.assign(n, value);
 }
 
 // A sample's angles and index: one 16-byte record of the box-ordered arrays.
@@ -130,12 +139,15 @@ struct Entry {
   float pitch, yaw, roll;
   uint32_t sample;
 };
-// A found pair, written over the query's own Entry slot once it is read.
+// A found pair, written over a query slot once the box's queries are copied
+// out; `slice` is the sample's forward box, with kBack set when it is in the
+// back data.
 struct Found {
   uint32_t sample, sibling;
   float rms;
-  uint32_t unused;
+  uint32_t slice;
 };
+constexpr uint32_t kBack = uint32_t{1} << 31;
 static_assert(sizeof(Entry) == sizeof(Found));
 
 // One axis of a target box's orientation grid: cells of width c from lo.
@@ -524,7 +536,7 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
   std::vector<uint32_t>().swap(hist);
   if (p.control.IsCancelled()) return absl::CancelledError("organize: cancelled");
   // Visual summary: smallest RMS orientation change from neutral per box.
-  cs.box_min_rms_rad.assign(nboxes, std::numeric_limits<float>::quiet_NaN());
+  AssignPrepared(cs.box_min_rms_rad, nboxes, std::numeric_limits<float>::quiet_NaN());
   for (int64_t b = 0; b < nboxes; ++b) {
     float best = box_best[b];
     for (int t = 1; t < threads; ++t) best = std::min(best, box_best[static_cast<size_t>(t) * nboxes + b]);
@@ -542,6 +554,8 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
   // MirroredRmsOffset below eps, ties: the lower sample index) to the
   // candidates within a relative 1e-5 of that minimum, so the choice is the
   // exhaustive search's. Found pairs overwrite the query slots in order.
+  // Back data: at least L behind the front of the space.
+  const double back_limit = g.max_cm.z - cs.timing.step_length_cm;
   constexpr double kCellsPerRadius = 1.0;
   const double r2_eps = 3.0 * eps * eps;
   const double cell = std::sqrt(r2_eps) / kCellsPerRadius;
@@ -630,7 +644,9 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
                        return r2;
                      });
         if (best_s == kNoSample) continue;
-        const Found f{q.sample, best_s, static_cast<float>(best), 0};
+        const double z = pos[3 * static_cast<size_t>(q.sample) + 2];
+        const Found f{q.sample, best_s, static_cast<float>(best),
+                      static_cast<uint32_t>(g.Coord(2, z)) | (z <= back_limit ? kBack : 0u)};
         std::memcpy(q_begin + found++, &f, sizeof f);  // the queries were copied out
       }
       found_count[k] = found;
@@ -647,6 +663,7 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
   // bits each (sample < n < 2^32); the first pass reads the query slots.
   uint64_t m = 0;
   for (size_t k = 0; k < n_targets; ++k) m += found_count[k];
+  std::vector<uint32_t> slice_of;  // (m) slice of each constrained sample (| kBack first)
   {
     int bits = 1;
     while (bits < 32 && (uint64_t{1} << bits) < static_cast<uint64_t>(n)) ++bits;
@@ -680,15 +697,17 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
       c = run;
       run += x;
     }
-    ResizeAdvised(cs.samples, m);
-    ResizeAdvised(cs.siblings, m);
-    ResizeAdvised(cs.sibling_rms_rad, m);
+    AssignPrepared(cs.samples, m);
+    AssignPrepared(cs.siblings, m);
+    AssignPrepared(cs.sibling_rms_rad, m);
+    AssignPrepared(slice_of, m);
     for (uint64_t i = 0; i < m; ++i) {
       const Found& f = low[i];
       const uint32_t at = count[f.sample >> half]++;
       cs.samples[at] = f.sample;
       cs.siblings[at] = f.sibling;
       cs.sibling_rms_rad[at] = f.rms;
+      slice_of[at] = f.slice;
     }
   }
   if (cs.samples.empty()) {
@@ -697,33 +716,35 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
         " cm forward within ", cs.tolerance_rad * kRadToDeg,
         " deg; shorten organize.step_length, raise organize.tolerance_deg or lower organize.duty_factor"));
   }
-  // Back data: at least L behind the front of the space.
-  const double back_limit = g.max_cm.z - cs.timing.step_length_cm;
-  for (size_t i = 0; i < cs.samples.size(); ++i) {
-    if (pos[3 * static_cast<size_t>(cs.samples[i]) + 2] <= back_limit) cs.back.push_back(static_cast<uint32_t>(i));
+  // Back data (ascending positions into samples) and slice data (CSR by forward box).
+  size_t n_back = 0;
+  cs.slice_start.assign(g.nz + 1, 0);
+  for (uint32_t s : slice_of) {
+    n_back += (s & kBack) != 0;
+    ++cs.slice_start[(s & ~kBack) + 1];
   }
-  if (cs.back.empty()) {
+  if (n_back == 0) {
     return absl::FailedPreconditionError(absl::StrCat(
         "organize: no constrained sample lies a step length (", cs.timing.step_length_cm,
         " cm) behind the front of the space; shorten organize.step_length"));
   }
-  // Slice data: group by forward box.
-  cs.slice_start.assign(g.nz + 1, 0);
-  std::vector<int> slice_of(cs.samples.size());
-  for (size_t i = 0; i < cs.samples.size(); ++i) {
-    slice_of[i] = g.Coord(2, pos[3 * static_cast<size_t>(cs.samples[i]) + 2]);
-    ++cs.slice_start[slice_of[i] + 1];
-  }
+  AssignPrepared(cs.back, n_back);
   std::partial_sum(cs.slice_start.begin(), cs.slice_start.end(), cs.slice_start.begin());
-  cs.slice_items.resize(cs.samples.size());
+  AssignPrepared(cs.slice_items, m);
   {
     std::vector<uint32_t> fill(cs.slice_start.begin(), cs.slice_start.end() - 1);
-    for (size_t i = 0; i < cs.samples.size(); ++i) cs.slice_items[fill[slice_of[i]]++] = static_cast<uint32_t>(i);
+    size_t b = 0;
+    for (size_t i = 0; i < m; ++i) {
+      const uint32_t s = slice_of[i];
+      if (s & kBack) cs.back[b++] = static_cast<uint32_t>(i);
+      cs.slice_items[fill[s & ~kBack]++] = static_cast<uint32_t>(i);
+      slice_of[i] = s & ~kBack;
+    }
   }
   // Some RD in the back data must have a non-empty RLU slice.
   bool any_pair = false;
   for (uint32_t bi : cs.back) {
-    const int z = slice_of[bi] + cs.dual_support_slices;
+    const int64_t z = static_cast<int64_t>(slice_of[bi]) + cs.dual_support_slices;
     if (z < g.nz && cs.slice_start[z + 1] > cs.slice_start[z]) {
       any_pair = true;
       break;
