@@ -514,7 +514,21 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
   const size_t n_targets = targets.size();
   const uint64_t n_entries = a_start.back(), n_queries = q_start.back();
 
-  // Pass 2: scatter angles into A and Q; the visual summary per box on the way.
+  // Back data: at least L behind the front of the space. Slice data: by
+  // forward box, g.Coord(2, z) (which divides where the box membership above
+  // multiplies by the inverse, so the two can differ by one at a boundary).
+  const double back_limit = g.max_cm.z - cs.timing.step_length_cm;
+  auto slice_of_z = [&](double z) {  // g.Coord(2, z) without the libm floor
+    const double f = (z - g.min_cm.z) / g.box_cm;
+    if (!(f >= 0)) return 0;
+    return f >= g.nz ? g.nz - 1 : static_cast<int>(f);
+  };
+  // Pass 2: scatter angles into A and Q; the visual summary per box on the
+  // way. Per thread and target box, what its queries' slices and back flags
+  // are: kSomeBack, kSomeFront, kSliceDiffers (a slice other than the box's
+  // own iz), so that a target box whose queries agree needs no positions.
+  constexpr uint8_t kSomeBack = 1, kSomeFront = 2, kSliceDiffers = 4;
+  std::vector<uint8_t> query_flags(static_cast<size_t>(threads) * nboxes, 0);
   ScratchArray<Entry> entries(n_entries), queries(n_queries);
   std::vector<float> box_best(static_cast<size_t>(threads) * nboxes, std::numeric_limits<float>::infinity());
   run_threads([&](int t) {
@@ -523,6 +537,7 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
     uint32_t* ca = hist_of(t, 0);
     uint32_t* cq = hist_of(t, 1);
     float* best = box_best.data() + static_cast<size_t>(t) * nboxes;
+    uint8_t* flags = query_flags.data() + static_cast<size_t>(t) * nboxes;
     for (int64_t s = s0; s < s1; ++s) {
       if ((s & 0xffff) == 0 && p.control.IsCancelled()) return;
       int64_t b, tb;
@@ -530,7 +545,12 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
       const Entry e{ang[3 * s], ang[3 * s + 1], ang[3 * s + 2], static_cast<uint32_t>(s)};
       best[b] = std::min(best[b], e.pitch * e.pitch + e.yaw * e.yaw + e.roll * e.roll);
       if (ca[b] != kNoSample) entries[ca[b]++] = e;
-      if (tb >= 0 && cq[tb] != kNoSample) queries[cq[tb]++] = e;
+      if (tb >= 0 && cq[tb] != kNoSample) {
+        queries[cq[tb]++] = e;
+        const double z = pos[3 * s + 2];
+        flags[tb] |= (z <= back_limit ? kSomeBack : kSomeFront) |
+                     (slice_of_z(z) != b / (static_cast<int64_t>(g.nx) * g.ny) ? kSliceDiffers : uint8_t{0});
+      }
     }
   });
   std::vector<uint32_t>().swap(hist);
@@ -554,8 +574,6 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
   // MirroredRmsOffset below eps, ties: the lower sample index) to the
   // candidates within a relative 1e-5 of that minimum, so the choice is the
   // exhaustive search's. Found pairs overwrite the query slots in order.
-  // Back data: at least L behind the front of the space.
-  const double back_limit = g.max_cm.z - cs.timing.step_length_cm;
   constexpr double kCellsPerRadius = 1.0;
   const double r2_eps = 3.0 * eps * eps;
   const double cell = std::sqrt(r2_eps) / kCellsPerRadius;
@@ -592,6 +610,13 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
       Entry* q_begin = queries.data() + q_start[k];
       const size_t nq = q_start[k + 1] - q_start[k];
       uint32_t found = 0;
+      // The queries' slice and back flag: shared by all, or read per pair.
+      uint8_t flags = 0;
+      for (int t = 0; t < threads; ++t) flags |= query_flags[static_cast<size_t>(t) * nboxes + targets[k]];
+      const bool uniform = !(flags & kSliceDiffers) && (flags & (kSomeBack | kSomeFront)) != (kSomeBack | kSomeFront);
+      const uint32_t uniform_slice =
+          static_cast<uint32_t>(targets[k] / (static_cast<int64_t>(g.nx) * g.ny) - cs.swing_boxes) |
+          ((flags & kSomeBack) ? kBack : 0u);
       // Calls visit(j0, j1) for the pitch runs of every column within radius^2 r2 of (qp, qy, qr).
       auto for_each_run = [&](double qp, double qy, double qr, double r2, auto&& visit) {
         const double radius = std::sqrt(r2) + 1e-9;
@@ -644,9 +669,12 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
                        return r2;
                      });
         if (best_s == kNoSample) continue;
-        const double z = pos[3 * static_cast<size_t>(q.sample) + 2];
-        const Found f{q.sample, best_s, static_cast<float>(best),
-                      static_cast<uint32_t>(g.Coord(2, z)) | (z <= back_limit ? kBack : 0u)};
+        uint32_t slice = uniform_slice;
+        if (!uniform) {
+          const double z = pos[3 * static_cast<size_t>(q.sample) + 2];
+          slice = static_cast<uint32_t>(slice_of_z(z)) | (z <= back_limit ? kBack : 0u);
+        }
+        const Found f{q.sample, best_s, static_cast<float>(best), slice};
         std::memcpy(q_begin + found++, &f, sizeof f);  // the queries were copied out
       }
       found_count[k] = found;
@@ -657,7 +685,6 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
     }
   });
   if (cancelled || p.control.IsCancelled()) return absl::CancelledError("organize: cancelled");
-  std::vector<uint32_t>().swap(targets);
 
   // Found pairs into sample order: an LSD radix sort in two passes of `half`
   // bits each (sample < n < 2^32); the first pass reads the query slots.
