@@ -548,8 +548,8 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
       if (tb >= 0 && cq[tb] != kNoSample) {
         queries[cq[tb]++] = e;
         const double z = pos[3 * s + 2];
-        flags[tb] |= (z <= back_limit ? kSomeBack : kSomeFront) |
-                     (slice_of_z(z) != b / (static_cast<int64_t>(g.nx) * g.ny) ? kSliceDiffers : uint8_t{0});
+        flags[tb] |= z <= back_limit ? kSomeBack : kSomeFront;
+        if (slice_of_z(z) != b / (static_cast<int64_t>(g.nx) * g.ny)) flags[tb] |= kSliceDiffers;
       }
     }
   });
