@@ -185,6 +185,7 @@ struct CellAxis {
 // by orientation cell (yaw, roll column, then pitch cell), as separate arrays.
 struct TargetIndex {
   CellAxis pitch, yaw, roll;
+  double cell = 0;  // the cell width of every axis with a finite extent
   std::vector<float> p, y, r;
   std::vector<uint32_t> s;
   std::vector<uint32_t> cell_of;     // (m) cell of each entry, in box order
@@ -192,11 +193,13 @@ struct TargetIndex {
   // The box's queries in cell order of their mirrored orientations, so that
   // consecutive queries read neighbouring cells.
   std::vector<Entry> queries;
-  std::vector<uint32_t> query_cell, query_start;
+  std::vector<uint32_t> query_cell, query_key, query_start;
+  float lo[3] = {0, 0, 0}, hi[3] = {0, 0, 0};  // pitch, yaw, roll range of the entries
 
   void Reserve(size_t max_entries, size_t max_cells, size_t max_queries) {
     queries.resize(max_queries);
     query_cell.resize(max_queries);
+    query_key.resize(max_queries);
     query_start.resize(max_cells + 1);
     p.resize(max_entries);
     y.resize(max_entries);
@@ -223,6 +226,7 @@ void BuildTargetIndex(const Entry* e, size_t m, double cell, TargetIndex* ix) {
       hi[a] = std::max(hi[a], v[a]);
     }
   }
+  for (int a = 0; a < 3; ++a) ix->lo[a] = lo[a], ix->hi[a] = hi[a];
   CellAxis* axes[3] = {&ix->pitch, &ix->yaw, &ix->roll};
   const size_t budget = CellBudget(m);
   while (true) {
@@ -235,13 +239,14 @@ void BuildTargetIndex(const Entry* e, size_t m, double cell, TargetIndex* ix) {
       ax.inv_c = 1.0 / cell;
       const double count = std::isfinite(extent) ? std::floor(extent * ax.inv_c) + 1 : 1;
       ax.n = count > static_cast<double>(budget) ? static_cast<int>(budget) + 1 : static_cast<int>(count);
-      if (!std::isfinite(extent)) ax.c = ax.inv_c = std::numeric_limits<double>::infinity(), ax.n = 1;
+      if (!std::isfinite(extent)) ax.c = std::numeric_limits<double>::infinity(), ax.inv_c = 0, ax.n = 1;
       cells *= static_cast<size_t>(ax.n);
       if (cells > budget) break;
     }
     if (cells <= budget) break;
     cell *= 1.5;  // coarser cells stay correct: a query scans a superset
   }
+  ix->cell = cell;
   // Cells ordered (yaw, roll, pitch): a (yaw, roll) column is one pitch-sorted run of cells.
   const int np = ix->pitch.n, nr = ix->roll.n;
   const size_t cells = static_cast<size_t>(ix->yaw.n) * nr * np;
@@ -267,51 +272,90 @@ void BuildTargetIndex(const Entry* e, size_t m, double cell, TargetIndex* ix) {
 }
 
 // Orders the box's queries by the cell of their mirrored orientation (pitch,
-// -yaw, -roll) into ix->queries.
-void SortQueries(const Entry* q, size_t nq, TargetIndex* ix) {
+// -yaw, -roll) into ix->queries / ix->query_key, leaving out those farther
+// than `reach` (on some axis) from the entries' range: nothing can be near
+// them. Returns the number kept.
+size_t SortQueries(const Entry* q, size_t nq, double reach, TargetIndex* ix) {
   const int np = ix->pitch.n, nr = ix->roll.n;
   const size_t cells = static_cast<size_t>(ix->yaw.n) * nr * np;
   uint32_t* start = ix->query_start.data();
   std::fill(start, start + cells + 1, 0u);
+  const double lo[3] = {ix->lo[0] - reach, ix->lo[1] - reach, ix->lo[2] - reach};
+  const double hi[3] = {ix->hi[0] + reach, ix->hi[1] + reach, ix->hi[2] + reach};
   for (size_t i = 0; i < nq; ++i) {
+    const double v[3] = {q[i].pitch, -q[i].yaw, -q[i].roll};
+    bool near = true;
+    for (int a = 0; a < 3; ++a) near = near && v[a] >= lo[a] && v[a] <= hi[a];  // false for NaN
+    if (!near) {
+      ix->query_cell[i] = kNoSample;
+      continue;
+    }
     const uint32_t k = static_cast<uint32_t>(
-        (static_cast<size_t>(ix->yaw.Cell(-q[i].yaw)) * nr + ix->roll.Cell(-q[i].roll)) * np + ix->pitch.Cell(q[i].pitch));
+        (static_cast<size_t>(ix->yaw.Cell(v[1])) * nr + ix->roll.Cell(v[2])) * np + ix->pitch.Cell(v[0]));
     ix->query_cell[i] = k;
     ++start[k + 1];
   }
   for (size_t k = 0; k < cells; ++k) start[k + 1] += start[k];
-  for (size_t i = 0; i < nq; ++i) ix->queries[start[ix->query_cell[i]]++] = q[i];
+  const size_t kept = start[cells];
+  for (size_t i = 0; i < nq; ++i) {
+    const uint32_t k = ix->query_cell[i];
+    if (k == kNoSample) continue;
+    const uint32_t at = start[k]++;
+    ix->queries[at] = q[i];
+    ix->query_key[at] = k;
+  }
+  return kept;
 }
 
-// Smallest float sum of squares (dp^2 + dy^2 + dr^2) from (qp, qy, qr) over
-// entries [j0, j1), folded into m.
-inline float MinSquares(const TargetIndex& ix, uint32_t j0, uint32_t j1, float qp, float qy, float qr, float m) {
+// A run [begin, end) of a target index's entries.
+struct Run {
+  uint32_t begin, end;
+};
+
+// For up to 8 queries qs[0, count) (mirrored: pitch, -yaw, -roll), the
+// smallest float sum of squares dp^2 + dy^2 + dr^2 to any entry of the runs.
+void GroupMinSquares(const TargetIndex& ix, const Run* runs, int n_runs, const Entry* qs, int count, float* out) {
   const float* p = ix.p.data();
   const float* y = ix.y.data();
   const float* r = ix.r.data();
-  uint32_t j = j0;
 #if defined(__SSE2__)
-  if (j1 - j0 >= 4) {
-    const __m128 vp = _mm_set1_ps(qp), vy = _mm_set1_ps(qy), vr = _mm_set1_ps(qr);
-    __m128 vm = _mm_set1_ps(m);
-    for (; j + 4 <= j1; j += 4) {
-      const __m128 dp = _mm_sub_ps(_mm_loadu_ps(p + j), vp);
-      const __m128 dy = _mm_sub_ps(_mm_loadu_ps(y + j), vy);
-      const __m128 dr = _mm_sub_ps(_mm_loadu_ps(r + j), vr);
-      const __m128 x = _mm_add_ps(_mm_add_ps(_mm_mul_ps(dp, dp), _mm_mul_ps(dy, dy)), _mm_mul_ps(dr, dr));
-      vm = _mm_min_ps(x, vm);  // NaN x keeps vm
+  alignas(16) float qp[8], qy[8], qr[8];
+  for (int l = 0; l < 8; ++l) {
+    const Entry& e = qs[std::min(l, count - 1)];  // spare lanes repeat the last query
+    qp[l] = e.pitch;
+    qy[l] = -e.yaw;
+    qr[l] = -e.roll;
+  }
+  const __m128 vp0 = _mm_load_ps(qp), vy0 = _mm_load_ps(qy), vr0 = _mm_load_ps(qr);
+  const __m128 vp1 = _mm_load_ps(qp + 4), vy1 = _mm_load_ps(qy + 4), vr1 = _mm_load_ps(qr + 4);
+  __m128 m0 = _mm_set1_ps(std::numeric_limits<float>::infinity()), m1 = m0;
+  for (int k = 0; k < n_runs; ++k) {
+    for (uint32_t j = runs[k].begin; j < runs[k].end; ++j) {
+      const __m128 bp = _mm_set1_ps(p[j]), by = _mm_set1_ps(y[j]), br = _mm_set1_ps(r[j]);
+      __m128 dp = _mm_sub_ps(bp, vp0), dy = _mm_sub_ps(by, vy0), dr = _mm_sub_ps(br, vr0);
+      m0 = _mm_min_ps(_mm_add_ps(_mm_add_ps(_mm_mul_ps(dp, dp), _mm_mul_ps(dy, dy)), _mm_mul_ps(dr, dr)), m0);
+      dp = _mm_sub_ps(bp, vp1), dy = _mm_sub_ps(by, vy1), dr = _mm_sub_ps(br, vr1);
+      m1 = _mm_min_ps(_mm_add_ps(_mm_add_ps(_mm_mul_ps(dp, dp), _mm_mul_ps(dy, dy)), _mm_mul_ps(dr, dr)), m1);
     }
-    alignas(16) float lanes[4];
-    _mm_store_ps(lanes, vm);
-    for (float v : lanes) m = v < m ? v : m;
+  }
+  alignas(16) float m[8];
+  _mm_store_ps(m, m0);
+  _mm_store_ps(m + 4, m1);
+  for (int l = 0; l < count; ++l) out[l] = m[l];
+#else
+  for (int l = 0; l < count; ++l) {
+    const float qp = qs[l].pitch, qy = -qs[l].yaw, qr = -qs[l].roll;
+    float m = std::numeric_limits<float>::infinity();
+    for (int k = 0; k < n_runs; ++k) {
+      for (uint32_t j = runs[k].begin; j < runs[k].end; ++j) {
+        const float dp = p[j] - qp, dy = y[j] - qy, dr = r[j] - qr;
+        const float x = dp * dp + dy * dy + dr * dr;
+        m = x < m ? x : m;
+      }
+    }
+    out[l] = m;
   }
 #endif
-  for (; j < j1; ++j) {
-    const float dp = p[j] - qp, dy = y[j] - qy, dr = r[j] - qr;
-    const float x = dp * dp + dy * dy + dr * dr;
-    m = x < m ? x : m;
-  }
-  return m;
 }
 
 // Calls fn(j) for the entries j in [j0, j1) whose float sum of squares from
@@ -467,7 +511,8 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
 
   // Pass 1: per thread, the samples per box and the queries per target box.
   // hist[t][0][b]: samples of thread t in box b; hist[t][1][b]: its queries into b.
-  std::vector<uint32_t> hist(static_cast<size_t>(threads) * 2 * nboxes);
+  std::vector<uint32_t> hist;
+  AssignPrepared(hist, static_cast<size_t>(threads) * 2 * nboxes);
   auto hist_of = [&](int t, int kind) { return hist.data() + (static_cast<size_t>(t) * 2 + kind) * nboxes; };
   run_threads([&](int t) {
     int64_t s0, s1;
@@ -528,9 +573,11 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
   // are: kSomeBack, kSomeFront, kSliceDiffers (a slice other than the box's
   // own iz), so that a target box whose queries agree needs no positions.
   constexpr uint8_t kSomeBack = 1, kSomeFront = 2, kSliceDiffers = 4;
-  std::vector<uint8_t> query_flags(static_cast<size_t>(threads) * nboxes, 0);
+  std::vector<uint8_t> query_flags;
+  AssignPrepared(query_flags, static_cast<size_t>(threads) * nboxes, uint8_t{0});
   ScratchArray<Entry> entries(n_entries), queries(n_queries);
-  std::vector<float> box_best(static_cast<size_t>(threads) * nboxes, std::numeric_limits<float>::infinity());
+  std::vector<float> box_best;
+  AssignPrepared(box_best, static_cast<size_t>(threads) * nboxes, std::numeric_limits<float>::infinity());
   run_threads([&](int t) {
     int64_t s0, s1;
     range_of(t, &s0, &s1);
@@ -564,19 +611,23 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
   }
   std::vector<float>().swap(box_best);
 
-  // Sibling search (§7), per target box: its entries are indexed by an
-  // orientation grid (cells of a fraction of the search radius R = sqrt(3)
-  // eps, since RMS < eps means dp^2 + dy^2 + dr^2 < 3 eps^2), and each query
-  // scans only the (yaw, roll) columns within R of its mirrored orientation
-  // and, in each, the pitch cells within the rest of the radius. The scan
-  // keeps the smallest float sum of squares (nearest column first, shrinking
-  // the radius); a second scan applies the exact double rule (nearest
-  // MirroredRmsOffset below eps, ties: the lower sample index) to the
-  // candidates within a relative 1e-5 of that minimum, so the choice is the
-  // exhaustive search's. Found pairs overwrite the query slots in order.
-  constexpr double kCellsPerRadius = 1.0;
+  // Sibling search (§7), per target box. RMS < eps means dp^2 + dy^2 + dr^2
+  // < R^2 with R = sqrt(3) eps, so every candidate of a query lies within R
+  // of its mirrored orientation (pitch, -yaw, -roll) on each axis. The box's
+  // entries are indexed by an orientation grid of cells of R / kCellsPerRadius
+  // (ordered yaw, roll, pitch: a (yaw, roll) column is one run over its pitch
+  // cells), and its queries are grouped by the cell their mirrored
+  // orientation falls in: a group scans the runs within kCellsPerRadius cells
+  // of its own, 8 queries at a time, for each query's smallest float sum of
+  // squares. Only a query with that minimum below R^2 (with a relative
+  // margin of 1e-5 for float rounding) takes the exact double rule (nearest
+  // MirroredRmsOffset below eps, ties: the lower sample index) over the
+  // candidates within 1e-5 of its minimum, so the choice is the exhaustive
+  // search's. Found pairs overwrite the box's query slots in order.
+  constexpr int kCellsPerRadius = 2;
   const double r2_eps = 3.0 * eps * eps;
-  const double cell = std::sqrt(r2_eps) / kCellsPerRadius;
+  const double reach = std::sqrt(r2_eps * (1 + 2e-5)) + 1e-9;  // per-axis bound on a candidate's offset
+  const double cell = reach / kCellsPerRadius * (1 + 1e-6);
   std::vector<uint32_t> found_count(n_targets, 0);
   size_t max_entries = 0, max_queries = 0;
   for (size_t k = 0; k < n_targets; ++k) {
@@ -597,6 +648,8 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
   run_threads([&](int) {
     TargetIndex ix;
     ix.Reserve(max_entries, CellBudget(max_entries), max_queries);
+    constexpr int kSpan = 2 * kCellsPerRadius + 1;
+    Run runs[kSpan * kSpan];
     for (size_t o = next_target.fetch_add(1); o < n_targets; o = next_target.fetch_add(1)) {
       if (cancelled.load(std::memory_order_relaxed)) return;
       if (p.control.IsCancelled()) {
@@ -605,7 +658,9 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
       }
       const size_t k = order[o];
       BuildTargetIndex(entries.data() + a_start[k], a_start[k + 1] - a_start[k], cell, &ix);
-      const int np = ix.pitch.n, nr = ix.roll.n;
+      const int np = ix.pitch.n, nr = ix.roll.n, ny = ix.yaw.n;
+      // Cells may have been coarsened: the reach in cells, per axis.
+      const int span = std::min(kCellsPerRadius, static_cast<int>(std::ceil(reach / ix.cell)));
       const uint32_t* start = ix.cell_start.data();
       Entry* q_begin = queries.data() + q_start[k];
       const size_t nq = q_start[k + 1] - q_start[k];
@@ -635,47 +690,67 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
             if (p0 > p1) continue;
             const size_t col = (static_cast<size_t>(cy) * nr + cr) * np;
             const uint32_t j0 = start[col + p0], j1 = start[col + p1 + 1];
-            if (j0 < j1) r2 = visit(j0, j1, r2);
+            if (j0 < j1) visit(j0, j1);
           }
         }
       };
-      SortQueries(q_begin, nq, &ix);
-      for (size_t i = 0; i < nq; ++i) {
-        const Entry q = ix.queries[i];
-        // The mirrored orientation: pitch as is, yaw and roll negated (exact in float).
-        const float qp = q.pitch, qy = -q.yaw, qr = -q.roll;
-        float min_f = std::numeric_limits<float>::infinity();
-        for_each_run(qp, qy, qr, r2_eps * (1 + 2e-5), [&](uint32_t j0, uint32_t j1, double r2) {
-          min_f = MinSquares(ix, j0, j1, qp, qy, qr, min_f);
-          return std::min(r2, static_cast<double>(min_f) * (1 + 2e-5) + 1e-30);
-        });
-        if (!(static_cast<double>(min_f) <= r2_eps * (1 + 1e-5))) continue;
-        // A float at or above min_f (1 + 1e-5) + 1e-30: a superset of the candidates is harmless.
-        const float keep = std::nextafter(static_cast<float>(static_cast<double>(min_f) * (1 + 1e-5) + 1e-30),
-                                          std::numeric_limits<float>::infinity());
-        const float a[3] = {q.pitch, q.yaw, q.roll};
-        double best = eps;
-        uint32_t best_s = kNoSample;
-        for_each_run(qp, qy, qr, std::min(r2_eps * (1 + 2e-5), static_cast<double>(min_f) * (1 + 2e-5) + 1e-30),
-                     [&](uint32_t j0, uint32_t j1, double r2) {
-                       ForEachWithin(ix, j0, j1, qp, qy, qr, keep, [&](uint32_t j) {
-                         const float b[3] = {ix.p[j], ix.y[j], ix.r[j]};
-                         const double d = MirroredRmsOffset(a, b);
-                         if (d < best || (d == best && best_s != kNoSample && ix.s[j] < best_s)) {
-                           best = d;
-                           best_s = ix.s[j];
-                         }
-                       });
-                       return r2;
-                     });
-        if (best_s == kNoSample) continue;
-        uint32_t slice = uniform_slice;
-        if (!uniform) {
-          const double z = pos[3 * static_cast<size_t>(q.sample) + 2];
-          slice = static_cast<uint32_t>(slice_of_z(z)) | (z <= back_limit ? kBack : 0u);
+      const size_t kept = SortQueries(q_begin, nq, reach, &ix);
+      for (size_t i0 = 0; i0 < kept;) {
+        const uint32_t key = ix.query_key[i0];
+        size_t i1 = i0 + 1;
+        while (i1 < kept && ix.query_key[i1] == key) ++i1;
+        // The group's runs: columns within `span` cells, pitch cells within `span`.
+        const int cp = static_cast<int>(key % np), cr = static_cast<int>((key / np) % nr),
+                  cy = static_cast<int>(key / (static_cast<uint32_t>(np) * nr));
+        const int p0 = std::max(0, cp - span), p1 = std::min(np - 1, cp + span);
+        int n_runs = 0;
+        for (int y = std::max(0, cy - span); y <= std::min(ny - 1, cy + span); ++y) {
+          for (int r = std::max(0, cr - span); r <= std::min(nr - 1, cr + span); ++r) {
+            const size_t col = (static_cast<size_t>(y) * nr + r) * np;
+            const uint32_t j0 = start[col + p0], j1 = start[col + p1 + 1];
+            if (j0 < j1) runs[n_runs++] = {j0, j1};
+          }
         }
-        const Found f{q.sample, best_s, static_cast<float>(best), slice};
-        std::memcpy(q_begin + found++, &f, sizeof f);  // the queries were copied out
+        if (n_runs == 0) {
+          i0 = i1;
+          continue;
+        }
+        for (size_t b0 = i0; b0 < i1; b0 += 8) {
+          const int count = static_cast<int>(std::min<size_t>(8, i1 - b0));
+          float min_f[8];
+          GroupMinSquares(ix, runs, n_runs, ix.queries.data() + b0, count, min_f);
+          for (int l = 0; l < count; ++l) {
+            if (!(static_cast<double>(min_f[l]) <= r2_eps * (1 + 1e-5))) continue;
+            const Entry& q = ix.queries[b0 + l];
+            const float qp = q.pitch, qy = -q.yaw, qr = -q.roll;
+            // A float at or above min_f (1 + 1e-5) + 1e-30: a superset of the candidates is harmless.
+            const float keep = std::nextafter(static_cast<float>(static_cast<double>(min_f[l]) * (1 + 1e-5) + 1e-30),
+                                              std::numeric_limits<float>::infinity());
+            const float a[3] = {q.pitch, q.yaw, q.roll};
+            double best = eps;
+            uint32_t best_s = kNoSample;
+            // Usually a small ball: the nearest candidate is much closer than eps.
+            for_each_run(qp, qy, qr, static_cast<double>(keep) * (1 + 2e-5) + 1e-30, [&](uint32_t j0, uint32_t j1) {
+              ForEachWithin(ix, j0, j1, qp, qy, qr, keep, [&](uint32_t j) {
+                const float b[3] = {ix.p[j], ix.y[j], ix.r[j]};
+                const double d = MirroredRmsOffset(a, b);
+                if (d < best || (d == best && best_s != kNoSample && ix.s[j] < best_s)) {
+                  best = d;
+                  best_s = ix.s[j];
+                }
+              });
+            });
+            if (best_s == kNoSample) continue;
+            uint32_t slice = uniform_slice;
+            if (!uniform) {
+              const double z = pos[3 * static_cast<size_t>(q.sample) + 2];
+              slice = static_cast<uint32_t>(slice_of_z(z)) | (z <= back_limit ? kBack : 0u);
+            }
+            const Found f{q.sample, best_s, static_cast<float>(best), slice};
+            std::memcpy(q_begin + found++, &f, sizeof f);  // the queries were copied out
+          }
+        }
+        i0 = i1;
       }
       found_count[k] = found;
       const uint64_t done = queries_done.fetch_add(nq) + nq;
