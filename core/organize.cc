@@ -271,40 +271,35 @@ void BuildTargetIndex(const Entry* e, size_t m, double cell, TargetIndex* ix) {
   start[0] = 0;
 }
 
-// Orders the box's queries by the cell of their mirrored orientation (pitch,
-// -yaw, -roll) into ix->queries / ix->query_key, leaving out those farther
-// than `reach` (on some axis) from the entries' range: nothing can be near
-// them. Returns the number kept.
-size_t SortQueries(const Entry* q, size_t nq, double reach, TargetIndex* ix) {
+// Orders a box's queries, the slots [seg_start[t], seg_end[t]) of `base` for
+// each of n_seg segments, by the cell of their mirrored orientation (pitch,
+// -yaw, -roll) into ix->queries / ix->query_key. Returns their number.
+size_t SortQueries(const Entry* base, const uint32_t* seg_start, const uint32_t* seg_end, int n_seg, TargetIndex* ix) {
   const int np = ix->pitch.n, nr = ix->roll.n;
   const size_t cells = static_cast<size_t>(ix->yaw.n) * nr * np;
   uint32_t* start = ix->query_start.data();
   std::fill(start, start + cells + 1, 0u);
-  const double lo[3] = {ix->lo[0] - reach, ix->lo[1] - reach, ix->lo[2] - reach};
-  const double hi[3] = {ix->hi[0] + reach, ix->hi[1] + reach, ix->hi[2] + reach};
-  for (size_t i = 0; i < nq; ++i) {
-    const double v[3] = {q[i].pitch, -q[i].yaw, -q[i].roll};
-    bool near = true;
-    for (int a = 0; a < 3; ++a) near = near && v[a] >= lo[a] && v[a] <= hi[a];  // false for NaN
-    if (!near) {
-      ix->query_cell[i] = kNoSample;
-      continue;
+  size_t nq = 0;
+  for (int t = 0; t < n_seg; ++t) {
+    for (uint32_t i = seg_start[t]; i < seg_end[t]; ++i) {
+      const Entry& q = base[i];
+      const uint32_t k = static_cast<uint32_t>(
+          (static_cast<size_t>(ix->yaw.Cell(-q.yaw)) * nr + ix->roll.Cell(-q.roll)) * np + ix->pitch.Cell(q.pitch));
+      ix->query_cell[nq++] = k;
+      ++start[k + 1];
     }
-    const uint32_t k = static_cast<uint32_t>(
-        (static_cast<size_t>(ix->yaw.Cell(v[1])) * nr + ix->roll.Cell(v[2])) * np + ix->pitch.Cell(v[0]));
-    ix->query_cell[i] = k;
-    ++start[k + 1];
   }
   for (size_t k = 0; k < cells; ++k) start[k + 1] += start[k];
-  const size_t kept = start[cells];
-  for (size_t i = 0; i < nq; ++i) {
-    const uint32_t k = ix->query_cell[i];
-    if (k == kNoSample) continue;
-    const uint32_t at = start[k]++;
-    ix->queries[at] = q[i];
-    ix->query_key[at] = k;
+  size_t i = 0;
+  for (int t = 0; t < n_seg; ++t) {
+    for (uint32_t j = seg_start[t]; j < seg_end[t]; ++j, ++i) {
+      const uint32_t k = ix->query_cell[i];
+      const uint32_t at = start[k]++;
+      ix->queries[at] = base[j];
+      ix->query_key[at] = k;
+    }
   }
-  return kept;
+  return nq;
 }
 
 // A run [begin, end) of a target index's entries.
@@ -509,25 +504,51 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
     *target = g.Index(static_cast<int>(fm), iy, tz);
   };
 
-  // Pass 1: per thread, the samples per box and the queries per target box.
-  // hist[t][0][b]: samples of thread t in box b; hist[t][1][b]: its queries into b.
+  // Pass 1: per thread, the samples per box, the queries per target box and
+  // each box's orientation range. hist[t][0][b]: samples of thread t in box
+  // b; hist[t][1][b]: its queries into b; range[t][b]: min pitch, yaw, roll,
+  // then max pitch, yaw, roll of its samples in b.
   std::vector<uint32_t> hist;
   AssignPrepared(hist, static_cast<size_t>(threads) * 2 * nboxes);
   auto hist_of = [&](int t, int kind) { return hist.data() + (static_cast<size_t>(t) * 2 + kind) * nboxes; };
+  std::vector<float> range;
+  AssignPrepared(range, static_cast<size_t>(threads) * nboxes * 6, std::numeric_limits<float>::infinity());
   run_threads([&](int t) {
     int64_t s0, s1;
     range_of(t, &s0, &s1);
     uint32_t* in_box = hist_of(t, 0);
     uint32_t* queries = hist_of(t, 1);
+    float* rng = range.data() + static_cast<size_t>(t) * nboxes * 6;
     for (int64_t s = s0; s < s1; ++s) {
       if ((s & 0xffff) == 0 && p.control.IsCancelled()) return;
       int64_t b, tb;
       boxes_of(pos + 3 * s, &b, &tb);
       ++in_box[b];
       if (tb >= 0) ++queries[tb];
+      float* r = rng + 6 * b;  // the max is kept negated, so both are mins
+      for (int a = 0; a < 3; ++a) {
+        const float v = ang[3 * s + a];
+        r[a] = std::min(r[a], v);
+        r[3 + a] = std::min(r[3 + a], -v);
+      }
     }
   });
   if (p.control.IsCancelled()) return absl::CancelledError("organize: cancelled");
+  // Merged into thread 0's ranges, as [lo - reach, hi + reach]: a query
+  // whose mirrored orientation lies outside that on some axis has no
+  // candidate in the box (see the sibling search below).
+  const double r2_eps = 3.0 * eps * eps;
+  const double reach = std::sqrt(r2_eps * (1 + 2e-5)) + 1e-9;  // per-axis bound on a candidate's offset
+  std::vector<double> near;  // (nboxes x 6) lo - reach, then hi + reach per axis
+  AssignPrepared(near, static_cast<size_t>(nboxes) * 6, 0.0);
+  for (int64_t b = 0; b < nboxes; ++b) {
+    for (int a = 0; a < 6; ++a) {
+      float m = range[6 * b + a];
+      for (int t = 1; t < threads; ++t) m = std::min(m, range[(static_cast<size_t>(t) * nboxes + b) * 6 + a]);
+      near[6 * b + a] = a < 3 ? static_cast<double>(m) - reach : -static_cast<double>(m) + reach;
+    }
+  }
+  std::vector<float>().swap(range);
 
   // Target boxes that are non-empty and queried. Their entries (A) and the
   // queries into them (Q) are laid out box by box, thread by thread: in
@@ -535,6 +556,9 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
   // (kNoSample: not kept).
   std::vector<uint32_t> targets;  // box index of each target, ascending
   std::vector<uint64_t> a_start{0}, q_start{0};
+  // (targets x 2 threads): where each thread's query slots of a target start,
+  // then where the queries it kept end.
+  std::vector<uint32_t> q_seg;
   {
     uint64_t a = 0, q = 0;
     for (int64_t b = 0; b < nboxes; ++b) {
@@ -550,6 +574,8 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
         if (kept) a += na, q += nq;
       }
       if (kept) {
+        for (int t = 0; t < threads; ++t) q_seg.push_back(hist_of(t, 1)[b]);
+        for (int t = 0; t < threads; ++t) q_seg.push_back(0);
         targets.push_back(static_cast<uint32_t>(b));
         a_start.push_back(a);
         q_start.push_back(q);
@@ -593,6 +619,11 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
       best[b] = std::min(best[b], e.pitch * e.pitch + e.yaw * e.yaw + e.roll * e.roll);
       if (ca[b] != kNoSample) entries[ca[b]++] = e;
       if (tb >= 0 && cq[tb] != kNoSample) {
+        const double* w = near.data() + 6 * tb;
+        const double v[3] = {e.pitch, -e.yaw, -e.roll};
+        if (!(v[0] >= w[0] && v[0] <= w[3] && v[1] >= w[1] && v[1] <= w[4] && v[2] >= w[2] && v[2] <= w[5])) {
+          continue;  // (also NaN)
+        }
         queries[cq[tb]++] = e;
         const double z = pos[3 * s + 2];
         flags[tb] |= z <= back_limit ? kSomeBack : kSomeFront;
@@ -600,6 +631,10 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
       }
     }
   });
+  // The queries each thread kept: its segment of a target's slots ends at its cursor.
+  for (size_t k = 0; k < targets.size(); ++k) {
+    for (int t = 0; t < threads; ++t) q_seg[(2 * k + 1) * threads + t] = hist_of(t, 1)[targets[k]];
+  }
   std::vector<uint32_t>().swap(hist);
   if (p.control.IsCancelled()) return absl::CancelledError("organize: cancelled");
   // Visual summary: smallest RMS orientation change from neutral per box.
@@ -625,8 +660,6 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
   // candidates within 1e-5 of its minimum, so the choice is the exhaustive
   // search's. Found pairs overwrite the box's query slots in order.
   constexpr int kCellsPerRadius = 2;
-  const double r2_eps = 3.0 * eps * eps;
-  const double reach = std::sqrt(r2_eps * (1 + 2e-5)) + 1e-9;  // per-axis bound on a candidate's offset
   const double cell = reach / kCellsPerRadius * (1 + 1e-6);
   std::vector<uint32_t> found_count(n_targets, 0);
   size_t max_entries = 0, max_queries = 0;
@@ -694,7 +727,8 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
           }
         }
       };
-      const size_t kept = SortQueries(q_begin, nq, reach, &ix);
+      const uint32_t* seg = q_seg.data() + 2 * k * threads;
+      const size_t kept = SortQueries(queries.data(), seg, seg + threads, threads, &ix);
       for (size_t i0 = 0; i0 < kept;) {
         const uint32_t key = ix.query_key[i0];
         size_t i1 = i0 + 1;
