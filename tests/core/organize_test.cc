@@ -1,6 +1,7 @@
 #include "core/organize.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -410,6 +411,154 @@ TEST(OrganizeSpace, CancellationStopsTheStage) {
   p.control.cancelled = &cancel;
   ConstrainedSpace cs;
   EXPECT_EQ(OrganizeSpace(space, p, &cs).code(), absl::StatusCode::kCancelled);
+}
+
+// ---- Paths of the indexed search that random data rarely reach.
+
+// A space from explicit rows {x, y, z, pitch, yaw, roll} (one FDOF, so the
+// grid's sample count is the row count).
+LimbSpace ExplicitSpace(const std::vector<std::array<float, 6>>& rows) {
+  std::vector<double> values;
+  const double last = static_cast<double>(rows.size() - 1);
+  for (size_t k = 0; k < rows.size(); ++k) values.push_back(-1.0 + 2.0 * static_cast<double>(k) / last);
+  absl::StatusOr<FdofGrid> grid = MakeFdofGrid({values}, "test");
+  EXPECT_TRUE(grid.ok()) << grid.status();
+  LimbSpace space;
+  space.grid = *std::move(grid);
+  for (const auto& r : rows) {
+    space.positions_cm.insert(space.positions_cm.end(), r.begin(), r.begin() + 3);
+    space.angles_rad.insert(space.angles_rad.end(), r.begin() + 3, r.end());
+  }
+  space.hip_height_cm = 1;
+  return space;
+}
+
+TEST(OrganizeSpace, HandBuiltTiesSlicesAndBackFlags) {
+  // Grid: z in [-5, 5] in 26 boxes of 10/26 cm; x in [-1, 1] (6 boxes), one
+  // vertical box. L = 1.8 cm at duty 0.75: swing 1.2 cm = 3 boxes, dual
+  // support 0.6 cm = 2 slices, back data z <= 5 - 1.8 = 3.2.
+  const float q = 1.0f / 256, u = 1.0f / (1 << 20);  // angle lattice steps (exact in float)
+  const float P = 26 * q, Y = 5 * q, R = -3 * q;      // the queries' orientation
+  const float far = 0.6f;                            // orientation of the grid markers: matches nothing
+  std::vector<std::array<float, 6>> rows = {
+      {-1, 0, -5, far, far, far},     // 0: grid marker
+      {1, 0.3f, 5, -far, -far, -far}, // 1: grid marker
+      // Candidates (mirrored x = +0.5). Into Q0's target box (z box 15):
+      {0.5f, 0.1f, 0.95f, P - 2 * u, -Y + 13 * q, -R},  // 2: float sum of squares ties with 3, farther in double
+      {0.5f, 0.1f, 0.95f, P - u, -Y + 13 * q, -R},      // 3: the nearest: Q0's sibling
+      {0.5f, 0.1f, 0.95f, P - u, -Y + 13 * q, -R},      // 4: exact tie with 3, higher index
+      // Into Q1's and Q2's target box (z box 24):
+      {0.5f, 0.1f, 4.4f, P + 3 * q / 4, -Y, -R},  // 5: Q1's sibling: exact tie with 6, lower index
+      {0.5f, 0.1f, 4.4f, P - 3 * q / 4, -Y, -R},  // 6: same offset, lower pitch (scanned first)
+      // Into Q4's target box (z box 18):
+      {0.5f, 0.1f, 2.1f, P + 40 * q, -Y + q, -R},  // 7: Q4's sibling (far from the other queries' orientation)
+      // Queries (x = -0.5):
+      {-0.5f, 0.1f, 0.0f, P, Y, R},  // 8: Q0; z = 0 is box 12 by (z - min) * (1 / box) but slice 13 by Coord's division
+      {-0.5f, 0.1f, 3.1f, P, Y, R},  // 9: Q1, back data
+      {-0.5f, 0.1f, 3.3f, P, Y, R},  // 10: Q2, same box as Q1 but in front of the back limit
+      {-0.5f, 0.1f, 0.9f, P + 40 * q, Y, R},  // 11: Q4, slice 15 = Q0's slice + 2: an RLU for Q0
+  };
+  const LimbSpace space = ExplicitSpace(rows);
+  // The fixture's premises.
+  const double box = 10.0 / 26;
+  ASSERT_EQ(static_cast<int>(std::floor((0.0 - -5.0) * (1.0 / box))), 12);
+  ASSERT_EQ(static_cast<int>(std::floor((0.0 - -5.0) / box)), 13);
+  auto rms = [&](int a, int b) { return MirroredRmsOffset(&space.angles_rad[3 * a], &space.angles_rad[3 * b]); };
+  ASSERT_LT(rms(8, 3), rms(8, 2));
+  ASSERT_EQ(rms(8, 3), rms(8, 4));
+  {
+    const float* a = &space.angles_rad[3 * 8];
+    auto squares_f = [&](int b) {
+      const float* c = &space.angles_rad[3 * b];
+      const float dp = a[0] - c[0], dy = a[1] + c[1], dr = a[2] + c[2];
+      return dp * dp + dy * dy + dr * dr;
+    };
+    ASSERT_EQ(squares_f(2), squares_f(3));  // only the double rule tells 2 and 3 apart
+  }
+  ASSERT_EQ(rms(9, 5), rms(9, 6));
+
+  for (int threads : {1, 2}) {
+    OrganizeParams p;
+    p.duty_factor = 0.75;
+    p.step_length_cm = 1.8;
+    p.tolerance_deg = 2;
+    p.box_count = 26;
+    p.threads = threads;
+    ConstrainedSpace cs;
+    const absl::Status st = OrganizeSpace(space, p, &cs);
+    ASSERT_TRUE(st.ok()) << st;
+    ASSERT_EQ(cs.grid.nx, 6);
+    ASSERT_EQ(cs.grid.ny, 1);
+    ASSERT_EQ(cs.swing_boxes, 3);
+    ASSERT_EQ(cs.dual_support_slices, 2);
+    EXPECT_EQ(cs.samples, (std::vector<uint32_t>{8, 9, 10, 11}));
+    EXPECT_EQ(cs.siblings, (std::vector<uint32_t>{3, 5, 5, 7}));  // Q2 has Q1's candidates and orientation
+    ASSERT_EQ(cs.sibling_rms_rad.size(), 4u);
+    EXPECT_NEAR(cs.sibling_rms_rad[0], rms(8, 3), kRmsTolRad);
+    // Back data: Q0, Q1 and Q4 (positions 0, 1, 3), not Q2.
+    EXPECT_EQ(cs.back, (std::vector<uint32_t>{0, 1, 3}));
+    // Slices by Coord: Q0 in 13 (not its box's 12), Q1 and Q2 in 21, Q4 in 15.
+    std::vector<int> slice_of(4, -1);
+    for (int z = 0; z < cs.grid.nz; ++z) {
+      for (uint32_t k = cs.slice_start[z]; k < cs.slice_start[z + 1]; ++k) slice_of[cs.slice_items[k]] = z;
+    }
+    EXPECT_EQ(slice_of, (std::vector<int>{13, 21, 21, 15}));
+    for (size_t i = 0; i < cs.samples.size(); ++i) EXPECT_EQ(slice_of[i], cs.SliceOf(space, cs.samples[i])) << i;
+  }
+}
+
+TEST(OrganizeSpace, MatchesBruteForceOnALatticeWithManyExactTies) {
+  // Angles on a lattice of 1/128 rad: many candidates of a query share its
+  // nearest RMS offset exactly, so the lower-index rule decides (and every
+  // difference of two angles is exact in float and double alike).
+  SyntheticSpec spec;
+  spec.counts[0] = 60;
+  spec.counts[1] = 100;
+  spec.seed = 41;
+  spec.max_angle_rad = 0.06;
+  LimbSpace space = SyntheticSpace(spec);
+  for (float& a : space.angles_rad) a = std::round(a * 128) / 128;
+  OrganizeParams p = DefaultParams();
+  p.tolerance_deg = 1.6;
+  ExpectMatchesBruteForce(space, p);
+  // The fixture has ties: some query with two candidates at its smallest offset.
+  ConstrainedSpace cs;
+  ASSERT_TRUE(OrganizeSpace(space, p, &cs).ok());
+  int64_t tied = 0;
+  for (size_t i = 0; i < cs.samples.size(); ++i) {
+    const float* a = &space.angles_rad[3 * static_cast<size_t>(cs.samples[i])];
+    const float* b = &space.angles_rad[3 * static_cast<size_t>(cs.siblings[i])];
+    for (int64_t t = 0; t < space.size(); ++t) {
+      if (t == cs.siblings[i]) continue;
+      const float* c = &space.angles_rad[3 * t];
+      if (MirroredRmsOffset(a, c) == MirroredRmsOffset(a, b) &&
+          cs.grid.Coord(2, space.positions_cm[3 * t + 2]) ==
+              cs.grid.Coord(2, space.positions_cm[3 * static_cast<size_t>(cs.siblings[i]) + 2]) &&
+          cs.grid.Coord(0, space.positions_cm[3 * t]) ==
+              cs.grid.Coord(0, space.positions_cm[3 * static_cast<size_t>(cs.siblings[i])]) &&
+          cs.grid.Coord(1, space.positions_cm[3 * t + 1]) ==
+              cs.grid.Coord(1, space.positions_cm[3 * static_cast<size_t>(cs.siblings[i]) + 1])) {
+        ++tied;
+        EXPECT_GT(t, cs.siblings[i]) << "a tie must go to the lower sample index";
+      }
+    }
+  }
+  EXPECT_GT(tied, 20);
+}
+
+TEST(OrganizeSpace, MatchesBruteForceWhenMostTargetBoxesAreEmpty) {
+  // Few samples in many boxes: most queries' target boxes are empty or lie
+  // outside the grid, and many boxes hold a single sample.
+  SyntheticSpec spec;
+  spec.counts[0] = 40;
+  spec.counts[1] = 50;
+  spec.seed = 5;
+  spec.max_angle_rad = 0.05;
+  const LimbSpace space = SyntheticSpace(spec);
+  OrganizeParams p = DefaultParams();
+  p.box_count = 40;       // box 2.7 cm: about 1300 boxes for 2000 samples
+  p.tolerance_deg = 2.5;  // wide enough to keep a fraction
+  ExpectMatchesBruteForce(space, p);
 }
 
 }  // namespace
