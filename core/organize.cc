@@ -194,7 +194,6 @@ struct TargetIndex {
   // consecutive queries read neighbouring cells.
   std::vector<Entry> queries;
   std::vector<uint32_t> query_cell, query_key, query_start;
-  float lo[3] = {0, 0, 0}, hi[3] = {0, 0, 0};  // pitch, yaw, roll range of the entries
 
   void Reserve(size_t max_entries, size_t max_cells, size_t max_queries) {
     queries.resize(max_queries);
@@ -226,7 +225,6 @@ void BuildTargetIndex(const Entry* e, size_t m, double cell, TargetIndex* ix) {
       hi[a] = std::max(hi[a], v[a]);
     }
   }
-  for (int a = 0; a < 3; ++a) ix->lo[a] = lo[a], ix->hi[a] = hi[a];
   CellAxis* axes[3] = {&ix->pitch, &ix->yaw, &ix->roll};
   const size_t budget = CellBudget(m);
   while (true) {

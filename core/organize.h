@@ -94,9 +94,18 @@ struct ConstrainedSpace {
 };
 
 // Builds the box grid, finds every sample's sibling (§7) and the back and slice
-// data. The sibling search indexes each box's samples by pitch, so a query only
-// scans samples whose pitch is within sqrt(3) * epsilon. Deterministic for any
-// thread count. Fails with:
+// data. Two passes over the space bucket the samples by box (only boxes that
+// some sample's target box is, and only queries whose mirrored orientation
+// lies within sqrt(3) * epsilon of that box's orientation range); each target
+// box then indexes its samples by an orientation grid, and queries grouped by
+// grid cell scan only the cells within sqrt(3) * epsilon, with the exact
+// double-precision rule (nearest MirroredRmsOffset below epsilon, ties: the
+// lower sample index) applied to the candidates near the float minimum, so the
+// result is the exhaustive search's. Deterministic for any thread count (the
+// result does not depend on the order of the search). Uses `threads` threads
+// and scratch of 16 bytes per sample whose target box holds samples plus 16
+// per sample in such a target box, mapped in one go (huge pages where the
+// kernel offers them); the space is only read. Fails with:
 //   INVALID_ARGUMENT naming organize.* for out-of-range parameters;
 //   FAILED_PRECONDITION naming the parameter to change when the constrained
 //   space, the back data or the RLU slices are empty;
