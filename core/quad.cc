@@ -117,23 +117,39 @@ absl::StatusOr<QuadProblem> QuadProblem::Build(const LimbSpace& hind, const Cons
     return absl::FailedPreconditionError(absl::StrCat("find quad path: a candidate needs ", q.bits(),
                                                       " bits (more than 64); coarsen explore.angular_resolution_deg"));
   }
-  q.fore_pose_.resize(fore_cs.samples.size());
-  for (size_t i = 0; i < fore_cs.samples.size(); ++i) q.fore_pose_[i] = BodyPose(fore, fore_cs, fore_cs.samples[i]);
-  q.fore_slice_.resize(fore_cs.samples.size());
-  for (size_t i = 0; i < fore_cs.samples.size(); ++i) q.fore_slice_[i] = fore_cs.SliceOf(fore, fore_cs.samples[i]);
-  q.fore_rank_.resize(fore_cs.samples.size());
-  for (size_t i = 0; i < fore_cs.samples.size(); ++i) q.fore_rank_[i] = q.fore_.SampleError(static_cast<uint32_t>(i));
-  q.fore_back_index_.Build(fore, fore_cs, fore_cs.back, params.match.box_cm, params.match.tolerance_rad, q.fore_rank_);
+  // Per fore sample: body pose, slice and rank; then the trees (the back
+  // data's and one per slice), on params.threads threads.
+  const int64_t n_fore = static_cast<int64_t>(fore_cs.samples.size());
+  q.fore_pose_.resize(n_fore);
+  q.fore_slice_.resize(n_fore);
+  q.fore_rank_.resize(n_fore);
+  const StageControl no_control;
+  std::atomic<bool> cancelled{false};
+  internal::ParallelFor(params.threads, n_fore, 4096, no_control, &cancelled, [&](int64_t begin, int64_t end) {
+    for (int64_t i = begin; i < end; ++i) {
+      q.fore_pose_[i] = BodyPose(fore, fore_cs, fore_cs.samples[i]);
+      q.fore_slice_[i] = fore_cs.SliceOf(fore, fore_cs.samples[i]);
+      q.fore_rank_[i] = q.fore_.SampleError(static_cast<uint32_t>(i));
+    }
+  });
   const int nz = static_cast<int>(fore_cs.slice_start.size()) - 1;
   const uint64_t m = hind_cs.samples.size();
   q.rd_memo_.Init((q.rd_dep_rd_ ? m : 1) * (q.rd_dep_rlu_ ? m : 1));
   q.rlu_memo_.Init((q.rlu_dep_rd_ ? m : 1) * (q.rlu_dep_rlu_ ? m : 1) * (static_cast<uint64_t>(nz) + 1));
   q.fore_slice_index_.resize(nz);
-  for (int z = 0; z < nz; ++z) {
-    const std::vector<uint32_t> items(fore_cs.slice_items.begin() + fore_cs.slice_start[z],
-                                      fore_cs.slice_items.begin() + fore_cs.slice_start[z + 1]);
-    q.fore_slice_index_[z].Build(fore, fore_cs, items, params.match.box_cm, params.match.tolerance_rad, q.fore_rank_);
-  }
+  internal::ParallelFor(params.threads, nz + 1, 1, no_control, &cancelled, [&](int64_t begin, int64_t end) {
+    for (int64_t t = begin; t < end; ++t) {
+      if (t == 0) {  // the largest first
+        q.fore_back_index_.Build(q.fore_pose_, fore_cs.back, params.match.box_cm, params.match.tolerance_rad,
+                                 q.fore_rank_);
+        continue;
+      }
+      const int64_t z = t - 1;
+      const std::vector<uint32_t> items(fore_cs.slice_items.begin() + fore_cs.slice_start[z],
+                                        fore_cs.slice_items.begin() + fore_cs.slice_start[z + 1]);
+      q.fore_slice_index_[z].Build(q.fore_pose_, items, params.match.box_cm, params.match.tolerance_rad, q.fore_rank_);
+    }
+  });
   return q;
 }
 

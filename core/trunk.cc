@@ -169,22 +169,14 @@ void PoseIndex::BuildFromPoses(const std::vector<Transform>& poses, const std::v
   }
 }
 
-void RankedPoseTree::Build(const LimbSpace& space, const ConstrainedSpace& cs, const std::vector<uint32_t>& items,
+void RankedPoseTree::Build(const std::vector<Transform>& pose, const std::vector<uint32_t>& items,
                            double position_radius_cm, double tolerance_rad, const std::vector<float>& rank) {
-  std::vector<Transform> poses;
-  poses.reserve(items.size());
-  for (uint32_t item : items) poses.push_back(BodyPose(space, cs, cs.samples[item]));
-  BuildFromPoses(poses, items, position_radius_cm, tolerance_rad, rank);
-}
-
-void RankedPoseTree::BuildFromPoses(const std::vector<Transform>& poses, const std::vector<uint32_t>& items,
-                                    double position_radius_cm, double tolerance_rad, const std::vector<float>& rank) {
   for (int k = 0; k < 5; ++k) scale_[k] = 1.0 / std::max(k < 2 ? position_radius_cm : tolerance_rad, 1e-9);
   entries_.clear();
   entries_.reserve(items.size());
   for (size_t n = 0; n < items.size(); ++n) {
     double q[5], Rq[9];
-    PoseIndex::QueryVector(poses[n], q, Rq);
+    PoseIndex::QueryVector(pose[items[n]], q, Rq);
     Entry e{};
     for (int k = 0; k < 5; ++k) e.v[k] = static_cast<float>(q[k]);
     e.item = items[n];
@@ -195,13 +187,9 @@ void RankedPoseTree::BuildFromPoses(const std::vector<Transform>& poses, const s
   nodes_.reserve(2 * (entries_.size() / kLeaf + 1));
   if (!entries_.empty()) BuildNode(0, static_cast<uint32_t>(entries_.size()));
   // The rotations in tree order.
-  uint32_t max_item = 0;
-  for (uint32_t item : items) max_item = std::max(max_item, item);
-  std::vector<uint32_t> input_of(items.empty() ? 0 : size_t{max_item} + 1);
-  for (size_t n = 0; n < items.size(); ++n) input_of[items[n]] = static_cast<uint32_t>(n);
   rot_.resize(entries_.size());
   for (size_t k = 0; k < entries_.size(); ++k) {
-    const Transform& X = poses[input_of[entries_[k].item]];
+    const Transform& X = pose[entries_[k].item];
     for (int m = 0; m < 9; ++m) rot_[k][m] = static_cast<float>(X.R.m[m]);
   }
 }

@@ -149,14 +149,13 @@ class PoseIndex {
 class RankedPoseTree {
  public:
   static constexpr int kLeaf = 8;
-  // Indexes cs.samples[items[k]] (poses by BodyPose; items distinct) with rank[item] (indexed
-  // by item; entries of a leaf are ordered by (rank, item)). The radii are
-  // the rule's (they only shape the splits; any query radii work).
-  void Build(const LimbSpace& space, const ConstrainedSpace& cs, const std::vector<uint32_t>& items,
-             double position_radius_cm, double tolerance_rad, const std::vector<float>& rank);
-  // Indexes arbitrary poses; entry k gets item = items[k].
-  void BuildFromPoses(const std::vector<Transform>& poses, const std::vector<uint32_t>& items,
-                      double position_radius_cm, double tolerance_rad, const std::vector<float>& rank);
+  // Indexes the distinct `items` with their poses pose[item] and ranks
+  // rank[item] (both indexed by item, for example by position into
+  // cs.samples with poses from BodyPose); a leaf's entries are ordered by
+  // (rank, item). The radii are the rule's: they only shape the splits (any
+  // query radii work).
+  void Build(const std::vector<Transform>& pose, const std::vector<uint32_t>& items, double position_radius_cm,
+             double tolerance_rad, const std::vector<float>& rank);
   // The trunk rule's constants for queries (computed once for many).
   struct Rule {
     explicit Rule(const TrunkMatch& match);

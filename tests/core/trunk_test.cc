@@ -408,7 +408,7 @@ TEST(RankedPoseTree, BestIsTheBruteForceMinimumRankMatch) {
   std::vector<Transform> by_item(rank.size());
   for (size_t k = 0; k < items.size(); ++k) by_item[items[k]] = rp.items[k];
   RankedPoseTree tree;
-  tree.BuildFromPoses(rp.items, items, 1.0, 0.03, rank);
+  tree.Build(by_item, items, 1.0, 0.03, rank);
   ASSERT_EQ(tree.size(), rp.items.size());
   int64_t found = 0, empty = 0, seeded = 0;
   for (const TrunkMatch& m : {TrunkMatch{0.03, 1.0}, TrunkMatch{0.08, 2.5}, TrunkMatch{0.01, 0.4}, TrunkMatch{0.3, 10.0}}) {
