@@ -58,7 +58,7 @@ Transform HindBodyPoseAt(const LimbSpace& hind, const ConstrainedSpace& hind_cs,
 //             choice among the samples of that slice matching
 //             HindBodyPoseAt(p + beta_f - 0.5) * X_HF(s), for every trunk
 //             sample s; distinct, ascending.
-// Each list is computed once (PoseIndex queries, O(trunk samples) each), so
+// Each list is computed once (RankedPoseTree queries, O(trunk samples) each), so
 // the hind pairs the GA visits cost O(n * m) overall and evaluation is O(1)
 // after the first visit. RunGa evaluates each population with
 // EvaluatePopulation, which first computes the lists it lacks and then the
