@@ -226,7 +226,7 @@ void BestMatches(const RankedPoseTree& tree, const std::vector<Transform>& poses
         best_rank = rank[seed];
       }
     }
-    tree.Best(w, poses, &best, &best_rank);
+    tree.Best(w, &best, &best_rank);
     if (best != kNoSample) out->push_back(best);
     previous = (s + 1) % ndv == 0 ? kNoSample : best;
     if (ndv <= row.size()) row[s % ndv] = best;

@@ -186,12 +186,9 @@ void RankedPoseTree::Build(const std::vector<Transform>& pose, const std::vector
   nodes_.clear();
   nodes_.reserve(2 * (entries_.size() / kLeaf + 1));
   if (!entries_.empty()) BuildNode(0, static_cast<uint32_t>(entries_.size()));
-  // The rotations in tree order.
-  rot_.resize(entries_.size());
-  for (size_t k = 0; k < entries_.size(); ++k) {
-    const Transform& X = pose[entries_[k].item];
-    for (int m = 0; m < 9; ++m) rot_[k][m] = static_cast<float>(X.R.m[m]);
-  }
+  // The poses in tree order, so a leaf's are together.
+  pose_.resize(entries_.size());
+  for (size_t k = 0; k < entries_.size(); ++k) pose_[k] = pose[entries_[k].item];
 }
 
 uint32_t RankedPoseTree::BuildNode(uint32_t begin, uint32_t end) {
@@ -249,17 +246,15 @@ uint32_t RankedPoseTree::BuildNode(uint32_t begin, uint32_t end) {
 RankedPoseTree::Rule::Rule(const TrunkMatch& match) {
   box_cm = match.box_cm;
   min_trace = match.MinTrace();
-  // PoseIndex::ForEachMatch's widened radii, and float pre-test radii wider
-  // still by far more than float round-off (a rotation within angle a moves
-  // each axis component by at most a), so the float tests only drop entries
-  // PreMatch would drop.
-  r_pre = match.box_cm + 1e-3;
-  const double tol_pre = match.tolerance_rad + 1e-5;
-  min_trace_pre = 1 + 2 * std::cos(tol_pre) - kPreMatchTraceSlack;
-  for (int k = 0; k < 5; ++k) rad_f[k] = k < 2 ? r_pre + 1e-3 : tol_pre + 1e-4;
+  // A rotation within angle a of another moves each axis component by at
+  // most a, so the rule bounds every component; the float test's radii are
+  // wider by far more than float round-off, so it only drops entries the
+  // exact rule would drop.
+  for (int k = 0; k < 5; ++k) rad_f[k] = k < 2 ? match.box_cm + 2e-3 : match.tolerance_rad + 1.1e-4;
 }
 
 RankedPoseTree::Query::Query(const Transform& X_in, const Rule& r) : X(X_in), rule(&r) {
+  double q[5], Rq[9];
   PoseIndex::QueryVector(X, q, Rq);
   for (int k = 0; k < 5; ++k) {
     qf_lo[k] = static_cast<float>(q[k] - r.rad_f[k]);
@@ -267,8 +262,7 @@ RankedPoseTree::Query::Query(const Transform& X_in, const Rule& r) : X(X_in), ru
   }
 }
 
-void RankedPoseTree::Best(const Query& w, const std::vector<Transform>& poses, uint32_t* best_out,
-                          float* best_rank_out) const {
+void RankedPoseTree::Best(const Query& w, uint32_t* best_out, float* best_rank_out) const {
   if (nodes_.empty()) return;
   uint32_t best = *best_out;
   float best_rank = *best_rank_out;
@@ -290,13 +284,7 @@ void RankedPoseTree::Best(const Query& w, const std::vector<Transform>& poses, u
         if (!improves(en.rank, en.item)) break;  // the rest ranks lower still
         bool in = true;
         for (int d = 0; d < 5; ++d) in &= (en.v[d] >= w.qf_lo[d]) & (en.v[d] <= w.qf_hi[d]);
-        if (!in) continue;
-        // PoseIndex::PreMatch's tests, then the exact rule in double.
-        const Rule& rule = *w.rule;
-        if (std::fabs(en.v[0] - w.q[0]) > rule.r_pre || std::fabs(en.v[1] - w.q[1]) > rule.r_pre) continue;
-        double tr = 0;
-        for (int m = 0; m < 9; ++m) tr += w.Rq[m] * rot_[k][m];
-        if (tr < rule.min_trace_pre || !TrunkPosesMatch(w.X, poses[en.item], rule.box_cm, rule.min_trace)) continue;
+        if (!in || !TrunkPosesMatch(w.X, pose_[k], w.rule->box_cm, w.rule->min_trace)) continue;
         best = en.item;
         best_rank = en.rank;
         break;

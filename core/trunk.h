@@ -159,23 +159,21 @@ class RankedPoseTree {
   // The trunk rule's constants for queries (computed once for many).
   struct Rule {
     explicit Rule(const TrunkMatch& match);
-    double box_cm, min_trace;       // the exact rule (TrunkPosesMatch)
-    double r_pre, min_trace_pre;    // PoseIndex::PreMatch's widened pre-test
-    double rad_f[5];                // the float pre-test's radii, wider still
+    double box_cm, min_trace;  // the exact rule (TrunkPosesMatch)
+    double rad_f[5];           // the float pre-test's radii per component, wider than the rule's
   };
   // A query: the predicted pose X under `rule` (not owned; must outlive the query).
   struct Query {
     Query(const Transform& X, const Rule& rule);
     Transform X;
     const Rule* rule;
-    double q[5], Rq[9];
-    float qf_lo[5], qf_hi[5];  // q -/+ rule.rad_f
+    float qf_lo[5], qf_hi[5];  // X's components (PoseIndex::QueryVector) -/+ rule.rad_f
   };
   // Lowers (*best_rank, *best) to the smallest (rank, item) of an entry whose
-  // pose matches query.X under the trunk rule (TrunkPosesMatch with `poses`,
-  // indexed by item), if one is smaller; *best == kNoSample with
-  // *best_rank == +inf means none yet. `poses` must hold the indexed poses.
-  void Best(const Query& query, const std::vector<Transform>& poses, uint32_t* best, float* best_rank) const;
+  // pose matches query.X under the trunk rule (TrunkPosesMatch with the pose
+  // given to Build), if one is smaller; *best == kNoSample with
+  // *best_rank == +inf means none yet.
+  void Best(const Query& query, uint32_t* best, float* best_rank) const;
   size_t size() const { return entries_.size(); }
 
  private:
@@ -188,8 +186,8 @@ class RankedPoseTree {
     uint32_t pad;
   };
   static_assert(sizeof(Node) == 64, "one cache line per node");
-  // An entry: what a leaf scan tests first (half a cache line); the rotation
-  // for the trace test lies apart, in rot_.
+  // An entry: what a leaf scan tests first (half a cache line); the pose for
+  // the exact rule lies apart, in pose_.
   struct Entry {
     float v[5];     // x, y (cm), forward x, forward y, up x
     float rank;     // rank[item]
@@ -199,7 +197,7 @@ class RankedPoseTree {
   static_assert(sizeof(Entry) == 32, "two entries per cache line");
   uint32_t BuildNode(uint32_t begin, uint32_t end);
   std::vector<Entry> entries_;             // in tree order
-  std::vector<std::array<float, 9>> rot_;  // (entries) R_WB row-major, in tree order
+  std::vector<Transform> pose_;            // (entries) the indexed poses, in tree order
   std::vector<Node> nodes_;                // preorder; nodes_[0] is the root
   double scale_[5] = {1, 1, 1, 1, 1};      // per component: 1 / match radius, for choosing splits
 };

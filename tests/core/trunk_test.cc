@@ -426,7 +426,7 @@ TEST(RankedPoseTree, BestIsTheBruteForceMinimumRankMatch) {
       const RankedPoseTree::Query query(X, rule);
       uint32_t best = kNoSample;
       float best_rank = std::numeric_limits<float>::infinity();
-      tree.Best(query, by_item, &best, &best_rank);
+      tree.Best(query, &best, &best_rank);
       EXPECT_EQ(best, want) << "query " << q;
       if (want == kNoSample) {
         EXPECT_EQ(best_rank, std::numeric_limits<float>::infinity());
@@ -438,7 +438,7 @@ TEST(RankedPoseTree, BestIsTheBruteForceMinimumRankMatch) {
       // Seeded with a matching item: the same answer.
       uint32_t from_seed = any;
       float seed_rank = rank[any];
-      tree.Best(query, by_item, &from_seed, &seed_rank);
+      tree.Best(query, &from_seed, &seed_rank);
       EXPECT_EQ(from_seed, want) << "query " << q << " seeded with " << any;
       seeded += any != want;
     }
