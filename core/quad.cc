@@ -347,24 +347,29 @@ void QuadProblem::Prepare(const std::vector<uint64_t>& pop) const {
       }
     }
   }
-  for (uint64_t c : pop) {
-    const BipedProblem::Pair h = hind_.Decode(c & hind_mask);
-    if (h.rlu == kNoSample) continue;
-    const uint64_t key = RdKey(h);
-    if (!rd_memo_.Find(key)) pending_.push_back({key, -1, h});
+  // Each candidate's decoding so far goes to prepared_ (EvaluatePopulation
+  // scores from it).
+  prepared_.resize(pop.size());
+  for (size_t i = 0; i < pop.size(); ++i) {
+    Step& st = prepared_[i];
+    st.hind = hind_.Decode(pop[i] & hind_mask);
+    st.fore_rd = kNoSample;
+    if (st.hind.rlu == kNoSample) continue;
+    const uint64_t key = RdKey(st.hind);
+    if (!rd_memo_.Find(key)) pending_.push_back({key, -1, st.hind});
   }
   compute(false);
   // Phase 2: the RLU lists their fore RDs select.
   pending_.clear();
-  for (uint64_t c : pop) {
-    const BipedProblem::Pair h = hind_.Decode(c & hind_mask);
-    if (h.rlu == kNoSample) continue;
-    const List rd = *rd_memo_.Find(RdKey(h));
+  for (size_t i = 0; i < pop.size(); ++i) {
+    Step& st = prepared_[i];
+    if (st.hind.rlu == kNoSample) continue;
+    const List rd = *rd_memo_.Find(RdKey(st.hind));
     if (rd.count == 0) continue;
-    const uint32_t fore_rd = rd_items_[rd.begin + ((c >> bh) & rd_mask) % rd.count];
-    const int32_t slice = fore_slice_[fore_rd] + fore_cs_->dual_support_slices;
-    const uint64_t key = RluKey(h, slice);
-    if (!rlu_memo_.Find(key)) pending_.push_back({key, slice, h});
+    st.fore_rd = rd_items_[rd.begin + ((pop[i] >> bh) & rd_mask) % rd.count];
+    const int32_t slice = fore_slice_[st.fore_rd] + fore_cs_->dual_support_slices;
+    st.rlu_key = RluKey(st.hind, slice);
+    if (!rlu_memo_.Find(st.rlu_key)) pending_.push_back({st.rlu_key, slice, st.hind});
   }
   compute(true);
 }
@@ -444,18 +449,14 @@ void QuadListCache::Put(const std::string& key, std::shared_ptr<const QuadProble
   }
 }
 
-double QuadProblem::MemoisedFitness(uint64_t c) const {
-  const int bh = hind_.bits();
-  const BipedProblem::Pair h = hind_.Decode(c & Mask(bh));
-  if (h.rlu == kNoSample) return 0.0;
-  const List* rd = rd_memo_.Find(RdKey(h));
-  if (rd->count == 0) return 0.0;
-  BipedProblem::Pair f;
-  f.rd = rd_items_[rd->begin + ((c >> bh) & Mask(bits_fore_rd_)) % rd->count];
-  const List* rlu = rlu_memo_.Find(RluKey(h, fore_slice_[f.rd] + fore_cs_->dual_support_slices));
+double QuadProblem::PreparedFitness(uint64_t c, const Step& st) const {
+  if (st.hind.rlu == kNoSample || st.fore_rd == kNoSample) return 0.0;
+  const List* rlu = rlu_memo_.Find(st.rlu_key);
   if (rlu->count == 0) return 0.0;
-  f.rlu = rlu_items_[rlu->begin + ((c >> (bh + bits_fore_rd_)) & Mask(bits_fore_rlu_)) % rlu->count];
-  return 1.0 / (1.0 + hind_.Terms(h).Total() + fore_.Terms(f).Total());
+  const int bh = hind_.bits();
+  const BipedProblem::Pair f{st.fore_rd,
+                             rlu_items_[rlu->begin + ((c >> (bh + bits_fore_rd_)) & Mask(bits_fore_rlu_)) % rlu->count]};
+  return 1.0 / (1.0 + hind_.Terms(st.hind).Total() + fore_.Terms(f).Total());
 }
 
 void QuadProblem::EvaluatePopulation(const std::vector<uint64_t>& pop, std::vector<double>* fit) const {
@@ -464,7 +465,7 @@ void QuadProblem::EvaluatePopulation(const std::vector<uint64_t>& pop, std::vect
   constexpr int64_t kChunk = 128;
   const int64_t n = static_cast<int64_t>(pop.size()), chunks = (n + kChunk - 1) / kChunk;
   auto run = [&](int64_t k) {
-    for (int64_t i = k * kChunk; i < std::min(n, (k + 1) * kChunk); ++i) (*fit)[i] = MemoisedFitness(pop[i]);
+    for (int64_t i = k * kChunk; i < std::min(n, (k + 1) * kChunk); ++i) (*fit)[i] = PreparedFitness(pop[i], prepared_[i]);
   };
   if (pool_) {
     pool_->Run(chunks, run);

@@ -148,8 +148,16 @@ class QuadProblem {
   List RdFor(BipedProblem::Pair pair) const;
   List RluFor(BipedProblem::Pair pair, int fore_slice) const;
   BipedProblem::Pair ForePair(BipedProblem::Pair hind, uint64_t rd_index, uint64_t rlu_index) const;
-  // Fitness of a candidate whose lists are memoised (read-only: safe on many threads).
-  double MemoisedFitness(uint64_t candidate) const;
+  // A candidate as Prepare decoded it: its hind pair, its fore RD (kNoSample
+  // when the hind pair or its RD list is empty) and its RLU list's key.
+  struct Step {
+    BipedProblem::Pair hind;
+    uint32_t fore_rd = kNoSample;
+    uint64_t rlu_key = 0;
+  };
+  // Fitness of a candidate from Prepare's decoding, its lists memoised
+  // (read-only: safe on many threads); equal to Fitness(candidate).
+  double PreparedFitness(uint64_t candidate, const Step& step) const;
   // One list: the best matches in `index` for every trunk sample at body pose H.
   void ComputeList(const RankedPoseTree& index, const Transform& H, std::vector<uint32_t>* out) const;
 
@@ -179,6 +187,7 @@ class QuadProblem {
     BipedProblem::Pair hind;
   };
   mutable std::vector<Pending> pending_;
+  mutable std::vector<Step> prepared_;  // (the last Prepare's pop) each candidate's decoding
   mutable std::vector<std::vector<uint32_t>> pending_items_;
   mutable bool rd_all_tried_ = false;  // Prepare's first call considered computing every RD list
   mutable std::unique_ptr<internal::WorkerPool> pool_;  // made by the first Prepare with threads > 1

@@ -148,7 +148,7 @@ class PoseIndex {
 // Build; queries are thread-safe.
 class RankedPoseTree {
  public:
-  static constexpr int kLeaf = 8;
+  static constexpr int kLeaf = 32;
   // Indexes the distinct `items` with their poses pose[item] and ranks
   // rank[item] (both indexed by item, for example by position into
   // cs.samples with poses from BodyPose); a leaf's entries are ordered by
