@@ -11,7 +11,6 @@
 #ifndef GAGA_CORE_TRUNK_H_
 #define GAGA_CORE_TRUNK_H_
 
-#include <array>
 #include <cmath>
 #include <cstdint>
 #include <vector>
