@@ -292,6 +292,8 @@ void QuadProblem::Prepare(const std::vector<uint64_t>& pop) const {
     const int64_t parts = m >= 4 * threads ? 1 : kListParts;
     const size_t n_trunk = trunk_->X_HF.size();
     if (pending_items_.size() < static_cast<size_t>(m * parts)) pending_items_.resize(m * parts);
+    // Each list's hind body pose, once for all its parts.
+    for (Pending& w : pending_) w.H = HindBodyPoseAt(*hind_space_, *hind_cs_, w.hind, rlu ? t_fore_rlu_ : t_fore_rd_);
     auto run = [&](int64_t u) {
       const Pending& w = pending_[u / parts];
       const size_t part = static_cast<size_t>(u % parts);
@@ -299,11 +301,9 @@ void QuadProblem::Prepare(const std::vector<uint64_t>& pop) const {
       items.clear();
       const size_t s0 = n_trunk * part / parts, s1 = n_trunk * (part + 1) / parts;
       if (!rlu) {
-        BestMatches(fore_back_index_, fore_pose_, fore_rank_, *trunk_, HindBodyPoseAt(*hind_space_, *hind_cs_, w.hind, t_fore_rd_),
-                    params_.match, s0, s1, &items);
+        BestMatches(fore_back_index_, fore_pose_, fore_rank_, *trunk_, w.H, params_.match, s0, s1, &items);
       } else if (w.slice >= 0 && w.slice < static_cast<int32_t>(fore_slice_index_.size())) {
-        BestMatches(fore_slice_index_[w.slice], fore_pose_, fore_rank_, *trunk_,
-                    HindBodyPoseAt(*hind_space_, *hind_cs_, w.hind, t_fore_rlu_), params_.match, s0, s1, &items);
+        BestMatches(fore_slice_index_[w.slice], fore_pose_, fore_rank_, *trunk_, w.H, params_.match, s0, s1, &items);
       }
     };
     // A list takes 0.1-1 ms: worth handing to the pool from one part on.

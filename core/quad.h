@@ -185,6 +185,7 @@ class QuadProblem {
     uint64_t key;
     int32_t slice;  // RLU lists: the fore slice; RD lists: -1
     BipedProblem::Pair hind;
+    Transform H;    // the hind body pose the list is for (set by the phase's compute)
   };
   mutable std::vector<Pending> pending_;
   mutable std::vector<Step> prepared_;  // (the last Prepare's pop) each candidate's decoding

@@ -13,33 +13,20 @@
 #include <gtest/gtest.h>
 
 #include "gaga/v1/service.pb.h"
-#include "google/protobuf/util/json_util.h"
 #include "tests/server/http_client.h"
 #include "tests/server/process_util.h"
+#include "tests/server/rest_json.h"
 
 namespace gaga {
 namespace {
 
 namespace fs = std::filesystem;
+using gaga::testing::GetJob;
 using gaga::testing::HttpCall;
+using gaga::testing::Parse;
 using gaga::testing::ReadText;
 using gaga::testing::RunProgram;
 using gaga::testing::ServerProcess;
-
-template <typename M>
-M Parse(const std::string& json) {
-  M m;
-  google::protobuf::util::JsonParseOptions o;
-  o.ignore_unknown_fields = true;
-  EXPECT_TRUE(google::protobuf::util::JsonStringToMessage(json, &m, o).ok()) << json;
-  return m;
-}
-
-v1::Job GetJob(int port, const std::string& id) {
-  const auto r = HttpCall(port, "GET", "/v1/jobs/" + id);
-  EXPECT_EQ(r.status, 200) << id << ": " << r.body;
-  return Parse<v1::Job>(r.body);
-}
 
 v1::JobState WaitFor(int port, const std::string& id, v1::JobState until, double timeout_s) {
   const auto t0 = std::chrono::steady_clock::now();
