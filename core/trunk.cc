@@ -6,6 +6,10 @@
 #include <limits>
 #include <numeric>
 
+#if defined(__SSE2__)
+#include <xmmintrin.h>
+#endif
+
 #include "absl/strings/str_cat.h"
 #include "core/parallel.h"
 
@@ -262,29 +266,61 @@ RankedPoseTree::Query::Query(const Transform& X_in, const Rule& r) : X(X_in), ru
   }
 }
 
+namespace {
+
+// A query's float box, loaded once for many box tests: whether it meets a
+// box [lo, hi] of five components (a point when lo == hi). With SSE,
+// components 0-3 take one compare each way.
+class QueryBox {
+ public:
+  QueryBox(const float* lo, const float* hi) : lo4_(lo[4]), hi4_(hi[4]) {
+#if defined(__SSE2__)
+    lo_ = _mm_loadu_ps(lo);
+    hi_ = _mm_loadu_ps(hi);
+#else
+    std::copy(lo, lo + 4, lo_);
+    std::copy(hi, hi + 4, hi_);
+#endif
+  }
+  bool Meets(const float* lo, const float* hi) const {
+#if defined(__SSE2__)
+    const __m128 in = _mm_and_ps(_mm_cmple_ps(_mm_loadu_ps(lo), hi_), _mm_cmpge_ps(_mm_loadu_ps(hi), lo_));
+    return (_mm_movemask_ps(in) == 0xF) & (lo[4] <= hi4_) & (hi[4] >= lo4_);
+#else
+    bool in = (lo[4] <= hi4_) & (hi[4] >= lo4_);
+    for (int k = 0; k < 4; ++k) in &= (lo[k] <= hi_[k]) & (hi[k] >= lo_[k]);
+    return in;
+#endif
+  }
+
+ private:
+#if defined(__SSE2__)
+  __m128 lo_, hi_;
+#else
+  float lo_[4], hi_[4];
+#endif
+  float lo4_, hi4_;
+};
+
+}  // namespace
+
 void RankedPoseTree::Best(const Query& w, uint32_t* best_out, float* best_rank_out) const {
   if (nodes_.empty()) return;
   uint32_t best = *best_out;
   float best_rank = *best_rank_out;
   auto improves = [&](float rank, uint32_t item) { return rank < best_rank || (rank == best_rank && item < best); };
-  auto meets = [&](const Node& n) {
-    bool in = true;
-    for (int k = 0; k < 5; ++k) in &= (n.lo[k] <= w.qf_hi[k]) & (n.hi[k] >= w.qf_lo[k]);
-    return in;
-  };
+  const QueryBox box(w.qf_lo, w.qf_hi);
   uint32_t stack[128];
   int top = 0;
   stack[top++] = 0;
   while (top > 0) {
     const Node& n = nodes_[stack[--top]];
-    if (!improves(n.min_rank, n.min_item) || !meets(n)) continue;
+    if (!improves(n.min_rank, n.min_item) || !box.Meets(n.lo, n.hi)) continue;
     if (n.right == 0) {
       for (uint32_t k = n.begin; k < n.end; ++k) {
         const Entry& en = entries_[k];
         if (!improves(en.rank, en.item)) break;  // the rest ranks lower still
-        bool in = true;
-        for (int d = 0; d < 5; ++d) in &= (en.v[d] >= w.qf_lo[d]) & (en.v[d] <= w.qf_hi[d]);
-        if (!in || !TrunkPosesMatch(w.X, pose_[k], w.rule->box_cm, w.rule->min_trace)) continue;
+        if (!box.Meets(en.v, en.v) || !TrunkPosesMatch(w.X, pose_[k], w.rule->box_cm, w.rule->min_trace)) continue;
         best = en.item;
         best_rank = en.rank;
         break;
