@@ -282,7 +282,16 @@ void QuadProblem::Prepare(const std::vector<uint64_t>& pop) const {
   // parts over the trunk samples, so the threads stay busy (a part's queries
   // are independent; the parts are joined and made distinct).
   auto compute = [&](bool rlu) {
-    std::sort(pending_.begin(), pending_.end(), [](const Pending& a, const Pending& b) { return a.key < b.key; });
+    // By tree (RLU lists: the fore slice, every slice outside the space as
+    // one), then key, so consecutive lists share a tree in cache.
+    const int32_t nz = static_cast<int32_t>(fore_slice_index_.size());
+    if (rlu) {
+      for (Pending& w : pending_)
+        if (w.slice < 0 || w.slice >= nz) w.slice = nz;
+    }
+    std::sort(pending_.begin(), pending_.end(), [](const Pending& a, const Pending& b) {
+      return a.slice < b.slice || (a.slice == b.slice && a.key < b.key);
+    });
     pending_.erase(std::unique(pending_.begin(), pending_.end(),
                                [](const Pending& a, const Pending& b) { return a.key == b.key; }),
                    pending_.end());
@@ -302,7 +311,7 @@ void QuadProblem::Prepare(const std::vector<uint64_t>& pop) const {
       const size_t s0 = n_trunk * part / parts, s1 = n_trunk * (part + 1) / parts;
       if (!rlu) {
         BestMatches(fore_back_index_, fore_pose_, fore_rank_, *trunk_, w.H, params_.match, s0, s1, &items);
-      } else if (w.slice >= 0 && w.slice < static_cast<int32_t>(fore_slice_index_.size())) {
+      } else if (w.slice < nz) {
         BestMatches(fore_slice_index_[w.slice], fore_pose_, fore_rank_, *trunk_, w.H, params_.match, s0, s1, &items);
       }
     };

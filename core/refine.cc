@@ -125,7 +125,7 @@ absl::Status RefineBipedGait(const Limb& limb, const OrganizeParams& organize, c
     r.fitness_after = path->ga.best_fitness;
     r.seconds = Now() - t0;
     report->steps.push_back(std::move(r));
-    if (control.on_progress) control.on_progress(static_cast<double>(step + 1) / order.size());
+    if (control.on_progress) control.on_progress(static_cast<double>(step + 1) / static_cast<double>(order.size()));
   }
   report->fitness_after = path->ga.best_fitness;
   report->seconds = Now() - t_start;
