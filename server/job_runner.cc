@@ -157,6 +157,17 @@ absl::StatusOr<SingleFlight::Lease> LeaseFor(const RunOptions& o, const char* st
   return lease;
 }
 
+// Stores a computed stage output, best effort: the job has its result either
+// way, so a blob the cache refuses (over its size limit, a parent that was
+// not stored, a full disk) is logged and the job goes on uncached.
+void StoreStage(StageStore* cache, const char* kind, const std::string& key, const std::string& parent,
+                std::string_view blob) {
+  if (absl::Status s = cache->Put(kind, key, parent, blob); !s.ok()) {
+    spdlog::warn("cache: {} entry {} not stored ({}); the job goes on without it", kind, key.substr(0, 12),
+                 std::string(s.message()));
+  }
+}
+
 // One cached stage: under a single-flight lease on `key`, a cache hit is
 // decoded with `decode` (an undecodable entry is dropped, with a warning, and
 // recomputed); a miss runs `compute` and stores `encode()` under `key` with
@@ -185,7 +196,7 @@ absl::Status CachedStage(const RunOptions& o, const char* kind, const std::strin
     if (absl::Status s = compute(); !s.ok()) return s;
     if (o.control.IsCancelled()) return absl::CancelledError(absl::StrCat(kind, ": cancelled"));
     if (o.cache) {
-      if (absl::Status s = o.cache->Put(kind, key, parent, encode()); !s.ok()) return s;
+      StoreStage(o.cache, kind, key, parent, encode());
     }
   }
   lease->Release();
@@ -444,7 +455,7 @@ absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& optio
     }
     if (options.control.IsCancelled()) return absl::CancelledError("explore: cancelled");
     if (options.cache) {
-      if (absl::Status s = options.cache->Put("explore", explore_key, "", EncodeLimbSpace(space)); !s.ok()) return s;
+      StoreStage(options.cache, "explore", explore_key, "", EncodeLimbSpace(space));
     }
     if (options.control.IsCancelled()) return absl::CancelledError("explore: cancelled");
   }
@@ -482,10 +493,7 @@ absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& optio
     p.control = stage_control("organize");
     if (absl::Status s = OrganizeSpace(space, p, &cs); !s.ok()) return s;
     if (options.cache) {
-      if (absl::Status s = options.cache->Put("organize", organize_key, explore_key, EncodeConstrainedSpace(cs));
-          !s.ok()) {
-        return s;
-      }
+      StoreStage(options.cache, "organize", organize_key, explore_key, EncodeConstrainedSpace(cs));
     }
   }
   organize_lease->Release();

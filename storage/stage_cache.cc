@@ -1,5 +1,7 @@
 #include "storage/stage_cache.h"
 
+#include <algorithm>
+
 #include <openssl/evp.h>
 #include <sqlite3.h>
 
@@ -130,6 +132,14 @@ absl::StatusOr<std::optional<std::string>> StageCache::Get(const std::string& st
 absl::Status StageCache::Put(const std::string& stage, const std::string& key, const std::string& parent_key,
                              std::string_view blob) {
   std::lock_guard lock(mu_);
+  // Over SQLite's length limit the blob would not bind (and the row would
+  // fail its NOT NULL): refuse it up front.
+  const int64_t sqlite_limit = sqlite3_limit(db_, SQLITE_LIMIT_LENGTH, -1);
+  const int64_t limit = options_.max_blob_bytes > 0 ? std::min(options_.max_blob_bytes, sqlite_limit) : sqlite_limit;
+  if (static_cast<int64_t>(blob.size()) > limit) {
+    return absl::ResourceExhaustedError(absl::StrCat("cache: put: the ", stage, " blob is ", blob.size(),
+                                                     " bytes, over the cache's limit of ", limit, " bytes a blob"));
+  }
   if (absl::Status s = Exec("BEGIN IMMEDIATE"); !s.ok()) return s;
   {
     // Replacing an entry removes its old blob and its dependents first.

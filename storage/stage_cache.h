@@ -37,6 +37,9 @@ struct CacheOptions {
   int64_t max_bytes = int64_t{8} << 30;  // eviction cap on the sum of blob sizes
   int64_t mmap_bytes = int64_t{1} << 30;
   int busy_timeout_ms = 5000;
+  // Largest blob Put stores (bytes); 0 or more than SQLite's own blob limit
+  // (SQLITE_MAX_LENGTH, 1e9 bytes in Debian's build) means that limit.
+  int64_t max_blob_bytes = 0;
 };
 
 struct StageCounters {
@@ -57,6 +60,9 @@ class StageCache : public StageStore {
   // Stores a blob (replacing any under the same key), then evicts least
   // recently used entries until the cap holds (never the new entry itself).
   // `parent_key` may be empty; otherwise it must be present.
+  // RESOURCE_EXHAUSTED, and nothing changes, when the blob is larger than
+  // CacheOptions::max_blob_bytes (for example a fine explored space of a
+  // large limb, over SQLite's 1e9-byte limit).
   absl::Status Put(const std::string& stage, const std::string& key, const std::string& parent_key,
                    std::string_view blob) override;
   // Removes one entry and its dependents; true if it existed.

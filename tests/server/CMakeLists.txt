@@ -10,6 +10,7 @@ gaga_server_test(model_io_test)
 gaga_server_test(job_spec_test)
 gaga_server_test(model_registry_test)
 gaga_server_test(single_flight_test)
+gaga_server_test(job_runner_test)
 gaga_server_test(memory_cache_test)
 
 add_executable(service_test service_test.cc)

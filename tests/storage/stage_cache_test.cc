@@ -116,6 +116,25 @@ TEST(StageCache, LeastRecentlyUsedEntriesAreEvictedUnderTheCap) {
   EXPECT_LE((*cache->Stats())["explore"].bytes, opts.max_bytes);
 }
 
+TEST(StageCache, ABlobOverTheLimitIsRefusedAndChangesNothing) {
+  TempDb tmp;
+  CacheOptions opts;
+  opts.max_blob_bytes = 5000;
+  auto cache = *StageCache::Open(tmp.path(), opts);
+  const std::string kept = Blob(5000, 1);  // at the limit: stored
+  ASSERT_TRUE(cache->Put("explore", "e1", "", kept).ok());
+  const absl::Status too_big = cache->Put("explore", "e2", "", Blob(5001, 2));
+  EXPECT_EQ(too_big.code(), absl::StatusCode::kResourceExhausted) << too_big;
+  EXPECT_NE(too_big.message().find("5001 bytes"), std::string::npos) << too_big;
+  EXPECT_FALSE((*cache->Get("explore", "e2")).has_value());
+  // Replacing an entry with a blob over the limit keeps the old one.
+  EXPECT_EQ(cache->Put("explore", "e1", "", Blob(6000, 3)).code(), absl::StatusCode::kResourceExhausted);
+  const std::optional<std::string> back = *cache->Get("explore", "e1");
+  ASSERT_TRUE(back.has_value());
+  EXPECT_EQ(*back, kept);
+  EXPECT_EQ((*cache->Stats())["explore"].entries, 1);
+}
+
 TEST(StageCache, AnEntryWhoseParentIsEvictedIsNeverServed) {
   TempDb tmp;
   CacheOptions opts;
