@@ -2,24 +2,22 @@
 // blobs: storing a stage is best effort, so the job still succeeds.
 #include "server/job_runner.h"
 
-#include <filesystem>
 #include <string>
 
 #include <gtest/gtest.h>
 
 #include "server/job_spec.h"
 #include "storage/stage_cache.h"
+#include "tests/server/temp_db.h"
 
 namespace gaga {
 namespace {
 
 TEST(JobRunner, AStageTheCacheCannotStoreLeavesTheJobSucceedingUncached) {
-  const std::filesystem::path db =
-      std::filesystem::temp_directory_path() / ("gaga_job_runner_" + std::to_string(::getpid()) + ".db");
-  std::filesystem::remove(db);
+  const TempDbFile db("gaga_job_runner");
   CacheOptions cache_options;
   cache_options.max_blob_bytes = 1000;  // far below the explored (and organized) space
-  auto cache = StageCache::Open(db.string(), cache_options);
+  auto cache = StageCache::Open(db.path(), cache_options);
   ASSERT_TRUE(cache.ok()) << cache.status();
   auto spec = ParseJobSpecJson(R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 8}})");
   ASSERT_TRUE(spec.ok()) << spec.status();
@@ -44,9 +42,6 @@ TEST(JobRunner, AStageTheCacheCannotStoreLeavesTheJobSucceedingUncached) {
   EXPECT_EQ((*stats)["explore"].entries, 0);
   EXPECT_EQ((*stats)["organize"].entries, 0);
   cache->reset();
-  std::filesystem::remove(db);
-  std::filesystem::remove(db.string() + "-wal");
-  std::filesystem::remove(db.string() + "-shm");
 }
 
 }  // namespace

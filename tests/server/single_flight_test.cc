@@ -4,7 +4,6 @@
 
 #include <atomic>
 #include <chrono>
-#include <filesystem>
 #include <thread>
 
 #include <gtest/gtest.h>
@@ -13,6 +12,7 @@
 #include "server/job_runner.h"
 #include "server/job_spec.h"
 #include "storage/stage_cache.h"
+#include "tests/server/temp_db.h"
 
 namespace gaga {
 namespace {
@@ -81,10 +81,8 @@ TEST(SingleFlightTest, AWaiterThatIsCancelledReturnsWithinAPollInterval) {
 // the holder lets go without storing anything (it failed), computes the
 // stage itself.
 TEST(SingleFlightTest, AJobWhoseHolderStoredNothingComputesTheStageItself) {
-  const std::filesystem::path db =
-      std::filesystem::temp_directory_path() / ("gaga_single_flight_" + std::to_string(::getpid()) + ".db");
-  std::filesystem::remove(db);
-  auto cache = StageCache::Open(db.string());
+  const TempDbFile db("gaga_single_flight");
+  auto cache = StageCache::Open(db.path());
   ASSERT_TRUE(cache.ok());
   auto spec = ParseJobSpecJson(R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 8},
                                    "explore_only": true})");
@@ -129,9 +127,6 @@ TEST(SingleFlightTest, AJobWhoseHolderStoredNothingComputesTheStageItself) {
   EXPECT_EQ((*stats)["explore"].entries, 1);
   EXPECT_EQ(flights.HeldCount(), 0u);
   cache->reset();
-  std::filesystem::remove(db);
-  std::filesystem::remove(db.string() + "-wal");
-  std::filesystem::remove(db.string() + "-shm");
 }
 
 }  // namespace
