@@ -111,6 +111,7 @@ absl::StatusOr<QuadPathResult> RunFindQuadPathStage(const LimbSpace& hind, const
   p.hind_target_height_cm = spec.find_path.target_height_cm.value_or(hind.hip_height_cm);
   p.fore_target_height_cm = spec.fore_target_height_cm.value_or(fore.hip_height_cm);
   p.ipsilateral_phase = spec.ipsilateral_phase;
+  p.pose_grid = spec.pose_grid;
   p.match = ResolveTrunkMatch(spec, hind_cs, fore_cs);
   p.threads = threads;
   absl::StatusOr<QuadProblem> problem = QuadProblem::Build(hind, hind_cs, fore, fore_cs, trunk, p);

@@ -100,6 +100,7 @@ struct QuadSpec {
   std::optional<double> trunk_tolerance_deg;  // default: the angular resolution
   std::optional<double> trunk_box_cm;         // default: the larger organize box
   double ipsilateral_phase = 0.5;             // [0, 1)
+  double pose_grid = 0.5;                     // QuadProblemParams::pose_grid, [0, 1]
   FindPathSpec find_path;                     // GA, weights, hind target height
   std::optional<double> fore_target_height_cm;  // default: the fore hip height
   AnimateSpec animate;
@@ -120,7 +121,7 @@ absl::Status RunExploreTrunkStage(const Model& model, const LimbSpace& hind, con
 // With `list_cache`, the fore lists an earlier run stored under `list_key`
 // are reused and this run's are stored back; the caller's key must cover
 // every input of the lists (the trunk-constrained spaces' cache key, the
-// phase, the weights and both target heights). The result is the same with
+// phase, the pose grid, the weights and both target heights). The result is the same with
 // or without it.
 absl::StatusOr<QuadPathResult> RunFindQuadPathStage(const LimbSpace& hind, const ConstrainedSpace& hind_cs,
                                                     const LimbSpace& fore, const ConstrainedSpace& fore_cs,

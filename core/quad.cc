@@ -15,6 +15,9 @@ namespace gaga {
 namespace {
 
 constexpr double kTimeTol = 1e-12;
+// Pose-grid node keys: 10 bits per pose component, offset by 512.
+constexpr int kNodeBits = 10;
+constexpr int64_t kNodeBias = int64_t{1} << (kNodeBits - 1);
 
 int BitsFor(uint64_t n) {
   int b = 1;
@@ -57,7 +60,10 @@ KeyDeps DepsAt(double beta, double t) {
 
 }  // namespace
 
-Transform HindBodyPoseAt(const LimbSpace& hind, const ConstrainedSpace& cs, BipedProblem::Pair pair, double t) {
+namespace {
+
+// x, y, pitch, yaw, roll of the hind body at stride time t (see HindBodyPoseAt).
+Pose5 HindPose5At(const LimbSpace& hind, const ConstrainedSpace& cs, BipedProblem::Pair pair, double t) {
   t -= std::floor(t);
   const bool mirror = t >= 0.5;
   if (mirror) t -= 0.5;
@@ -67,16 +73,26 @@ Transform HindBodyPoseAt(const LimbSpace& hind, const ConstrainedSpace& cs, Bipe
   const Pose5 b = Pose5Of(hind, t <= t1 ? rlu : rld);
   const double w = t <= t1 ? t / t1 : (t - t1) / (0.5 - t1);
   // Linear between the two key poses of the segment.
-  double v[5];
-  for (int k = 0; k < 5; ++k) v[k] = (1 - w) * a.v[k] + w * b.v[k];
-  v[0] += cs.grid.shift_x_cm;
+  Pose5 out;
+  for (int k = 0; k < 5; ++k) out.v[k] = (1 - w) * a.v[k] + w * b.v[k];
+  out.v[0] += cs.grid.shift_x_cm;
   if (mirror) {
-    v[0] = -v[0];
-    v[3] = -v[3];
-    v[4] = -v[4];
+    out.v[0] = -out.v[0];
+    out.v[3] = -out.v[3];
+    out.v[4] = -out.v[4];
   }
-  const double z = hind.positions_cm[3 * static_cast<size_t>(rd) + 2];
-  return {RotationFromEuler({v[2], v[3], v[4]}), {v[0], v[1], z}};
+  return out;
+}
+
+Transform TransformOf(const Pose5& p, double z_cm) {
+  return {RotationFromEuler({p.v[2], p.v[3], p.v[4]}), {p.v[0], p.v[1], z_cm}};
+}
+
+}  // namespace
+
+Transform HindBodyPoseAt(const LimbSpace& hind, const ConstrainedSpace& cs, BipedProblem::Pair pair, double t) {
+  const double z = hind.positions_cm[3 * static_cast<size_t>(cs.samples[pair.rd]) + 2];
+  return TransformOf(HindPose5At(hind, cs, pair, t), z);
 }
 
 absl::StatusOr<QuadProblem> QuadProblem::Build(const LimbSpace& hind, const ConstrainedSpace& hind_cs,
@@ -111,6 +127,28 @@ absl::StatusOr<QuadProblem> QuadProblem::Build(const LimbSpace& hind, const Cons
   q.rd_dep_rlu_ = at_rd.rlu;
   q.rlu_dep_rd_ = at_rlu.rd;
   q.rlu_dep_rlu_ = at_rlu.rlu;
+  if (!(params.pose_grid >= 0 && params.pose_grid <= 1)) {
+    return absl::InvalidArgumentError("quad.pose_grid: must be in [0, 1]");
+  }
+  if (params.pose_grid > 0) {
+    q.rd_on_grid_ = q.rd_dep_rd_ && q.rd_dep_rlu_;
+    q.rlu_on_grid_ = q.rlu_dep_rd_ && q.rlu_dep_rlu_;
+    for (int k = 0; k < 5; ++k) q.grid_[k] = params.pose_grid * (k < 2 ? params.match.box_cm : params.match.tolerance_rad);
+    // A list pose is a mix of two hind samples' poses (or their mirror
+    // image), so no component exceeds the samples' largest magnitude.
+    double extent[5] = {0, 0, 0, 0, 0};
+    for (uint32_t s : hind_cs.samples) {
+      Pose5 v = Pose5Of(hind, s);
+      v.v[0] += hind_cs.grid.shift_x_cm;
+      for (int k = 0; k < 5; ++k) extent[k] = std::max(extent[k], std::abs(v.v[k]));
+    }
+    for (int k = 0; k < 5; ++k) {
+      if (extent[k] / q.grid_[k] + 1 >= kNodeBias) {
+        return absl::InvalidArgumentError(absl::StrCat("quad.pose_grid: too fine for this space (over ", kNodeBias,
+                                                       " cells each side of 0 in a pose component)"));
+      }
+    }
+  }
   q.bits_fore_rd_ = BitsFor(static_cast<uint64_t>(trunk.size()));
   q.bits_fore_rlu_ = q.bits_fore_rd_;
   if (q.bits() > 64) {
@@ -134,8 +172,14 @@ absl::StatusOr<QuadProblem> QuadProblem::Build(const LimbSpace& hind, const Cons
   });
   const int nz = static_cast<int>(fore_cs.slice_start.size()) - 1;
   const uint64_t m = hind_cs.samples.size();
-  q.rd_memo_.Init((q.rd_dep_rd_ ? m : 1) * (q.rd_dep_rlu_ ? m : 1));
-  q.rlu_memo_.Init((q.rlu_dep_rd_ ? m : 1) * (q.rlu_dep_rlu_ ? m : 1) * (static_cast<uint64_t>(nz) + 1));
+  // Node keys (50 bits, times nz + 1 for the RLU lists) are sparse: hash maps.
+  if (q.rlu_on_grid_ && static_cast<uint64_t>(nz) + 1 > (uint64_t{1} << 14)) {
+    return absl::InvalidArgumentError("quad.pose_grid: too many fore slices for grid keys; use 0");
+  }
+  constexpr uint64_t kSparse = ~uint64_t{0};
+  q.rd_memo_.Init(q.rd_on_grid_ ? kSparse : (q.rd_dep_rd_ ? m : 1) * (q.rd_dep_rlu_ ? m : 1));
+  q.rlu_memo_.Init(q.rlu_on_grid_ ? kSparse
+                                  : (q.rlu_dep_rd_ ? m : 1) * (q.rlu_dep_rlu_ ? m : 1) * (static_cast<uint64_t>(nz) + 1));
   q.fore_slice_index_.resize(nz);
   internal::ParallelFor(params.threads, nz + 1, 1, no_control, &cancelled, [&](int64_t begin, int64_t end) {
     for (int64_t t = begin; t < end; ++t) {
@@ -182,16 +226,38 @@ void QuadProblem::Memo::Insert(uint64_t key, List list) {
 // of m values, or one when the list does not depend on it) and, for RLU
 // lists, the fore slice (nz values, plus one slot for every slice outside the
 // space, whose lists are all empty).
+// On the pose grid, the key is the node instead (NodeKey).
 uint64_t QuadProblem::RdKey(BipedProblem::Pair pair) const {
+  if (rd_on_grid_) return NodeKey(pair, t_fore_rd_);
   const uint64_t m = hind_cs_->samples.size();
   return (rd_dep_rd_ ? pair.rd : 0) * (rd_dep_rlu_ ? m : 1) + (rd_dep_rlu_ ? pair.rlu : 0);
 }
 
 uint64_t QuadProblem::RluKey(BipedProblem::Pair pair, int fore_slice) const {
   const uint64_t m = hind_cs_->samples.size(), nz = fore_slice_index_.size();
-  const uint64_t hind = (rlu_dep_rd_ ? pair.rd : 0) * (rlu_dep_rlu_ ? m : 1) + (rlu_dep_rlu_ ? pair.rlu : 0);
+  const uint64_t hind = rlu_on_grid_ ? NodeKey(pair, t_fore_rlu_)
+                                     : (rlu_dep_rd_ ? pair.rd : 0) * (rlu_dep_rlu_ ? m : 1) + (rlu_dep_rlu_ ? pair.rlu : 0);
   const uint64_t slot = fore_slice >= 0 && static_cast<uint64_t>(fore_slice) < nz ? static_cast<uint64_t>(fore_slice) : nz;
   return hind * (nz + 1) + slot;
+}
+
+// Node coordinates round(v / cell) + kNodeBias, 10 bits each (Build checks
+// the range), x first.
+uint64_t QuadProblem::NodeKey(BipedProblem::Pair pair, double t) const {
+  const Pose5 v = HindPose5At(*hind_space_, *hind_cs_, pair, t);
+  uint64_t key = 0;
+  for (int k = 4; k >= 0; --k) {
+    key = (key << kNodeBits) | static_cast<uint64_t>(std::llround(v.v[k] / grid_[k]) + kNodeBias);
+  }
+  return key;
+}
+
+Transform QuadProblem::ListPose(BipedProblem::Pair pair, double t, bool on_grid) const {
+  if (!on_grid) return HindBodyPoseAt(*hind_space_, *hind_cs_, pair, t);
+  Pose5 v = HindPose5At(*hind_space_, *hind_cs_, pair, t);
+  for (int k = 0; k < 5; ++k) v.v[k] = static_cast<double>(std::llround(v.v[k] / grid_[k])) * grid_[k];
+  // z does not enter a list (the trunk rule leaves the forward position free).
+  return TransformOf(v, 0);
 }
 
 namespace {
@@ -251,7 +317,7 @@ QuadProblem::List QuadProblem::RdFor(BipedProblem::Pair pair) const {
   const uint64_t key = RdKey(pair);
   if (const List* l = rd_memo_.Find(key)) return *l;
   const uint32_t begin = static_cast<uint32_t>(rd_items_.size());
-  ComputeList(fore_back_index_, HindBodyPoseAt(*hind_space_, *hind_cs_, pair, t_fore_rd_), &rd_items_);
+  ComputeList(fore_back_index_, ListPose(pair, t_fore_rd_, rd_on_grid_), &rd_items_);
   const List list{begin, static_cast<uint32_t>(rd_items_.size() - begin)};
   rd_memo_.Insert(key, list);
   return list;
@@ -262,8 +328,7 @@ QuadProblem::List QuadProblem::RluFor(BipedProblem::Pair pair, int fore_slice) c
   if (const List* l = rlu_memo_.Find(key)) return *l;
   const uint32_t begin = static_cast<uint32_t>(rlu_items_.size());
   if (fore_slice >= 0 && fore_slice < static_cast<int>(fore_slice_index_.size())) {
-    ComputeList(fore_slice_index_[fore_slice], HindBodyPoseAt(*hind_space_, *hind_cs_, pair, t_fore_rlu_),
-                &rlu_items_);
+    ComputeList(fore_slice_index_[fore_slice], ListPose(pair, t_fore_rlu_, rlu_on_grid_), &rlu_items_);
   }
   const List list{begin, static_cast<uint32_t>(rlu_items_.size() - begin)};
   rlu_memo_.Insert(key, list);
@@ -302,7 +367,9 @@ void QuadProblem::Prepare(const std::vector<uint64_t>& pop) const {
     const size_t n_trunk = trunk_->X_HF.size();
     if (pending_items_.size() < static_cast<size_t>(m * parts)) pending_items_.resize(m * parts);
     // Each list's hind body pose, once for all its parts.
-    for (Pending& w : pending_) w.H = HindBodyPoseAt(*hind_space_, *hind_cs_, w.hind, rlu ? t_fore_rlu_ : t_fore_rd_);
+    for (Pending& w : pending_) {
+      w.H = rlu ? ListPose(w.hind, t_fore_rlu_, rlu_on_grid_) : ListPose(w.hind, t_fore_rd_, rd_on_grid_);
+    }
     auto run = [&](int64_t u) {
       const Pending& w = pending_[u / parts];
       const size_t part = static_cast<size_t>(u % parts);

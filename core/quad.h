@@ -33,6 +33,15 @@ struct QuadProblemParams {
   double ipsilateral_phase = 0.5;    // p in [0, 1)
   TrunkMatch match;                  // the trunk rule of the candidate lists
   int threads = 1;                   // for Prepare's list computations (results do not depend on it)
+  // The pose grid of the lists between key events. When the hind body pose
+  // a list is for lies strictly between two key poses (it depends on both the
+  // RD and the RLU), it is rounded to the nearest node of a grid whose cells
+  // are pose_grid * match.box_cm wide in x and y and pose_grid *
+  // match.tolerance_rad in pitch, yaw and roll; the list is computed at that
+  // node and shared by every hind pair rounding to it. That moves the pose by
+  // at most half a cell per component. 0: one list per hind pair (exact; the
+  // lists then cost O(pairs visited)). Range [0, 1].
+  double pose_grid = 0;
 };
 
 // The hind body pose at stride time t (cm, rad), from the key poses of a hind
@@ -58,6 +67,9 @@ Transform HindBodyPoseAt(const LimbSpace& hind, const ConstrainedSpace& hind_cs,
 //             choice among the samples of that slice matching
 //             HindBodyPoseAt(p + beta_f - 0.5) * X_HF(s), for every trunk
 //             sample s; distinct, ascending.
+// With params.pose_grid > 0, a list whose pose depends on both hind key poses
+// is computed at the grid node nearest to that pose instead, and memoised by
+// the node (so hind pairs sharing a node share the list).
 // Each list is computed once (RankedPoseTree queries, O(trunk samples) each), so
 // the hind pairs the GA visits cost O(n * m) overall and evaluation is O(1)
 // after the first visit. RunGa evaluates each population with
@@ -145,6 +157,11 @@ class QuadProblem {
   // The memo keys: the hind key poses a list depends on (and the fore slice).
   uint64_t RdKey(BipedProblem::Pair pair) const;
   uint64_t RluKey(BipedProblem::Pair pair, int fore_slice) const;
+  // The grid node of a pose (10 bits per component), for the memo keys.
+  uint64_t NodeKey(BipedProblem::Pair pair, double t) const;
+  // The hind body pose a list at time t is computed for: HindBodyPoseAt, or
+  // its grid node when `on_grid`.
+  Transform ListPose(BipedProblem::Pair pair, double t, bool on_grid) const;
   List RdFor(BipedProblem::Pair pair) const;
   List RluFor(BipedProblem::Pair pair, int fore_slice) const;
   BipedProblem::Pair ForePair(BipedProblem::Pair hind, uint64_t rd_index, uint64_t rlu_index) const;
@@ -170,6 +187,8 @@ class QuadProblem {
   QuadProblemParams params_;
   double t_fore_rd_ = 0, t_fore_rlu_ = 0;
   bool rd_dep_rd_ = true, rd_dep_rlu_ = true, rlu_dep_rd_ = true, rlu_dep_rlu_ = true;
+  bool rd_on_grid_ = false, rlu_on_grid_ = false;  // the lists memoised by grid node
+  double grid_[5] = {0, 0, 0, 0, 0};               // cell widths: x, y (cm), pitch, yaw, roll (rad)
   int bits_fore_rd_ = 0, bits_fore_rlu_ = 0;
   std::vector<int32_t> fore_slice_;  // (fore m) slice of each fore constrained sample
   std::vector<Transform> fore_pose_;  // (fore m) BodyPose of each fore constrained sample

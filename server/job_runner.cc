@@ -343,10 +343,11 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
     AddStage(&r, "trunk_constraint", t, cached);
   }
   // Find Quad Path, reusing the fore lists of an earlier job on the same
-  // trunk-constrained spaces, phase, weights and target heights.
+  // trunk-constrained spaces, phase, pose grid, weights and target heights.
   const FitnessWeights& w = spec.find_path.weights;
   const std::string list_key = absl::StrFormat(
-      "%s p=%.17g w=%.17g,%.17g,%.17g,%.17g,%.17g,%.17g h=%.17g f=%.17g", tc_key, spec.ipsilateral_phase, w.pitch,
+      "%s p=%.17g g=%.17g w=%.17g,%.17g,%.17g,%.17g,%.17g,%.17g h=%.17g f=%.17g", tc_key, spec.ipsilateral_phase,
+      spec.pose_grid, w.pitch,
       w.yaw, w.roll, w.vertical, w.lateral, w.fdof, spec.find_path.target_height_cm.value_or(space[0]->hip_height_cm),
       spec.fore_target_height_cm.value_or(space[1]->hip_height_cm));
   absl::StatusOr<QuadPathResult> path = RunFindQuadPathStage(*space[0], pruned[0], *space[1], pruned[1], trunk, spec,
@@ -386,6 +387,7 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
   qr->set_ipsilateral_phase(qa.ipsilateral_phase);
   qr->set_memoised_lists(path->memoised_lists);
   qr->set_reused_lists(path->reused_lists);
+  qr->set_pose_grid(spec.pose_grid);
 
   const std::string title = absl::StrCat(model.display_name.empty() ? model.name : model.display_name, ", quadrupedal walk");
   out.exports = {

@@ -190,6 +190,8 @@ void ResolveQuad(const v1::JobSpec& spec, ResolvedJob* job, std::vector<v1::Fiel
       &qs.trunk_sampling.dorsoventral_samples);
   CheckRange(q.has_fore_target_height_cm(), q.fore_target_height_cm(), 0, 100000, "quad.fore_target_height_cm", v);
   if (q.has_fore_target_height_cm()) qs.fore_target_height_cm = q.fore_target_height_cm();
+  CheckClosed(q.has_pose_grid(), q.pose_grid(), 0, 1, false, "quad.pose_grid", v);
+  if (q.has_pose_grid()) qs.pose_grid = q.pose_grid();
 }
 
 absl::StatusOr<ResolvedJob> ResolveJobSpec(const v1::JobSpec& spec, bool allow_model_paths,

@@ -74,8 +74,9 @@ const Quad& TheQuad() {
   return *quad;
 }
 
-QuadProblemParams ParamsFor(const Quad& d, double p) {
+QuadProblemParams ParamsFor(const Quad& d, double p, double pose_grid = 0) {
   QuadProblemParams pp;
+  pp.pose_grid = pose_grid;
   pp.weights = d.q.spec.find_path.weights;
   pp.hind_target_height_cm = d.q.hind.hip_height_cm;
   pp.fore_target_height_cm = d.q.fore.hip_height_cm;
@@ -189,6 +190,80 @@ TEST(QuadProblem, ForeListsMatchTheBruteForceContract) {
       EXPECT_EQ(again, BruteForceList(d, sys.fore, HindBodyPoseAt(d.q.hind, d.hind_cs, pair, p), d.fore_cs.back));
     }
     EXPECT_EQ(problem->MemoisedLists(), memo);
+  }
+}
+
+// The pose grid's node of H, computed here from H's Euler angles: each of x,
+// y (cell grid * box) and pitch, yaw, roll (cell grid * tolerance) rounded to
+// the nearest multiple of its cell; z 0 (the trunk rule ignores it).
+// `index` gets the node's integer coordinates.
+Transform NearestNode(const Transform& H, const TrunkMatch& match, double grid,
+                      std::array<int64_t, 5>* index = nullptr) {
+  const Vec3 e = EulerFromRotation(H.R);
+  const double v[5] = {H.p.x, H.p.y, e.x, e.y, e.z};
+  double node[5];
+  for (int k = 0; k < 5; ++k) {
+    const double cell = grid * (k < 2 ? match.box_cm : match.tolerance_rad);
+    const int64_t i = std::llround(v[k] / cell);
+    if (index) (*index)[k] = i;
+    node[k] = static_cast<double>(i) * cell;
+  }
+  return {RotationFromEuler({node[2], node[3], node[4]}), {node[0], node[1], 0}};
+}
+
+// On the pose grid, a list whose pose lies between key poses is the brute
+// force list at the nearest node; pairs with one node share one list; lists
+// at key poses stay exact.
+TEST(QuadProblem, OnThePoseGridListsAreTheBruteForceListsAtTheNearestNode) {
+  const Quad& d = TheQuad();
+  ASSERT_TRUE(d.ok);
+  const Systems sys = SystemsFor(d);
+  const std::vector<BipedProblem::Pair> pairs = RandomHindPairs(sys.hind, 200, 29);
+  ASSERT_GE(pairs.size(), 150u);
+  const double beta_f = d.fore_cs.timing.duty_factor;
+  for (double grid : {0.5, 1.0}) {
+    SCOPED_TRACE(::testing::Message() << "grid " << grid);
+    // p = 0.3: both lists between key poses.
+    constexpr double p = 0.3;
+    absl::StatusOr<QuadProblem> problem =
+        QuadProblem::Build(d.q.hind, d.hind_cs, d.q.fore, d.fore_cs, d.trunk, ParamsFor(d, p, grid));
+    ASSERT_TRUE(problem.ok()) << problem.status();
+    std::set<std::array<int64_t, 5>> nodes;
+    int64_t nonempty = 0, moved = 0;
+    for (size_t i = 0; i < pairs.size(); ++i) {
+      const BipedProblem::Pair pair = pairs[i];
+      const Transform H = HindBodyPoseAt(d.q.hind, d.hind_cs, pair, p);
+      std::array<int64_t, 5> index;
+      const Transform node = NearestNode(H, d.match, grid, &index);
+      nodes.insert(index);
+      moved += std::abs(node.p.x - H.p.x) > 1e-9;
+      const std::vector<uint32_t> got = problem->ForeRdList(pair);
+      EXPECT_EQ(got, BruteForceList(d, sys.fore, node, d.fore_cs.back)) << "hind pair " << pair.rd << "/" << pair.rlu;
+      nonempty += !got.empty();
+      if (i % 20 != 0 || got.empty()) continue;
+      // The RLU list of the first candidate's slice, at the node of its pose.
+      const int z = d.fore_cs.SliceOf(d.q.fore, d.fore_cs.samples[got[0]]) + d.fore_cs.dual_support_slices;
+      const Transform node_rlu = NearestNode(HindBodyPoseAt(d.q.hind, d.hind_cs, pair, p + beta_f - 0.5), d.match, grid);
+      EXPECT_EQ(problem->ForeRluList(pair, z), BruteForceList(d, sys.fore, node_rlu, SliceMembers(d.fore_cs, z)))
+          << "hind pair " << pair.rd << "/" << pair.rlu << ", fore slice " << z;
+    }
+    EXPECT_GT(nonempty, 10);
+    EXPECT_GT(moved, 100);  // rounding moved the poses: the test can tell node from pose
+    // One RD list per node (and the few RLU lists asked for).
+    const size_t rlu_asked = (pairs.size() + 19) / 20;
+    EXPECT_GE(problem->MemoisedLists(), nodes.size());
+    EXPECT_LE(problem->MemoisedLists(), nodes.size() + rlu_asked);
+    if (grid == 1.0) {
+      EXPECT_LT(nodes.size(), pairs.size());  // pairs do share nodes
+    }
+    // p = 0.5: the RD list is at the mirrored hind RD, a key pose: exact.
+    absl::StatusOr<QuadProblem> half =
+        QuadProblem::Build(d.q.hind, d.hind_cs, d.q.fore, d.fore_cs, d.trunk, ParamsFor(d, 0.5, grid));
+    ASSERT_TRUE(half.ok()) << half.status();
+    for (size_t i = 0; i < 20; ++i) {
+      const Transform H = HindBodyPoseAt(d.q.hind, d.hind_cs, pairs[i], 0.5);
+      EXPECT_EQ(half->ForeRdList(pairs[i]), BruteForceList(d, sys.fore, H, d.fore_cs.back));
+    }
   }
 }
 
@@ -354,6 +429,14 @@ TEST(QuadProblem, BuildRejectsBadParametersNamingTheField) {
   absl::StatusOr<QuadProblem> problem = QuadProblem::Build(d.q.hind, d.hind_cs, d.q.fore, d.fore_cs, d.trunk, pp);
   ASSERT_FALSE(problem.ok());
   EXPECT_NE(problem.status().message().find("quad.trunk_tolerance_deg"), std::string::npos) << problem.status();
+  // The pose grid: out of range, or so fine its node keys would overflow.
+  for (double grid : {-0.1, 1.5, 1e-6}) {
+    absl::StatusOr<QuadProblem> q =
+        QuadProblem::Build(d.q.hind, d.hind_cs, d.q.fore, d.fore_cs, d.trunk, ParamsFor(d, 0.3, grid));
+    ASSERT_FALSE(q.ok()) << grid;
+    EXPECT_EQ(q.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_NE(q.status().message().find("quad.pose_grid"), std::string::npos) << q.status();
+  }
 }
 
 // ---- Find Quad Path
@@ -368,9 +451,9 @@ absl::StatusOr<QuadPathResult> FindPath(const Quad& d, double p, uint64_t seed, 
 TEST(QuadProblem, PrepareAndPopulationEvaluationMatchLazyFitness) {
   const Quad& d = TheQuad();
   ASSERT_TRUE(d.ok);
-  for (double p : {0.5, 0.3}) {
-    SCOPED_TRACE(::testing::Message() << "p " << p);
-    QuadProblemParams pp = ParamsFor(d, p);
+  for (auto [p, grid] : {std::pair{0.5, 0.0}, std::pair{0.3, 0.0}, std::pair{0.3, 0.5}}) {
+    SCOPED_TRACE(::testing::Message() << "p " << p << ", pose grid " << grid);
+    QuadProblemParams pp = ParamsFor(d, p, grid);
     pp.threads = 2;
     absl::StatusOr<QuadProblem> prepared = QuadProblem::Build(d.q.hind, d.hind_cs, d.q.fore, d.fore_cs, d.trunk, pp);
     pp.threads = 1;
@@ -476,7 +559,7 @@ TEST(FindQuadPath, IsReproducibleForASeed) {
     EXPECT_EQ(a->memoised_lists, b->memoised_lists);
     // The reported best is consistent with the problem.
     absl::StatusOr<QuadProblem> problem =
-        QuadProblem::Build(d.q.hind, d.hind_cs, d.q.fore, d.fore_cs, d.trunk, ParamsFor(d, p));
+        QuadProblem::Build(d.q.hind, d.hind_cs, d.q.fore, d.fore_cs, d.trunk, ParamsFor(d, p, d.q.spec.pose_grid));
     ASSERT_TRUE(problem.ok());
     EXPECT_EQ(a->bits, problem->bits());
     EXPECT_DOUBLE_EQ(problem->Fitness(a->ga.best), a->ga.best_fitness);

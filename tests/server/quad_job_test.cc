@@ -172,6 +172,7 @@ TEST_F(QuadJobTest, ADogWalkSucceedsAndAPhaseChangeReusesEverySpace) {
   EXPECT_GT(q.fore_gait().trackway().stride_cm(), 0.0);
   EXPECT_GT(r.gait().trackway().stride_cm(), 0.0);
   EXPECT_DOUBLE_EQ(q.ipsilateral_phase(), 0.5);
+  EXPECT_DOUBLE_EQ(q.pose_grid(), 0.5);  // the default
   EXPECT_GT(q.memoised_lists(), 0u);
   EXPECT_GT(q.trunk_observables().length_change_cm(), 0.0);
   // The four-limb animation export: five chains.
@@ -235,6 +236,19 @@ TEST_F(QuadJobTest, ADogWalkSucceedsAndAPhaseChangeReusesEverySpace) {
   };
   EXPECT_EQ(untimed(r3.gait()), untimed(r.gait()));
   EXPECT_EQ(untimed(r3.quad().fore_gait()), untimed(q.fore_gait()));
+
+  // The second job's phase with exact lists (no pose grid): the spaces are
+  // cached, the lists are not the grid's (another list key).
+  v1::Job fourth;
+  ASSERT_TRUE(service.Submit(DogQuadJob(R"({"ipsilateral_phase": 0.3, "pose_grid": 0})"), &fourth).ok());
+  const v1::Job fourth_done = service.WaitForEnd(fourth.id());
+  ASSERT_EQ(fourth_done.state(), v1::SUCCEEDED) << fourth_done.error().message();
+  const v1::JobResult r4 = service.Result(fourth.id());
+  EXPECT_DOUBLE_EQ(r4.quad().pose_grid(), 0.0);
+  EXPECT_EQ(r4.quad().reused_lists(), 0u);
+  EXPECT_GT(r4.quad().memoised_lists(), 0u);
+  EXPECT_EQ(r4.quad().trunk().cache_key(), q.trunk().cache_key());
+  EXPECT_GT(r4.gait().fitness(), 0.0);
 }
 
 TEST_F(QuadJobTest, BadQuadrupedalInputIsInvalidArgumentNamingTheField) {
@@ -253,6 +267,8 @@ TEST_F(QuadJobTest, BadQuadrupedalInputIsInvalidArgumentNamingTheField) {
   };
   expect_violation(DogQuadJob(R"({"ipsilateral_phase": 1.5})"), "quad.ipsilateral_phase");
   expect_violation(DogQuadJob(R"({"ipsilateral_phase": -0.25})"), "quad.ipsilateral_phase");
+  expect_violation(DogQuadJob(R"({"pose_grid": 1.5})"), "quad.pose_grid");
+  expect_violation(DogQuadJob(R"({"pose_grid": -0.1})"), "quad.pose_grid");
   expect_violation(R"({"model": "tyrannosaurus", "quad": {}})", "quad");
   expect_violation(R"({"model": "dog", "limb": "hind", "quad": {}})", "limb");
   expect_violation(DogQuadJob(R"({"trunk_tolerance_deg": 50})"), "quad.trunk_tolerance_deg");
