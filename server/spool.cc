@@ -491,7 +491,13 @@ absl::StatusOr<int> IngestTaskBlobs(const Spool& spool, const TaskOutcome& outco
                    b.key.substr(0, 12));
       continue;
     }
-    if (absl::Status s = cache.Put(b.stage, b.key, b.parent, **blob); !s.ok()) return s;
+    // Best effort, as when a local job stores a stage: the task's result does
+    // not depend on it, only later reuse does.
+    if (absl::Status s = cache.Put(b.stage, b.key, b.parent, **blob); !s.ok()) {
+      spdlog::warn("spool: task {}: {} blob {} not ingested ({})", outcome.task_id, b.stage, b.key.substr(0, 12),
+                   std::string(s.message()));
+      continue;
+    }
     ++ingested;
   }
   return ingested;

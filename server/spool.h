@@ -169,7 +169,8 @@ absl::StatusOr<int> PlaceStageBlobs(StageStore& cache, const ResolvedJob& job, c
 
 // Server side: stores the blobs a task computed (outcome.new_blobs, in order)
 // into `cache`; returns how many. A blob that is missing or corrupt in the
-// spool is skipped with a warning (the cache only loses a reuse).
+// spool, or that the cache refuses (over its size limit, say, or its parent
+// not stored), is skipped with a warning (the cache only loses a reuse).
 absl::StatusOr<int> IngestTaskBlobs(const Spool& spool, const TaskOutcome& outcome, StageStore& cache);
 
 struct TaskRunOptions {

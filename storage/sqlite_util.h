@@ -39,6 +39,11 @@ class Stmt {
   void Int(int i, int64_t v) { sqlite3_bind_int64(s_, i, v); }
   void Null(int i) { sqlite3_bind_null(s_, i); }
   int Step() { return sqlite3_step(s_); }
+  // Ready to step again, with no bindings.
+  void Reset() {
+    sqlite3_reset(s_);
+    sqlite3_clear_bindings(s_);
+  }
   std::string ColText(int i) {
     const unsigned char* t = sqlite3_column_text(s_, i);
     return t ? reinterpret_cast<const char*>(t) : "";

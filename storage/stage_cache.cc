@@ -53,17 +53,34 @@ absl::StatusOr<std::unique_ptr<StageCache>> StageCache::Open(const std::string& 
           "  bytes INTEGER NOT NULL,"
           "  sha256 TEXT NOT NULL,"
           "  last_used INTEGER NOT NULL);"
-          // The blob lives in its own table so that touching last_used does
-          // not rewrite a 100 MB record.
-          "CREATE TABLE IF NOT EXISTS stage_data ("
-          "  key TEXT PRIMARY KEY REFERENCES stage_blobs(key) ON DELETE CASCADE,"
-          "  data BLOB NOT NULL);"
+          // The blob lives in its own table, in parts (part 0, 1, ...), so
+          // that touching last_used does not rewrite a 100 MB record, and a
+          // blob may exceed SQLite's value limit.
+          "CREATE TABLE IF NOT EXISTS stage_parts ("
+          "  key TEXT NOT NULL REFERENCES stage_blobs(key) ON DELETE CASCADE,"
+          "  part INTEGER NOT NULL,"
+          "  data BLOB NOT NULL,"
+          "  PRIMARY KEY(key, part));"
           "CREATE INDEX IF NOT EXISTS stage_blobs_lru ON stage_blobs(last_used);"
           "CREATE INDEX IF NOT EXISTS stage_blobs_parent ON stage_blobs(parent);"
           "CREATE TABLE IF NOT EXISTS stage_counters ("
           "  stage TEXT PRIMARY KEY, hits INTEGER NOT NULL DEFAULT 0, misses INTEGER NOT NULL DEFAULT 0);");
       !s.ok()) {
     return s;
+  }
+  // The layout before parts kept each blob in one stage_data row.
+  bool old_layout = false;
+  {
+    Stmt st(*db, "SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = 'stage_data'");
+    old_layout = st.ok() && st.Step() == SQLITE_ROW;
+  }
+  if (old_layout) {
+    spdlog::warn("cache: {} has the one-row-per-blob layout; its stage entries are dropped and recomputed on demand",
+                 path);
+    if (absl::Status s = cache->Exec("BEGIN IMMEDIATE; DELETE FROM stage_blobs; DROP TABLE stage_data; COMMIT;");
+        !s.ok()) {
+      return s;
+    }
   }
   return cache;
 }
@@ -87,30 +104,42 @@ absl::StatusOr<std::optional<std::string>> StageCache::Get(const std::string& st
   std::lock_guard lock(mu_);
   std::optional<std::string> blob;
   std::string stored_sha;
+  int64_t n = 0;
   {
-    // Metadata first, then the blob through incremental I/O straight into
-    // the result buffer (no intermediate copy of a 100 MB value).
-    Stmt st(db_, "SELECT b.sha256, b.bytes, d.rowid FROM stage_blobs b JOIN stage_data d ON d.key = b.key "
-                 "WHERE b.key = ?1 AND b.stage = ?2");
+    Stmt st(db_, "SELECT sha256, bytes FROM stage_blobs WHERE key = ?1 AND stage = ?2");
     if (!st.ok()) return SqlError(db_, "get");
     st.Text(1, key);
     st.Text(2, stage);
     if (st.Step() == SQLITE_ROW) {
-      stored_sha.assign(reinterpret_cast<const char*>(sqlite3_column_text(st.get(), 0)));
-      const int64_t n = sqlite3_column_int64(st.get(), 1);
-      const int64_t rowid = sqlite3_column_int64(st.get(), 2);
+      stored_sha = st.ColText(0);
+      n = sqlite3_column_int64(st.get(), 1);
+      blob.emplace(static_cast<size_t>(std::max<int64_t>(0, n)), '\0');
+    }
+  }
+  if (blob) {
+    // The parts in order, through incremental I/O straight into the result
+    // buffer (no intermediate copy of a 100 MB value). Missing, extra or
+    // wrongly sized parts leave the total short or long: corrupt.
+    Stmt parts(db_, "SELECT rowid FROM stage_parts WHERE key = ?1 ORDER BY part");
+    if (!parts.ok()) return SqlError(db_, "get");
+    parts.Text(1, key);
+    int64_t at = 0;
+    while (parts.Step() == SQLITE_ROW) {
+      const int64_t rowid = sqlite3_column_int64(parts.get(), 0);
       sqlite3_blob* handle = nullptr;
-      if (sqlite3_blob_open(db_, "main", "stage_data", "data", rowid, 0, &handle) != SQLITE_OK) {
+      if (sqlite3_blob_open(db_, "main", "stage_parts", "data", rowid, 0, &handle) != SQLITE_OK) {
         sqlite3_blob_close(handle);
         return SqlError(db_, "get blob");
       }
-      std::string data(static_cast<size_t>(std::max<int64_t>(0, sqlite3_blob_bytes(handle))), '\0');
-      const int rc = sqlite3_blob_read(handle, data.data(), static_cast<int>(data.size()), 0);
+      const int64_t len = sqlite3_blob_bytes(handle);
+      int rc = SQLITE_OK;
+      if (at + len <= n) rc = sqlite3_blob_read(handle, blob->data() + at, static_cast<int>(len), 0);
       sqlite3_blob_close(handle);
       if (rc != SQLITE_OK) return SqlError(db_, "read blob");
-      if (static_cast<int64_t>(data.size()) != n) stored_sha.clear();  // length mismatch: treat as corrupt
-      blob = std::move(data);
+      at += len;
+      if (at > n) break;
     }
+    if (at != n) stored_sha.clear();  // length mismatch: treat as corrupt
   }
   if (blob && Sha256Hex(*blob) != stored_sha) {
     spdlog::warn("cache: {} entry {} failed its checksum; dropped and recomputed", stage, key.substr(0, 12));
@@ -132,14 +161,14 @@ absl::StatusOr<std::optional<std::string>> StageCache::Get(const std::string& st
 absl::Status StageCache::Put(const std::string& stage, const std::string& key, const std::string& parent_key,
                              std::string_view blob) {
   std::lock_guard lock(mu_);
-  // Over SQLite's length limit the blob would not bind (and the row would
-  // fail its NOT NULL): refuse it up front.
-  const int64_t sqlite_limit = sqlite3_limit(db_, SQLITE_LIMIT_LENGTH, -1);
-  const int64_t limit = options_.max_blob_bytes > 0 ? std::min(options_.max_blob_bytes, sqlite_limit) : sqlite_limit;
-  if (static_cast<int64_t>(blob.size()) > limit) {
+  if (options_.max_blob_bytes > 0 && static_cast<int64_t>(blob.size()) > options_.max_blob_bytes) {
     return absl::ResourceExhaustedError(absl::StrCat("cache: put: the ", stage, " blob is ", blob.size(),
-                                                     " bytes, over the cache's limit of ", limit, " bytes a blob"));
+                                                     " bytes, over the cache's limit of ", options_.max_blob_bytes,
+                                                     " bytes a blob"));
   }
+  // Parts no larger than SQLite binds as one value.
+  const int64_t part_bytes =
+      std::max<int64_t>(1, std::min<int64_t>(options_.part_bytes, sqlite3_limit(db_, SQLITE_LIMIT_LENGTH, -1)));
   if (absl::Status s = Exec("BEGIN IMMEDIATE"); !s.ok()) return s;
   {
     // Replacing an entry removes its old blob and its dependents first.
@@ -170,13 +199,17 @@ absl::Status StageCache::Put(const std::string& stage, const std::string& key, c
     (void)Exec("ROLLBACK");
     return err;
   }
-  Stmt data(db_, "INSERT INTO stage_data(key, data) VALUES(?1, ?2)");
-  data.Text(1, key);
-  data.BlobNoCopy(2, blob);
-  if (data.Step() != SQLITE_DONE) {
-    const absl::Status err = SqlError(db_, "put blob");
-    (void)Exec("ROLLBACK");
-    return err;
+  Stmt data(db_, "INSERT INTO stage_parts(key, part, data) VALUES(?1, ?2, ?3)");
+  for (int64_t part = 0; part * part_bytes < static_cast<int64_t>(blob.size()); ++part) {
+    data.Reset();
+    data.Text(1, key);
+    data.Int(2, part);
+    data.BlobNoCopy(3, blob.substr(static_cast<size_t>(part * part_bytes), static_cast<size_t>(part_bytes)));
+    if (data.Step() != SQLITE_DONE) {
+      const absl::Status err = SqlError(db_, "put blob");
+      (void)Exec("ROLLBACK");
+      return err;
+    }
   }
   if (absl::Status s = EvictLocked(key); !s.ok()) {
     (void)Exec("ROLLBACK");

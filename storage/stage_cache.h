@@ -1,6 +1,9 @@
 // The SQLite stage cache (§13): explored and constrained spaces as blobs,
 // keyed by SHA-256 hex digests of their canonical inputs (core/stage_keys.h).
 //
+//   - A blob is stored in parts of at most CacheOptions::part_bytes (rows of
+//     stage_parts), so a space over SQLite's 1e9-byte value limit is cached
+//     too (the reptile's explored space at 5 deg is about 1.4 GB).
 //   - Each blob carries its SHA-256; a blob whose checksum does not match is
 //     dropped (with a warning) and reported as a miss, so the caller recomputes.
 //   - An entry may name the entry it was derived from (organize -> explore);
@@ -37,9 +40,12 @@ struct CacheOptions {
   int64_t max_bytes = int64_t{8} << 30;  // eviction cap on the sum of blob sizes
   int64_t mmap_bytes = int64_t{1} << 30;
   int busy_timeout_ms = 5000;
-  // Largest blob Put stores (bytes); 0 or more than SQLite's own blob limit
-  // (SQLITE_MAX_LENGTH, 1e9 bytes in Debian's build) means that limit.
+  // Largest blob Put stores (bytes); 0: no limit.
   int64_t max_blob_bytes = 0;
+  // Size of the parts a blob is stored in (bytes); at most SQLite's value
+  // limit (SQLITE_MAX_LENGTH, 1e9 bytes in Debian's build), which a larger
+  // value is clamped to.
+  int64_t part_bytes = int64_t{256} << 20;
 };
 
 struct StageCounters {
@@ -49,6 +55,8 @@ struct StageCounters {
 class StageCache : public StageStore {
  public:
   // Opens (creating if needed) the cache tables in the SQLite file at `path`.
+  // A file of the one-row-per-blob layout (before parts) has its entries
+  // dropped (they are recomputed on demand), with a warning.
   static absl::StatusOr<std::unique_ptr<StageCache>> Open(const std::string& path, const CacheOptions& options = {});
   ~StageCache() override;
   StageCache(const StageCache&) = delete;
@@ -61,8 +69,7 @@ class StageCache : public StageStore {
   // recently used entries until the cap holds (never the new entry itself).
   // `parent_key` may be empty; otherwise it must be present.
   // RESOURCE_EXHAUSTED, and nothing changes, when the blob is larger than
-  // CacheOptions::max_blob_bytes (for example a fine explored space of a
-  // large limb, over SQLite's 1e9-byte limit).
+  // CacheOptions::max_blob_bytes.
   absl::Status Put(const std::string& stage, const std::string& key, const std::string& parent_key,
                    std::string_view blob) override;
   // Removes one entry and its dependents; true if it existed.

@@ -247,6 +247,17 @@ TEST_F(SpoolTest, BlobsATaskComputedAreIngestedIntoTheServerCache) {
   EXPECT_TRUE(Cached(o, "explore")) << "the failed task's explored space was not reused";
   ASSERT_EQ(o.new_blobs.size(), 1u);  // organize only
 
+  {
+    // A cache that refuses every blob (over its size limit) ingests nothing
+    // and stays empty; the ingest itself does not fail.
+    CacheOptions tiny;
+    tiny.max_blob_bytes = 10;
+    auto refusing = *StageCache::Open((dir_ / "refusing.db").string(), tiny);
+    absl::StatusOr<int> none = IngestTaskBlobs(*spool_, o, *refusing);
+    ASSERT_TRUE(none.ok()) << none.status();
+    EXPECT_EQ(*none, 0);
+    EXPECT_EQ((*refusing->Stats())["organize"].entries, 0);
+  }
   auto cache = *StageCache::Open((dir_ / "gaga.db").string());
   EXPECT_EQ(*IngestTaskBlobs(*spool_, failed, *cache), 1);
   EXPECT_EQ(*IngestTaskBlobs(*spool_, o, *cache), 1);

@@ -5,6 +5,7 @@
 
 #include <sqlite3.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <random>
 
@@ -90,7 +91,7 @@ TEST(StageCache, ACorruptedBlobIsDetectedDroppedAndReportedAsAMiss) {
   ASSERT_TRUE(cache->Put("explore", "k", "", Blob(50000, 2)).ok());
   ASSERT_TRUE(cache->Put("organize", "child", "k", Blob(1000, 3)).ok());
   // Flip bytes in the stored blob behind the cache's back.
-  ASSERT_EQ(sqlite3_exec(cache->db(), "UPDATE stage_data SET data = zeroblob(50000) WHERE key = 'k'", nullptr, nullptr,
+  ASSERT_EQ(sqlite3_exec(cache->db(), "UPDATE stage_parts SET data = zeroblob(50000) WHERE key = 'k'", nullptr, nullptr,
                          nullptr),
             SQLITE_OK);
   auto got = cache->Get("explore", "k");
@@ -99,6 +100,77 @@ TEST(StageCache, ACorruptedBlobIsDetectedDroppedAndReportedAsAMiss) {
   // Dropped, with its dependent.
   EXPECT_EQ(PragmaInt(cache->db(), "SELECT COUNT(*) FROM stage_blobs"), 0);
   EXPECT_FALSE((*cache->Get("organize", "child")).has_value());
+}
+
+// Blobs larger than a part span several rows and come back whole; a part
+// lost or cut short is caught like a bad checksum.
+TEST(StageCache, ABlobLargerThanAPartIsStoredInPartsAndReadBackWhole) {
+  TempDb tmp;
+  CacheOptions opts;
+  opts.part_bytes = 1000;
+  auto cache = *StageCache::Open(tmp.path(), opts);
+  struct Case {
+    const char* key;
+    size_t bytes;
+    int64_t parts;
+  };
+  const Case cases[] = {{"empty", 0, 0}, {"one", 999, 1}, {"exact", 3000, 3}, {"ragged", 10500, 11}};
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.key);
+    const std::string blob = Blob(c.bytes, c.bytes + 7);
+    ASSERT_TRUE(cache->Put("explore", c.key, "", blob).ok());
+    const std::string count = std::string("SELECT COUNT(*) FROM stage_parts WHERE key = '") + c.key + "'";
+    EXPECT_EQ(PragmaInt(cache->db(), count.c_str()), c.parts);
+    const std::string longest = std::string("SELECT MAX(length(data)) FROM stage_parts WHERE key = '") + c.key + "'";
+    if (c.parts > 0) {
+      EXPECT_EQ(PragmaInt(cache->db(), longest.c_str()), static_cast<int64_t>(std::min<size_t>(c.bytes, 1000)));
+    }
+    const std::optional<std::string> back = *cache->Get("explore", c.key);
+    ASSERT_TRUE(back.has_value());
+    EXPECT_EQ(*back, blob);
+  }
+  // Replacing an entry leaves only the new blob's parts.
+  const std::string shorter = Blob(1500, 9);
+  ASSERT_TRUE(cache->Put("explore", "ragged", "", shorter).ok());
+  EXPECT_EQ(PragmaInt(cache->db(), "SELECT COUNT(*) FROM stage_parts WHERE key = 'ragged'"), 2);
+  EXPECT_EQ(*(*cache->Get("explore", "ragged")), shorter);
+  // A missing middle part, and a part cut short: misses, and dropped.
+  ASSERT_EQ(sqlite3_exec(cache->db(), "DELETE FROM stage_parts WHERE key = 'exact' AND part = 1", nullptr, nullptr,
+                         nullptr),
+            SQLITE_OK);
+  EXPECT_FALSE((*cache->Get("explore", "exact")).has_value());
+  EXPECT_EQ(PragmaInt(cache->db(), "SELECT COUNT(*) FROM stage_blobs WHERE key = 'exact'"), 0);
+  EXPECT_EQ(PragmaInt(cache->db(), "SELECT COUNT(*) FROM stage_parts WHERE key = 'exact'"), 0);
+  ASSERT_EQ(sqlite3_exec(cache->db(), "UPDATE stage_parts SET data = zeroblob(10) WHERE key = 'ragged' AND part = 0",
+                         nullptr, nullptr, nullptr),
+            SQLITE_OK);
+  EXPECT_FALSE((*cache->Get("explore", "ragged")).has_value());
+  EXPECT_EQ(*(*cache->Get("explore", "one")), Blob(999, 999 + 7));
+}
+
+// A file of the layout before parts (one stage_data row per blob) opens with
+// its entries dropped, and then works.
+TEST(StageCache, AFileOfTheOneRowLayoutOpensWithItsEntriesDropped) {
+  TempDb tmp;
+  {
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(tmp.path().c_str(), &db), SQLITE_OK);
+    ASSERT_EQ(sqlite3_exec(db,
+                           "CREATE TABLE stage_blobs (key TEXT PRIMARY KEY, stage TEXT NOT NULL, parent TEXT, "
+                           "bytes INTEGER NOT NULL, sha256 TEXT NOT NULL, last_used INTEGER NOT NULL);"
+                           "CREATE TABLE stage_data (key TEXT PRIMARY KEY, data BLOB NOT NULL);"
+                           "INSERT INTO stage_blobs VALUES('old', 'explore', NULL, 3, 'x', 1);"
+                           "INSERT INTO stage_data VALUES('old', x'010203');",
+                           nullptr, nullptr, nullptr),
+              SQLITE_OK);
+    sqlite3_close(db);
+  }
+  auto cache = StageCache::Open(tmp.path());
+  ASSERT_TRUE(cache.ok()) << cache.status();
+  EXPECT_EQ(PragmaInt((*cache)->db(), "SELECT COUNT(*) FROM sqlite_master WHERE name = 'stage_data'"), 0);
+  EXPECT_FALSE((*(*cache)->Get("explore", "old")).has_value());
+  ASSERT_TRUE((*cache)->Put("explore", "new", "", Blob(100, 1)).ok());
+  EXPECT_EQ(*(*(*cache)->Get("explore", "new")), Blob(100, 1));
 }
 
 TEST(StageCache, LeastRecentlyUsedEntriesAreEvictedUnderTheCap) {
