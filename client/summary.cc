@@ -81,6 +81,8 @@ std::string ResultSummary(const v1::JobResult& r) {
     const auto& to = q.trunk_observables();
     Appendf(&s, "  bending   dorsoventral %.1f deg, mediolateral %.1f deg, roll %.1f deg; root distance varies %.1f cm\n",
             to.dorsoventral_deg(), to.mediolateral_deg(), to.roll_deg(), to.length_change_cm());
+    Appendf(&s, "  join      at fore RD %.2f, at fore RLU %.2f of the trunk rule (pose grid %.2f)\n",
+            q.join_fore_rd().normalised(), q.join_fore_rlu().normalised(), q.pose_grid());
   } else {
     Appendf(&s, "%s %s limbs\n", r.model().c_str(), r.limb().c_str());
     SystemSummary(r.explore(), r.has_organize() ? &r.organize() : nullptr, r.has_gait() ? &r.gait() : nullptr, true,

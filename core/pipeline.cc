@@ -141,6 +141,10 @@ absl::StatusOr<QuadAnimationResult> RunAnimateQuadStage(const Model& model, cons
   r.hind_observables = ComputeObservables(model.hind, a->hind);
   r.fore_observables = ComputeObservables(*model.fore, a->fore);
   r.trunk_observables = ComputeTrunkObservables(*a);
+  if (path.best.fore.rd != kNoSample && path.best.fore.rlu != kNoSample) {
+    r.trunk_joins = MeasureTrunkJoins(hind, hind_cs, fore, fore_cs, trunk, ResolveTrunkMatch(spec, hind_cs, fore_cs),
+                                      path.best, spec.ipsilateral_phase);
+  }
   r.animation = *std::move(a);
   return r;
 }

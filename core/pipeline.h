@@ -133,6 +133,7 @@ struct QuadAnimationResult {
   QuadAnimation animation;
   GaitObservables hind_observables, fore_observables;
   TrunkObservables trunk_observables;
+  TrunkJoins trunk_joins;  // at the fore RD and RLU (MeasureTrunkJoins)
 };
 absl::StatusOr<QuadAnimationResult> RunAnimateQuadStage(const Model& model, const LimbSpace& hind,
                                                         const ConstrainedSpace& hind_cs, const LimbSpace& fore,

@@ -713,4 +713,27 @@ TrunkObservables ComputeTrunkObservables(const QuadAnimation& a) {
   return o;
 }
 
+TrunkJoins MeasureTrunkJoins(const LimbSpace& hind, const ConstrainedSpace& hind_cs, const LimbSpace& fore,
+                             const ConstrainedSpace& fore_cs, const TrunkSpace& trunk, const TrunkMatch& match,
+                             const QuadProblem::Candidate& c, double p) {
+  auto measure = [&](double t, uint32_t fore_pos) {
+    const Transform H = HindBodyPoseAt(hind, hind_cs, c.hind, t);
+    const Transform F = BodyPose(fore, fore_cs, fore_cs.samples[fore_pos]);
+    TrunkJoin best;
+    best.normalised = std::numeric_limits<double>::infinity();
+    for (const Transform& X_HF : trunk.X_HF) {
+      const Transform X = H * X_HF;
+      // Geodesic angle from trace(R_X^T R_F) = 1 + 2 cos(angle).
+      double trace = 0;
+      for (int i = 0; i < 9; ++i) trace += X.R.m[i] * F.R.m[i];
+      const double angle = std::acos(std::clamp((trace - 1) / 2, -1.0, 1.0));
+      const double dx = std::abs(X.p.x - F.p.x), dy = std::abs(X.p.y - F.p.y);
+      const double e = std::max({angle / match.tolerance_rad, dx / match.box_cm, dy / match.box_cm});
+      if (e < best.normalised) best = {e, angle * kRadToDeg, dx, dy};
+    }
+    return best;
+  };
+  return {measure(p, c.fore.rd), measure(p + fore_cs.timing.duty_factor - 0.5, c.fore.rlu)};
+}
+
 }  // namespace gaga

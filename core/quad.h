@@ -277,6 +277,26 @@ absl::StatusOr<QuadAnimation> AnimateQuadGait(const Limb& hind_right, const Limb
                                               const AnimateParams& hind_params, const AnimateParams& fore_params);
 TrunkObservables ComputeTrunkObservables(const QuadAnimation& anim);
 
+// How well the trunk joins a candidate's hind and fore systems at the two fore
+// key events, measured on the exact hind body pose (HindBodyPoseAt, never the
+// pose grid's node): at the fore RD (stride time p) and the fore RLU
+// (p + beta_f - 0.5), over every trunk sample s, the smallest normalised
+// mismatch between HindBodyPoseAt(t) * X_HF(s) and the chosen fore sample's
+// body pose: max(angle / match.tolerance_rad, |dx| / match.box_cm,
+// |dy| / match.box_cm), angle the geodesic one. At most 1 means the trunk rule
+// holds; with QuadProblemParams::pose_grid 0 it always does for a candidate
+// with both fore samples. Requires c.fore.rd and c.fore.rlu set (not kNoSample).
+struct TrunkJoin {
+  double normalised = 0;
+  double angle_deg = 0, lateral_cm = 0, vertical_cm = 0;  // at that trunk sample
+};
+struct TrunkJoins {
+  TrunkJoin rd, rlu;
+};
+TrunkJoins MeasureTrunkJoins(const LimbSpace& hind, const ConstrainedSpace& hind_cs, const LimbSpace& fore,
+                             const ConstrainedSpace& fore_cs, const TrunkSpace& trunk, const TrunkMatch& match,
+                             const QuadProblem::Candidate& c, double ipsilateral_phase);
+
 }  // namespace gaga
 
 #endif  // GAGA_CORE_QUAD_H_

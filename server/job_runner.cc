@@ -388,6 +388,13 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
   qr->set_memoised_lists(path->memoised_lists);
   qr->set_reused_lists(path->reused_lists);
   qr->set_pose_grid(spec.pose_grid);
+  for (auto [join, to_proto] : {std::pair{&anim->trunk_joins.rd, qr->mutable_join_fore_rd()},
+                           std::pair{&anim->trunk_joins.rlu, qr->mutable_join_fore_rlu()}}) {
+    to_proto->set_normalised(join->normalised);
+    to_proto->set_angle_deg(join->angle_deg);
+    to_proto->set_lateral_cm(join->lateral_cm);
+    to_proto->set_vertical_cm(join->vertical_cm);
+  }
 
   const std::string title = absl::StrCat(model.display_name.empty() ? model.name : model.display_name, ", quadrupedal walk");
   out.exports = {

@@ -313,6 +313,8 @@ std::vector<std::pair<std::string, double>> StudyMetrics(const v1::JobResult& r,
     out.push_back({"trunk.mediolateral_deg", t.mediolateral_deg()});
     out.push_back({"trunk.roll_deg", t.roll_deg()});
     out.push_back({"trunk.length_change_cm", t.length_change_cm()});
+    out.push_back({"trunk.join_fore_rd", q.join_fore_rd().normalised()});
+    out.push_back({"trunk.join_fore_rlu", q.join_fore_rlu().normalised()});
     out.push_back({"quad.ipsilateral_phase", q.ipsilateral_phase()});
   }
   return out;

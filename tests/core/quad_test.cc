@@ -538,6 +538,59 @@ TEST(QuadProblem, ImportListsRejectsListsOfAnotherProblem) {
   EXPECT_EQ(problem->ImportLists(other).code(), absl::StatusCode::kInvalidArgument);
 }
 
+// The join measure agrees with the trunk rule (some trunk sample matches
+// exactly when it is at most 1), and an exact-list run's best candidate
+// always satisfies the rule at both fore events.
+TEST(MeasureTrunkJoins, AgreesWithTheTrunkRuleAndHoldsForExactLists) {
+  const Quad& d = TheQuad();
+  ASSERT_TRUE(d.ok);
+  const Systems sys = SystemsFor(d);
+  const std::vector<BipedProblem::Pair> pairs = RandomHindPairs(sys.hind, 40, 31);
+  std::mt19937_64 rng(37);
+  int within = 0, outside = 0;
+  constexpr double p = 0.3;
+  const double t_rlu = p + d.fore_cs.timing.duty_factor - 0.5;
+  for (const BipedProblem::Pair& pair : pairs) {
+    // A random fore sample, and the first of the exact RD list when there is one.
+    absl::StatusOr<QuadProblem> problem =
+        QuadProblem::Build(d.q.hind, d.hind_cs, d.q.fore, d.fore_cs, d.trunk, ParamsFor(d, p));
+    ASSERT_TRUE(problem.ok());
+    const std::vector<uint32_t> rd_list = problem->ForeRdList(pair);
+    std::vector<uint32_t> fores = {static_cast<uint32_t>(rng() % d.fore_cs.samples.size())};
+    if (!rd_list.empty()) fores.push_back(rd_list[0]);
+    for (uint32_t f : fores) {
+      QuadProblem::Candidate c{pair, {f, f}};
+      const TrunkJoins j = MeasureTrunkJoins(d.q.hind, d.hind_cs, d.q.fore, d.fore_cs, d.trunk, d.match, c, p);
+      for (auto [t, join] : {std::pair{p, j.rd}, std::pair{t_rlu, j.rlu}}) {
+        const Transform H = HindBodyPoseAt(d.q.hind, d.hind_cs, pair, t);
+        const Transform F = BodyPose(d.q.fore, d.fore_cs, d.fore_cs.samples[f]);
+        bool match = false;
+        for (const Transform& X_HF : d.trunk.X_HF) match = match || TrunkPosesMatch(H * X_HF, F, d.match);
+        if (std::abs(join.normalised - 1) < 1e-9) continue;  // on the boundary: either answer
+        EXPECT_EQ(match, join.normalised <= 1) << "pair " << pair.rd << "/" << pair.rlu << ", fore " << f;
+        (match ? within : outside) += 1;
+        EXPECT_GE(join.angle_deg, 0);
+        EXPECT_LE(join.lateral_cm, join.normalised * d.match.box_cm + 1e-9);
+        EXPECT_LE(join.vertical_cm, join.normalised * d.match.box_cm + 1e-9);
+        EXPECT_LE(join.angle_deg, join.normalised * d.match.tolerance_rad * 180 / std::numbers::pi + 1e-9);
+      }
+    }
+  }
+  EXPECT_GT(within, 5);
+  EXPECT_GT(outside, 5);
+  // An exact-list run (pose grid 0) between key poses.
+  QuadSpec spec = d.q.spec;
+  spec.ipsilateral_phase = p;
+  spec.pose_grid = 0;
+  spec.find_path.ga.seed = 4;
+  absl::StatusOr<QuadPathResult> r = RunFindQuadPathStage(d.q.hind, d.hind_cs, d.q.fore, d.fore_cs, d.trunk, spec, 2, {});
+  ASSERT_TRUE(r.ok()) << r.status();
+  ASSERT_NE(r->best.fore.rlu, kNoSample);
+  const TrunkJoins j = MeasureTrunkJoins(d.q.hind, d.hind_cs, d.q.fore, d.fore_cs, d.trunk, d.match, r->best, p);
+  EXPECT_LE(j.rd.normalised, 1 + 1e-9);
+  EXPECT_LE(j.rlu.normalised, 1 + 1e-9);
+}
+
 TEST(FindQuadPath, IsReproducibleForASeed) {
   const Quad& d = TheQuad();
   ASSERT_TRUE(d.ok);
