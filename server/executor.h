@@ -147,9 +147,17 @@ class BatchExecutor {
 
 // In-process execution through the SQLite stage cache (may be null: no
 // cache); concurrent jobs that need the same stage output compute it once.
+// The default in-memory space budget: a third of physical memory, at most 8
+// GiB (the reptile's two explored spaces at 5 deg take 2.7 GB; the other
+// quadrupeds' at most 0.4 GB).
+size_t DefaultSpaceMemoryBytes();
+
 class LocalExecutor : public Executor {
  public:
-  explicit LocalExecutor(StageStore* cache) : cache_(cache) {}
+  // `memory_bytes`: the budget of explored and constrained spaces kept decoded
+  // in memory between jobs (0: DefaultSpaceMemoryBytes()).
+  explicit LocalExecutor(StageStore* cache, size_t memory_bytes = 0)
+      : cache_(cache), memory_(memory_bytes > 0 ? memory_bytes : DefaultSpaceMemoryBytes()) {}
   const char* name() const override { return "local"; }
   absl::StatusOr<JobOutput> Run(const ExecutionRequest& request) override;
 
@@ -157,9 +165,8 @@ class LocalExecutor : public Executor {
   StageStore* cache_;
   SingleFlight single_flight_;
   QuadListCache quad_lists_;  // fore lists shared by this server's quadrupedal jobs
-  // Explored spaces shared by this server's jobs: 2 GiB holds the largest
-  // quadruped's two spaces (about 250 MB for a 10-million-sample forelimb) several times over.
-  MemoryCache memory_{size_t{2} << 30};
+  // Spaces shared by this server's jobs (see the constructor).
+  MemoryCache memory_;
 };
 
 }  // namespace gaga

@@ -75,6 +75,8 @@ struct JobManagerOptions {
   // Runs the jobs (not owned; must outlive the manager). nullptr: a
   // LocalExecutor over the stage cache, owned by the manager.
   Executor* executor = nullptr;
+  // The owned LocalExecutor's in-memory space budget (0: DefaultSpaceMemoryBytes()).
+  size_t memory_cache_bytes = 0;
 };
 
 class JobManager {
@@ -119,7 +121,7 @@ class JobManager {
   };
   JobManager(JobStore* store, StageCache* cache, JobManagerOptions options)
       : store_(store), cache_(cache), options_(options) {
-    if (!options_.executor) own_executor_ = std::make_unique<LocalExecutor>(cache);
+    if (!options_.executor) own_executor_ = std::make_unique<LocalExecutor>(cache, options_.memory_cache_bytes);
     executor_ = options_.executor ? options_.executor : own_executor_.get();
   }
   void WorkerLoop();

@@ -259,6 +259,7 @@ struct ServeFlags {
   int threads_per_job = 1;
   int max_queue = 256;
   int64_t cache_max_mb = 8192;
+  int64_t memory_cache_mb = 0;
   int http_threads = 2;
   int64_t max_body_kb = 1024;
   std::string tls_cert;
@@ -389,6 +390,7 @@ int Serve(const ServeFlags& f) {
   jm.threads_per_job = f.threads_per_job > 0 ? f.threads_per_job : 1;
   jm.max_queue = f.max_queue;
   jm.models = &models;
+  jm.memory_cache_bytes = static_cast<size_t>(f.memory_cache_mb) << 20;
   auto jobs = gaga::JobManager::Create(store->get(), cache->get(), jm);
   if (!jobs.ok()) return PrintStatus(jobs.status(), kExitFailed);
 
@@ -494,6 +496,10 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   serve->add_option("--cache-max-mb", serve_flags.cache_max_mb, "Stage cache size cap, MiB")
       ->check(CLI::Range(int64_t{1}, int64_t{1} << 30))
+      ->capture_default_str();
+  serve->add_option("--memory-cache-mb", serve_flags.memory_cache_mb,
+                    "Spaces kept decoded in memory between jobs, MiB (0 = a third of RAM, at most 8192)")
+      ->check(CLI::Range(int64_t{0}, int64_t{1} << 30))
       ->capture_default_str();
   std::string backup_db, backup_to;
   int backup_pages = 1024;
