@@ -30,7 +30,7 @@ JobRow ReadRow(Stmt& st) {
 }  // namespace
 
 absl::StatusOr<std::unique_ptr<JobStore>> JobStore::Open(const std::string& path) {
-  absl::StatusOr<sqlite3*> db = sqlite::Open(path, "jobs", 5000);
+  absl::StatusOr<sqlite3*> db = sqlite::Open(path, "jobs", sqlite::kStoreBusyTimeoutMs);
   if (!db.ok()) return db.status();
   std::unique_ptr<JobStore> store(new JobStore(*db));
   if (absl::Status s = store->Exec(

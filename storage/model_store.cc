@@ -29,7 +29,7 @@ absl::Status SqlError(sqlite3* db, const char* what) {
 }  // namespace
 
 absl::StatusOr<std::unique_ptr<ModelStore>> ModelStore::Open(const std::string& path) {
-  absl::StatusOr<sqlite3*> db = sqlite::Open(path, "models", 5000);
+  absl::StatusOr<sqlite3*> db = sqlite::Open(path, "models", sqlite::kStoreBusyTimeoutMs);
   if (!db.ok()) return db.status();
   std::unique_ptr<ModelStore> store(new ModelStore(*db));
   if (absl::Status s = sqlite::Exec(

@@ -20,7 +20,7 @@ int64_t NowMs() {
 }  // namespace
 
 absl::StatusOr<std::unique_ptr<SlurmTaskStore>> SlurmTaskStore::Open(const std::string& path) {
-  absl::StatusOr<sqlite3*> db = sqlite::Open(path, "slurm_tasks", 5000);
+  absl::StatusOr<sqlite3*> db = sqlite::Open(path, "slurm_tasks", sqlite::kStoreBusyTimeoutMs);
   if (!db.ok()) return db.status();
   std::unique_ptr<SlurmTaskStore> store(new SlurmTaskStore(*db));
   if (absl::Status s = sqlite::Exec(*db,

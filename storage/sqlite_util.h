@@ -17,6 +17,12 @@ namespace gaga::sqlite {
 // Opens (creating) a database file; `what` prefixes error messages.
 absl::StatusOr<sqlite3*> Open(const std::string& path, const char* what, int busy_timeout_ms);
 
+// How long a connection of the job, model and Slurm task stores waits for
+// another writer of the same file (ms). The stage cache commits a large
+// space (the reptile's 1.9 GB explored space) in one transaction of several
+// seconds; a job's outcome must not be lost to it.
+inline constexpr int kStoreBusyTimeoutMs = 120000;
+
 // Runs one or more statements without results.
 absl::Status Exec(sqlite3* db, const char* sql, const char* what);
 

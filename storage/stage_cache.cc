@@ -169,6 +169,8 @@ absl::Status StageCache::Put(const std::string& stage, const std::string& key, c
   // Parts no larger than SQLite binds as one value.
   const int64_t part_bytes =
       std::max<int64_t>(1, std::min<int64_t>(options_.part_bytes, sqlite3_limit(db_, SQLITE_LIMIT_LENGTH, -1)));
+  // Hashed before taking the write lock (seconds for a GB-sized space).
+  const std::string sha = Sha256Hex(blob);
   if (absl::Status s = Exec("BEGIN IMMEDIATE"); !s.ok()) return s;
   {
     // Replacing an entry removes its old blob and its dependents first.
@@ -193,7 +195,7 @@ absl::Status StageCache::Put(const std::string& stage, const std::string& key, c
     st.Text(3, parent_key);
   }
   st.Int(4, static_cast<int64_t>(blob.size()));
-  st.Text(5, Sha256Hex(blob));
+  st.Text(5, sha);
   if (st.Step() != SQLITE_DONE) {
     const absl::Status err = SqlError(db_, "put (is the parent entry present?)");
     (void)Exec("ROLLBACK");

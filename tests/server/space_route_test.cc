@@ -163,7 +163,9 @@ TEST_F(SpaceRouteTest, ServesADownsampledSpaceThatMatchesTheResultOverRestAndGrp
     box_explored += b.explored_count();
     box_kept += b.kept_count();
     EXPECT_GE(b.min_rms_deg(), 0.0f);
-    if (b.kept_count() > 0) EXPECT_GE(b.kept_min_rms_deg(), b.min_rms_deg() - 0.1f);
+    if (b.kept_count() > 0) {
+      EXPECT_GE(b.kept_min_rms_deg(), b.min_rms_deg() - 0.1f);
+    }
   }
   EXPECT_EQ(box_explored, explored);  // every explored sample is in exactly one listed box
   EXPECT_EQ(box_kept, constrained);
@@ -175,7 +177,9 @@ TEST_F(SpaceRouteTest, ServesADownsampledSpaceThatMatchesTheResultOverRestAndGrp
     const double z0 = s.grid_min_cm(2) + b.iz() * s.box_cm();
     EXPECT_GE(s.positions_cm(3 * i + 2), z0 - 0.06);
     EXPECT_LE(s.positions_cm(3 * i + 2), z0 + s.box_cm() + 0.06);
-    if (s.kept(i)) EXPECT_GT(b.kept_count(), 0u);
+    if (s.kept(i)) {
+      EXPECT_GT(b.kept_count(), 0u);
+    }
   }
 
   // gRPC returns the same view.

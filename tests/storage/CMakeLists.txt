@@ -12,3 +12,6 @@ gtest_discover_tests(model_store_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS sto
 add_executable(slurm_task_store_test slurm_task_store_test.cc)
 target_link_libraries(slurm_task_store_test PRIVATE gaga_storage GTest::gtest_main gaga_warnings)
 gtest_discover_tests(slurm_task_store_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS storage)
+add_executable(job_store_test job_store_test.cc)
+target_link_libraries(job_store_test PRIVATE gaga_storage SQLite::SQLite3 GTest::gtest_main gaga_warnings)
+gtest_discover_tests(job_store_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS storage)

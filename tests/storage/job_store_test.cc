@@ -1,0 +1,64 @@
+// The job store against a real SQLite file shared with another writer: a job
+// record written while the stage cache (another connection to the same file)
+// commits a large space waits for it instead of failing with "database is
+// locked" (found by Study 5: a 1.9 GB explored space held the write lock for
+// longer than the old 5 s timeout, and a finished child's outcome was lost).
+#include "storage/job_store.h"
+
+#include <sqlite3.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <string>
+#include <thread>
+
+#include <gtest/gtest.h>
+
+namespace gaga {
+namespace {
+
+// Longer than the 5 s the stores used to wait.
+constexpr auto kWriterHold = std::chrono::milliseconds(6000);
+
+TEST(JobStore, AWriteWaitsForAnotherConnectionsLongTransaction) {
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("gaga_job_store_test_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string path = (dir / "gaga.db").string();
+  auto store = JobStore::Open(path);
+  ASSERT_TRUE(store.ok()) << store.status();
+  JobRow row;
+  row.id = "job-1";
+  row.model = "dog";
+  row.job = "v1";
+  ASSERT_TRUE((*store)->Insert(&row).ok());
+
+  // Another connection takes the write lock and holds it.
+  sqlite3* other = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &other), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(other, "BEGIN IMMEDIATE; CREATE TABLE IF NOT EXISTS filler(x); INSERT INTO filler VALUES(1);",
+                         nullptr, nullptr, nullptr),
+            SQLITE_OK);
+  const auto t0 = std::chrono::steady_clock::now();
+  std::thread writer([&] {
+    std::this_thread::sleep_for(kWriterHold);
+    sqlite3_exec(other, "COMMIT", nullptr, nullptr, nullptr);
+  });
+  const absl::Status finished = (*store)->Finish("job-1", 3, "v2", "result", {{"a.csv", "1,2"}});
+  const auto waited = std::chrono::steady_clock::now() - t0;
+  writer.join();
+  sqlite3_close(other);
+  EXPECT_TRUE(finished.ok()) << finished;
+  EXPECT_GE(waited, kWriterHold - std::chrono::milliseconds(100));  // it did wait for the lock
+  auto back = (*store)->Get("job-1");
+  ASSERT_TRUE(back.ok() && back->has_value());
+  EXPECT_EQ((*back)->state, 3);
+  EXPECT_EQ((*back)->job, "v2");
+  EXPECT_EQ(**(*store)->Result("job-1"), "result");
+  store->reset();
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace gaga
