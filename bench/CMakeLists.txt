@@ -22,3 +22,7 @@ add_dependencies(executor_bench gaga-server)
 # One study data point (10 GA runs) through the job manager against 10 independent jobs.
 add_executable(study_bench study_bench.cc)
 target_link_libraries(study_bench PRIVATE gaga_service gaga_translate spdlog::spdlog gaga_warnings)
+# Find Quad Path between key events: exact per-pair fore lists against the pose grid.
+add_executable(pose_grid_bench pose_grid_bench.cc)
+target_link_libraries(pose_grid_bench PRIVATE gaga_translate gaga_warnings)
+target_compile_options(pose_grid_bench PRIVATE -O3)
