@@ -15,12 +15,10 @@
 #include <string>
 #include <vector>
 
+#include "bench/bench_util.h"
 #include "core/pipeline.h"
 #include "server/model_io.h"
 
-namespace {
-double Now() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
-}  // namespace
 
 int main(int argc, char** argv) {
   using namespace gaga;
@@ -30,21 +28,12 @@ int main(int argc, char** argv) {
   std::vector<double> grids;
   for (int k = 4; k < argc; ++k) grids.push_back(std::atof(argv[k]));
   if (grids.empty()) grids = {0.0, 0.5, 1.0};
-  absl::StatusOr<Model> model = LoadModel(name);
-  if (!model.ok() || !model->IsQuadruped()) {
-    std::fprintf(stderr, "%s: not a built-in quadruped\n", name.c_str());
-    return 2;
-  }
+  const absl::StatusOr<Model> model = bench::LoadQuadrupedOrExit(name);
   QuadSpec spec;
   spec.ipsilateral_phase = phase;
   // The reptile's study walks at 0.3 hip heights (studies/05-ipsilateral-phase).
   if (name == "reptile") spec.hind_organize.step_length_hip_heights = 0.3;
-  auto check = [](const absl::Status& s) {
-    if (!s.ok()) {
-      std::fprintf(stderr, "%s\n", s.ToString().c_str());
-      std::exit(1);
-    }
-  };
+  const auto check = bench::CheckOrExit;
   // The spaces, on 2 threads (not measured).
   LimbSpace hind, fore;
   ConstrainedSpace hind_cs, fore_cs, hind_tc, fore_tc;
@@ -72,11 +61,11 @@ int main(int argc, char** argv) {
     int joined = 0;
     for (int s = 0; s < repeats; ++s) {
       spec.find_path.ga.seed = 1 + static_cast<uint64_t>(s);
-      const double t0 = Now();
+      const double t0 = bench::Now();
       absl::StatusOr<QuadPathResult> path =
           RunFindQuadPathStage(hind, hind_tc, fore, fore_tc, trunk, spec, 1, {}, &lists, "point");
       check(path.status());
-      seconds += Now() - t0;
+      seconds += bench::Now() - t0;
       computed += path->memoised_lists;
       fitness += path->ga.best_fitness;
       if (path->best.fore.rd == kNoSample || path->best.fore.rlu == kNoSample) continue;

@@ -11,60 +11,49 @@
 #include <string>
 #include <vector>
 
+#include "bench/bench_util.h"
 #include "core/pipeline.h"
 #include "server/model_io.h"
 
-namespace {
-double Now() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
-}  // namespace
 
 int main(int argc, char** argv) {
   using namespace gaga;
   const std::string name = argc > 1 ? argv[1] : "apatosaurus";
   const int iterations = argc > 2 ? std::atoi(argv[2]) : 10000;
-  absl::StatusOr<Model> model = LoadModel(name);
-  if (!model.ok() || !model->IsQuadruped()) {
-    std::fprintf(stderr, "%s: not a built-in quadruped\n", name.c_str());
-    return 2;
-  }
+  const absl::StatusOr<Model> model = bench::LoadQuadrupedOrExit(name);
   QuadSpec spec;
   spec.find_path.ga.iterations = iterations;
   const int threads = 2;
-  const double t0 = Now();
+  const double t0 = bench::Now();
   LimbSpace hind, fore;
   ConstrainedSpace hind_cs, fore_cs, hind_tc, fore_tc;
   TrunkSpace trunk;
-  auto check = [](const absl::Status& s) {
-    if (!s.ok()) {
-      std::fprintf(stderr, "%s\n", s.ToString().c_str());
-      std::exit(1);
-    }
-  };
+  const auto check = bench::CheckOrExit;
   check(RunExploreStage(model->hind, spec.sampling, threads, {}, &hind));
   check(RunExploreStage(*model->fore, spec.sampling, threads, {}, &fore));
-  const double t1 = Now();
+  const double t1 = bench::Now();
   std::fprintf(stderr, "explored %.2f s\n", t1 - t0);
   check(RunOrganizeStage(model->hind, hind, spec.hind_organize, threads, {}, &hind_cs));
   absl::StatusOr<OrganizeParams> hp = ResolveOrganizeParams(model->hind, spec.sampling, spec.hind_organize);
   check(hp.status());
   check(RunOrganizeStage(*model->fore, fore, ResolveForeOrganizeSpec(spec, *hp), threads, {}, &fore_cs));
-  const double t2 = Now();
+  const double t2 = bench::Now();
   std::fprintf(stderr, "organized %.2f s: hind %lld fore %lld\n", t2 - t1, (long long)hind_cs.ConstrainedCount(), (long long)fore_cs.ConstrainedCount());
   check(RunExploreTrunkStage(*model, hind, fore, spec.trunk_sampling, &trunk));
   TrunkConstraintStats st;
   check(ApplyTrunkConstraint(hind, hind_cs, fore, fore_cs, trunk, ResolveTrunkMatch(spec, hind_cs, fore_cs), threads,
                              {}, &hind_tc, &fore_tc, &st));
-  const double t3 = Now();
+  const double t3 = bench::Now();
   std::fprintf(stderr, "trunk %.2f s (hind %lld -> %lld, fore %lld -> %lld)\n", t3 - t2, (long long)st.hind_before,
                (long long)st.hind_after, (long long)st.fore_before, (long long)st.fore_after);
   QuadListCache lists;
   absl::StatusOr<QuadPathResult> path =
       RunFindQuadPathStage(hind, hind_tc, fore, fore_tc, trunk, spec, threads, {}, &lists, "bench");
   check(path.status());
-  const double t4 = Now();
+  const double t4 = bench::Now();
   absl::StatusOr<QuadAnimationResult> anim = RunAnimateQuadStage(*model, hind, hind_tc, fore, fore_tc, trunk, *path, spec);
   check(anim.status());
-  const double t5 = Now();
+  const double t5 = bench::Now();
   std::printf("Quadrupedal job: %s, defaults (%.1f deg, population %d x %d iterations, p %.2f), %d threads\n",
               name.c_str(), spec.sampling.angular_resolution_deg, spec.find_path.ga.population, iterations,
               spec.ipsilateral_phase, threads);
@@ -79,11 +68,11 @@ int main(int argc, char** argv) {
   // A repeat (another seed, as in a study data point) with the first run's fore lists.
   QuadSpec repeat = spec;
   repeat.find_path.ga.seed = spec.find_path.ga.seed + 1;
-  const double t6 = Now();
+  const double t6 = bench::Now();
   absl::StatusOr<QuadPathResult> again =
       RunFindQuadPathStage(hind, hind_tc, fore, fore_tc, trunk, repeat, threads, {}, &lists, "bench");
   check(again.status());
-  const double t7 = Now();
+  const double t7 = bench::Now();
   std::printf("  repeat with reused lists: %.3f s find quad path (%zu reused, %zu computed; %.2fx the first run)\n",
               t7 - t6, again->reused_lists, again->memoised_lists, (t4 - t3) / (t7 - t6));
   std::printf("  slip: hind %.2f cm, fore %.2f cm; trunk length change %.1f cm, bending dv %.1f ml %.1f deg\n",
@@ -114,10 +103,10 @@ int main(int argc, char** argv) {
       const BipedProblem::Pair p = hind_problem->Decode(rng.Next() & ((uint64_t{1} << hind_problem->bits()) - 1));
       if (p.rlu != kNoSample) pairs.push_back(p);
     }
-    const double a0 = Now();
+    const double a0 = bench::Now();
     size_t indexed = 0;
     for (const auto& p : pairs) indexed += fresh->ForeRdList(p).size();
-    const double a1 = Now();
+    const double a1 = bench::Now();
     size_t brute = 0;
     std::vector<Transform> poses(fore_tc.samples.size());
     for (size_t i = 0; i < poses.size(); ++i) poses[i] = BodyPose(fore, fore_tc, fore_tc.samples[i]);
@@ -139,7 +128,7 @@ int main(int argc, char** argv) {
       list.erase(std::unique(list.begin(), list.end()), list.end());
       brute += list.size();
     }
-    const double a2 = Now();
+    const double a2 = bench::Now();
     std::printf("  fore RD lists, %d hind pairs: indexed %.4f s (%.2f ms/list), brute force %.3f s (%.1f ms/list): "
                 "%.0fx; list entries %zu vs %zu%s\n",
                 n, a1 - a0, 1e3 * (a1 - a0) / n, a2 - a1, 1e3 * (a2 - a1) / n, (a2 - a1) / (a1 - a0), indexed, brute,

@@ -1,0 +1,41 @@
+// Helpers shared by the quadrupedal benchmarks (not a library: header only).
+#ifndef GAGA_BENCH_BENCH_UTIL_H_
+#define GAGA_BENCH_BENCH_UTIL_H_
+
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "core/model.h"
+#include "server/model_io.h"
+
+namespace gaga::bench {
+
+// Steady-clock seconds.
+inline double Now() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+// Prints `s` and exits 1 unless it is OK.
+inline void CheckOrExit(const absl::Status& s) {
+  if (s.ok()) return;
+  std::fprintf(stderr, "%s\n", s.ToString().c_str());
+  std::exit(1);
+}
+
+// The built-in quadruped `name` (always OK), or exit 2 naming it.
+inline absl::StatusOr<Model> LoadQuadrupedOrExit(const std::string& name) {
+  absl::StatusOr<Model> model = LoadModel(name);
+  if (!model.ok() || !model->IsQuadruped()) {
+    std::fprintf(stderr, "%s: not a built-in quadruped\n", name.c_str());
+    std::exit(2);
+  }
+  return model;
+}
+
+}  // namespace gaga::bench
+
+#endif  // GAGA_BENCH_BENCH_UTIL_H_
