@@ -134,13 +134,16 @@ absl::StatusOr<QuadProblem> QuadProblem::Build(const LimbSpace& hind, const Cons
     q.rd_on_grid_ = q.rd_dep_rd_ && q.rd_dep_rlu_;
     q.rlu_on_grid_ = q.rlu_dep_rd_ && q.rlu_dep_rlu_;
     for (int k = 0; k < 5; ++k) q.grid_[k] = params.pose_grid * (k < 2 ? params.match.box_cm : params.match.tolerance_rad);
-    // A list pose is a mix of two hind samples' poses (or their mirror
-    // image), so no component exceeds the samples' largest magnitude.
+    // A list pose is a mix of two key poses (constrained samples and their
+    // siblings, or their mirror images), so no component exceeds their
+    // largest magnitude.
     double extent[5] = {0, 0, 0, 0, 0};
-    for (uint32_t s : hind_cs.samples) {
-      Pose5 v = Pose5Of(hind, s);
-      v.v[0] += hind_cs.grid.shift_x_cm;
-      for (int k = 0; k < 5; ++k) extent[k] = std::max(extent[k], std::abs(v.v[k]));
+    for (size_t i = 0; i < hind_cs.samples.size(); ++i) {
+      for (uint32_t s : {hind_cs.samples[i], hind_cs.siblings[i]}) {
+        Pose5 v = Pose5Of(hind, s);
+        v.v[0] += hind_cs.grid.shift_x_cm;
+        for (int k = 0; k < 5; ++k) extent[k] = std::max(extent[k], std::abs(v.v[k]));
+      }
     }
     for (int k = 0; k < 5; ++k) {
       if (extent[k] / q.grid_[k] + 1 >= kNodeBias) {
