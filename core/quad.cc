@@ -130,9 +130,9 @@ absl::StatusOr<QuadProblem> QuadProblem::Build(const LimbSpace& hind, const Cons
   if (!(params.pose_grid >= 0 && params.pose_grid <= 1)) {
     return absl::InvalidArgumentError("quad.pose_grid: must be in [0, 1]");
   }
-  if (params.pose_grid > 0) {
-    q.rd_on_grid_ = q.rd_dep_rd_ && q.rd_dep_rlu_;
-    q.rlu_on_grid_ = q.rlu_dep_rd_ && q.rlu_dep_rlu_;
+  q.rd_on_grid_ = params.pose_grid > 0 && q.rd_dep_rd_ && q.rd_dep_rlu_;
+  q.rlu_on_grid_ = params.pose_grid > 0 && q.rlu_dep_rd_ && q.rlu_dep_rlu_;
+  if (q.rd_on_grid_ || q.rlu_on_grid_) {
     for (int k = 0; k < 5; ++k) q.grid_[k] = params.pose_grid * (k < 2 ? params.match.box_cm : params.match.tolerance_rad);
     // A list pose is a mix of two key poses (constrained samples and their
     // siblings, or their mirror images), so no component exceeds their
@@ -244,21 +244,26 @@ uint64_t QuadProblem::RluKey(BipedProblem::Pair pair, int fore_slice) const {
   return hind * (nz + 1) + slot;
 }
 
-// Node coordinates round(v / cell) + kNodeBias, 10 bits each (Build checks
-// the range), x first.
-uint64_t QuadProblem::NodeKey(BipedProblem::Pair pair, double t) const {
+std::array<int64_t, 5> QuadProblem::NodeOf(BipedProblem::Pair pair, double t) const {
   const Pose5 v = HindPose5At(*hind_space_, *hind_cs_, pair, t);
+  std::array<int64_t, 5> node;
+  for (int k = 0; k < 5; ++k) node[k] = std::llround(v.v[k] / grid_[k]);
+  return node;
+}
+
+// Node coordinates + kNodeBias, 10 bits each (Build checks the range), x first.
+uint64_t QuadProblem::NodeKey(BipedProblem::Pair pair, double t) const {
+  const std::array<int64_t, 5> node = NodeOf(pair, t);
   uint64_t key = 0;
-  for (int k = 4; k >= 0; --k) {
-    key = (key << kNodeBits) | static_cast<uint64_t>(std::llround(v.v[k] / grid_[k]) + kNodeBias);
-  }
+  for (int k = 4; k >= 0; --k) key = (key << kNodeBits) | static_cast<uint64_t>(node[k] + kNodeBias);
   return key;
 }
 
 Transform QuadProblem::ListPose(BipedProblem::Pair pair, double t, bool on_grid) const {
   if (!on_grid) return HindBodyPoseAt(*hind_space_, *hind_cs_, pair, t);
-  Pose5 v = HindPose5At(*hind_space_, *hind_cs_, pair, t);
-  for (int k = 0; k < 5; ++k) v.v[k] = static_cast<double>(std::llround(v.v[k] / grid_[k])) * grid_[k];
+  const std::array<int64_t, 5> node = NodeOf(pair, t);
+  Pose5 v;
+  for (int k = 0; k < 5; ++k) v.v[k] = static_cast<double>(node[k]) * grid_[k];
   // z does not enter a list (the trunk rule leaves the forward position free).
   return TransformOf(v, 0);
 }

@@ -9,6 +9,7 @@
 #ifndef GAGA_CORE_QUAD_H_
 #define GAGA_CORE_QUAD_H_
 
+#include <array>
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -157,7 +158,10 @@ class QuadProblem {
   // The memo keys: the hind key poses a list depends on (and the fore slice).
   uint64_t RdKey(BipedProblem::Pair pair) const;
   uint64_t RluKey(BipedProblem::Pair pair, int fore_slice) const;
-  // The grid node of a pose (10 bits per component), for the memo keys.
+  // The grid node nearest to the hind body pose at time t: per component,
+  // round(value / cell width).
+  std::array<int64_t, 5> NodeOf(BipedProblem::Pair pair, double t) const;
+  // That node packed for the memo keys (10 bits per component).
   uint64_t NodeKey(BipedProblem::Pair pair, double t) const;
   // The hind body pose a list at time t is computed for: HindBodyPoseAt, or
   // its grid node when `on_grid`.

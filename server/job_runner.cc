@@ -347,8 +347,8 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
   const FitnessWeights& w = spec.find_path.weights;
   const std::string list_key = absl::StrFormat(
       "%s p=%.17g g=%.17g w=%.17g,%.17g,%.17g,%.17g,%.17g,%.17g h=%.17g f=%.17g", tc_key, spec.ipsilateral_phase,
-      spec.pose_grid, w.pitch,
-      w.yaw, w.roll, w.vertical, w.lateral, w.fdof, spec.find_path.target_height_cm.value_or(space[0]->hip_height_cm),
+      spec.pose_grid, w.pitch, w.yaw, w.roll, w.vertical, w.lateral, w.fdof,
+      spec.find_path.target_height_cm.value_or(space[0]->hip_height_cm),
       spec.fore_target_height_cm.value_or(space[1]->hip_height_cm));
   absl::StatusOr<QuadPathResult> path = RunFindQuadPathStage(*space[0], pruned[0], *space[1], pruned[1], trunk, spec,
                                                              threads, stage_control("find_path"), options.quad_lists,
@@ -389,7 +389,7 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
   qr->set_reused_lists(path->reused_lists);
   qr->set_pose_grid(spec.pose_grid);
   for (auto [join, to_proto] : {std::pair{&anim->trunk_joins.rd, qr->mutable_join_fore_rd()},
-                           std::pair{&anim->trunk_joins.rlu, qr->mutable_join_fore_rlu()}}) {
+                                std::pair{&anim->trunk_joins.rlu, qr->mutable_join_fore_rlu()}}) {
     to_proto->set_normalised(join->normalised);
     to_proto->set_angle_deg(join->angle_deg);
     to_proto->set_lateral_cm(join->lateral_cm);

@@ -8,7 +8,7 @@
 
 #include "server/job_spec.h"
 #include "storage/stage_cache.h"
-#include "tests/server/temp_db.h"
+#include "tests/storage/temp_db.h"
 
 namespace gaga {
 namespace {

@@ -12,7 +12,7 @@
 #include "server/job_runner.h"
 #include "server/job_spec.h"
 #include "storage/stage_cache.h"
-#include "tests/server/temp_db.h"
+#include "tests/storage/temp_db.h"
 
 namespace gaga {
 namespace {

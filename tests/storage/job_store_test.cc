@@ -6,14 +6,14 @@
 #include "storage/job_store.h"
 
 #include <sqlite3.h>
-#include <unistd.h>
 
 #include <chrono>
-#include <filesystem>
 #include <string>
 #include <thread>
 
 #include <gtest/gtest.h>
+
+#include "tests/storage/temp_db.h"
 
 namespace gaga {
 namespace {
@@ -22,10 +22,8 @@ namespace {
 constexpr auto kWriterHold = std::chrono::milliseconds(6000);
 
 TEST(JobStore, AWriteWaitsForAnotherConnectionsLongTransaction) {
-  const std::filesystem::path dir =
-      std::filesystem::temp_directory_path() / ("gaga_job_store_test_" + std::to_string(::getpid()));
-  std::filesystem::create_directories(dir);
-  const std::string path = (dir / "gaga.db").string();
+  const TempDbFile db("gaga_job_store_test");
+  const std::string& path = db.path();
   auto store = JobStore::Open(path);
   ASSERT_TRUE(store.ok()) << store.status();
   JobRow row;
@@ -57,7 +55,6 @@ TEST(JobStore, AWriteWaitsForAnotherConnectionsLongTransaction) {
   EXPECT_EQ((*back)->job, "v2");
   EXPECT_EQ(**(*store)->Result("job-1"), "result");
   store->reset();
-  std::filesystem::remove_all(dir);
 }
 
 }  // namespace

@@ -1,8 +1,8 @@
 // A SQLite file path for one test under the system temp directory, removed
 // (with its -wal and -shm companions) before use and when the object goes.
 // Close every connection to it first.
-#ifndef GAGA_TESTS_SERVER_TEMP_DB_H_
-#define GAGA_TESTS_SERVER_TEMP_DB_H_
+#ifndef GAGA_TESTS_STORAGE_TEMP_DB_H_
+#define GAGA_TESTS_STORAGE_TEMP_DB_H_
 
 #include <unistd.h>
 
@@ -31,4 +31,4 @@ class TempDbFile {
 
 }  // namespace gaga
 
-#endif  // GAGA_TESTS_SERVER_TEMP_DB_H_
+#endif  // GAGA_TESTS_STORAGE_TEMP_DB_H_
