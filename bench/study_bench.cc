@@ -126,7 +126,7 @@ int main(int argc, char** argv) {
   const double t1 = Now();
   double sum = 0;
   for (const gaga::StudyChild& c : plan->children) {
-    absl::StatusOr<gaga::ResolvedJob> r = gaga::ResolveJobWithOptions(c.spec, false);
+    absl::StatusOr<gaga::ResolvedJob> r = gaga::ResolveJobSpec(c.spec, false);
     if (!r.ok()) return Fail(r.status());
     absl::StatusOr<gaga::JobOutput> out = gaga::RunJob(*r, {workers * threads_per_job});
     if (!out.ok()) return Fail(out.status());

@@ -157,7 +157,7 @@ absl::StatusOr<v1::Job> JobManager::Submit(const v1::SubmitJobRequest& request) 
   if (IsStudySpec(request.spec())) {  // a study: its plan validates every sweep point (server/study.h)
     if (absl::StatusOr<StudyPlan> plan = PlanStudy(request.spec(), options_.models); !plan.ok()) return plan.status();
   } else if (absl::StatusOr<ResolvedJob> resolved =
-                 ResolveJobWithOptions(request.spec(), /*allow_model_paths=*/false, options_.models);
+                 ResolveJobSpec(request.spec(), /*allow_model_paths=*/false, options_.models);
              !resolved.ok()) {
     return resolved.status();
   }
@@ -241,7 +241,7 @@ void JobManager::RunOne(const std::string& id) {
   spdlog::info("running");
   const bool study = IsStudySpec(spec);
   absl::StatusOr<ResolvedJob> resolved =
-      study ? absl::StatusOr<ResolvedJob>(ResolvedJob()) : ResolveJobWithOptions(spec, false, options_.models);
+      study ? absl::StatusOr<ResolvedJob>(ResolvedJob()) : ResolveJobSpec(spec, false, options_.models);
   absl::StatusOr<JobOutput> out = absl::UnknownError("not run");
   if (study) {
     out = RunStudy(id, a);  // server/study_runner.cc

@@ -126,8 +126,6 @@ std::optional<RefineSpec> RefineSpecFromSpec(const v1::JobSpec& spec, std::vecto
 }
 
 void ApplyJobOptions(const v1::JobSpec& spec, ResolvedJob* job, std::vector<v1::FieldViolation>* violations) {
-  if (job->options_applied) return;
-  job->options_applied = true;
   const size_t before = violations->size();
   const ModelOptions options = ModelOptionsFromSpec(spec, violations);
   job->refine = RefineSpecFromSpec(spec, violations);
@@ -155,16 +153,6 @@ void ApplyJobOptions(const v1::JobSpec& spec, ResolvedJob* job, std::vector<v1::
       }
     }
   }
-}
-
-absl::StatusOr<ResolvedJob> ResolveJobWithOptions(const v1::JobSpec& spec, bool allow_model_paths,
-                                                  const ModelRegistry* models) {
-  absl::StatusOr<ResolvedJob> job = ResolveJobSpec(spec, allow_model_paths, models);
-  if (!job.ok() || job->options_applied) return job;
-  std::vector<v1::FieldViolation> violations;
-  ApplyJobOptions(spec, &*job, &violations);
-  if (!violations.empty()) return InvalidArgumentWithViolations(violations);
-  return job;
 }
 
 absl::Status RunRefineStage(const ResolvedJob& job, const Limb& limb, const OrganizeParams& organize, int threads,

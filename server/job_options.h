@@ -1,19 +1,9 @@
-// The job-spec options of issue 6 on top of a resolved job: the §12 model
-// operations (JobSpec.scale, .ankle_height, .remove_fdofs), translated into
+// The job-spec options on top of a resolved job: the §12 model operations
+// (JobSpec.scale, .ankle_height, .remove_fdofs), translated into
 // core/model_ops.h and applied to the job's Model before any stage runs, and
 // refinement (JobSpec.refine, core/refine.h), run after the bipedal Find Path.
-//
-// Where they hook in:
-//   - ResolveJobSpec (server/job_spec.cc) should call, once the model is
-//     loaded and before anything reads job.model:
-//         ApplyJobOptions(spec, &job, &violations);
-//     Until it does, ResolveJobWithOptions below calls it after ResolveJobSpec
-//     (the job manager and `gaga-server run` use that), and the
-//     `options_applied` flag keeps the two from applying the options twice.
-//   - RunJob (server/job_runner.cc) should call, right after the find_path
-//     AddStage and before Animate (refinement replaces space, cs and *path):
-//         if (absl::Status s = RunRefineStage(job, limb, *organize, threads, stage_control("refine"),
-//                                             &space, &cs, &*path, &r); !s.ok()) return s;
+// ResolveJobSpec (server/job_spec.h) calls ApplyJobOptions once the model is
+// loaded; RunJob (server/job_runner.h) calls RunRefineStage after Find Path.
 //
 // Violations name the spec field ("scale[0].factor", "remove_fdofs[1]",
 // "refine.fdofs[0]", ...). Thread safety: pure functions; RunRefineStage may
@@ -39,13 +29,9 @@ std::optional<RefineSpec> RefineSpecFromSpec(const v1::JobSpec& spec, std::vecto
 
 // Translates and checks the options, applies the model operations to
 // job->model (when a model was loaded: job->model.name is non-empty), checks
-// refine.fdofs against job->limb, sets job->refine and job->options_applied.
-// No-op when job->options_applied is already set.
+// refine.fdofs against job->limb and sets job->refine. Called once, by
+// ResolveJobSpec.
 void ApplyJobOptions(const v1::JobSpec& spec, ResolvedJob* job, std::vector<v1::FieldViolation>* violations);
-
-// ResolveJobSpec, then ApplyJobOptions unless ResolveJobSpec applied them.
-absl::StatusOr<ResolvedJob> ResolveJobWithOptions(const v1::JobSpec& spec, bool allow_model_paths,
-                                                  const ModelRegistry* models = nullptr);
 
 // Refines the gait when job.refine is set (a no-op otherwise): replaces
 // *space, *cs and *path by the refined ones when a step is kept, fills

@@ -7,6 +7,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "google/protobuf/util/json_util.h"
+#include "server/job_options.h"
 #include "server/model_io.h"
 #include "server/model_registry.h"
 
@@ -252,6 +253,9 @@ absl::StatusOr<ResolvedJob> ResolveJobSpec(const v1::JobSpec& spec, bool allow_m
       }
     }
   }
+  // The §12 model operations and refinement, on the loaded model (every path
+  // resolves through here: run, the job manager, studies and Slurm tasks).
+  ApplyJobOptions(spec, &job, &violations);
   if (!violations.empty()) return InvalidArgumentWithViolations(violations);
   return job;
 }

@@ -43,10 +43,9 @@ struct ResolvedJob {
   // then holds nothing the job uses, `quad` everything.
   bool is_quad = false;
   QuadSpec quad;
-  // Issue 6 (server/job_options.h): "refine", and whether ApplyJobOptions has
-  // applied the spec's model operations to `model` already.
+  // JobSpec.refine (server/job_options.h); the §12 model operations are
+  // already applied to `model`.
   std::optional<RefineSpec> refine;
-  bool options_applied = false;
 };
 
 class ModelRegistry;
@@ -54,6 +53,9 @@ class ModelRegistry;
 // Checks every field of `spec` and loads its model through
 // `models->Resolve` (built-in name, then uploaded name or hash; the built-ins
 // only when `models` is nullptr), or from a file path when allow_model_paths.
+// Applies the §12 model operations (scale, ankle_height, remove_fdofs) to the
+// loaded model and checks refine (server/job_options.h): this is the one
+// function that turns a spec into a resolved job, for every execution path.
 // Reports all violations at once; an unknown model alone is NOT_FOUND.
 absl::StatusOr<ResolvedJob> ResolveJobSpec(const v1::JobSpec& spec, bool allow_model_paths,
                                            const ModelRegistry* models = nullptr);

@@ -101,7 +101,7 @@ int Run(const std::string& spec_path, const std::string& out_dir, int threads, b
               << " is a study spec (it has \"base\"); studies run on a server: gaga study run " << spec_path << "\n";
     return kExitUsage;
   }
-  absl::StatusOr<gaga::ResolvedJob> job = gaga::ResolveJobWithOptions(*spec, /*allow_model_paths=*/true, &registry);
+  absl::StatusOr<gaga::ResolvedJob> job = gaga::ResolveJobSpec(*spec, /*allow_model_paths=*/true, &registry);
   if (!job.ok()) return PrintStatus(job.status(), kExitUsage);
   absl::StatusOr<gaga::JobOutput> output = gaga::RunJob(*job, {threads, {}, cache.get()});
   if (!output.ok()) return PrintStatus(output.status(), kExitFailed);

@@ -207,7 +207,7 @@ absl::StatusOr<StudyPlan> PlanStudy(const v1::JobSpec& spec, const ModelRegistry
     } else {
       model_names.insert(child->model());
       if (validate_children) {
-        absl::StatusOr<ResolvedJob> r = ResolveJobWithOptions(*child, /*allow_model_paths=*/false, models);
+        absl::StatusOr<ResolvedJob> r = ResolveJobSpec(*child, /*allow_model_paths=*/false, models);
         if (!r.ok()) {
           std::vector<v1::FieldViolation> cvs = ViolationsFromStatus(r.status());
           if (cvs.empty()) cvs.push_back(Violation("model", std::string(r.status().message())));

@@ -76,7 +76,7 @@ struct StudyPlan {
 };
 
 // Checks a study spec and expands it into its children. Every distinct sweep
-// point (per model) is validated as a job spec (ResolveJobWithOptions), with
+// point (per model) is validated as a job spec (ResolveJobSpec), with
 // its violations mapped back onto the study: "sweep[i].values[j]" when the
 // field is the swept one, "base.<field>" otherwise, "models[k]" for a model.
 // Field paths are checked against JobSpec ("sweep[0].field: ..."). All

@@ -23,7 +23,7 @@ std::vector<std::string> Fields(const absl::Status& s) {
 absl::StatusOr<ResolvedJob> Resolve(const std::string& json) {
   absl::StatusOr<v1::JobSpec> spec = ParseJobSpecJson(json);
   if (!spec.ok()) return spec.status();
-  return ResolveJobWithOptions(*spec, false);
+  return ResolveJobSpec(*spec, false);
 }
 
 std::string ExploreKey(const ResolvedJob& job) {
@@ -70,12 +70,6 @@ TEST(JobOptions, ScalingByOneKeepsTheCacheKeyAndScalingChangesIt) {
   EXPECT_NE(ExploreKey(*longer), ExploreKey(*plain));
   EXPECT_NE(ExploreKey(*wider), ExploreKey(*plain));
   EXPECT_NE(ExploreKey(*wider), ExploreKey(*longer));
-  EXPECT_TRUE(longer->options_applied);
-  // Applying twice is refused by the flag: the knee is scaled once.
-  std::vector<v1::FieldViolation> v;
-  ResolvedJob again = *longer;
-  ApplyJobOptions(*ParseJobSpecJson(R"({"model": "tyrannosaurus", "scale": [{"joint": "knee", "factor": 1.1}]})"), &again, &v);
-  EXPECT_EQ(ExploreKey(again), ExploreKey(*longer));
 }
 
 TEST(JobOptions, ARemovedFdofHasZeroExcursionThroughTheJobRunner) {
