@@ -42,18 +42,26 @@ export const BIPED_SECTIONS = [
   ] },
 ];
 
-// Quadrupedal parameters (issue 5: {"model": "dog", "quad": {...}}). Names
-// follow the issue; the lead aligns them with the proto when it lands.
+// Quadrupedal parameters (QuadParams): {"model": "dog", "quad": {...}}. The
+// hind pair's organize parameters default to the top-level organize section;
+// quad.hind.* and quad.fore.* override them per pair. Field names are checked
+// against job.proto by tests/web/params_test.mjs.
 export const QUAD_SECTION = { key: 'quad', title: 'Quadrupedal gait (§11)', fields: [
   { name: 'ipsilateral_phase', label: 'Ipsilateral phase p', def: '0.5', range: '[0, 1)', type: 'number' },
-  { name: 'trunk_tolerance_deg', label: 'Trunk tolerance', unit: 'deg', def: 'server default', range: '(0, 45]', type: 'number' },
-  { name: 'hind_duty_factor', label: 'Hind duty factor', def: '0.6', range: '(0.5, 1)', type: 'number' },
-  { name: 'fore_duty_factor', label: 'Fore duty factor', def: '0.6', range: '(0.5, 1)', type: 'number' },
-  { name: 'hind_step_length_hip_heights', label: 'Hind step length', unit: 'hip heights', def: "the model's", range: '(0, 10]', type: 'number' },
-  { name: 'fore_step_length_hip_heights', label: 'Fore step length', unit: 'hip heights', def: "the model's", range: '(0, 10]', type: 'number' },
+  { name: 'trunk_tolerance_deg', label: 'Trunk tolerance', unit: 'deg', def: 'the angular resolution', range: '(0, 45]', type: 'number' },
+  { name: 'trunk_box_cm', label: 'Trunk match distance', unit: 'cm', def: 'the larger organize box', range: '(0, 10000]', type: 'number' },
+  { name: 'trunk_mediolateral_samples', label: 'Trunk samples, mediolateral', def: '21', range: '[1, 201]', type: 'int' },
+  { name: 'trunk_dorsoventral_samples', label: 'Trunk samples, dorsoventral', def: '21', range: '[1, 201]', type: 'int' },
+  { name: 'fore_target_height_cm', label: 'Fore target root height H', unit: 'cm', def: 'the fore hip height', range: '(0, 100000]', type: 'number' },
+  { name: 'pose_grid', label: 'Pose grid', unit: 'fraction of the trunk rule', def: '0.5', range: '[0, 1]', type: 'number' },
+  { name: 'hind.duty_factor', label: 'Hind duty factor', def: '0.6', range: '(0.5, 1)', type: 'number' },
+  { name: 'hind.step_length_hip_heights', label: 'Hind step length', unit: 'hip heights', def: "the model's", range: '(0, 10]', type: 'number' },
+  { name: 'fore.duty_factor', label: 'Fore duty factor', def: '0.6', range: '(0.5, 1)', type: 'number' },
+  { name: 'fore.step_length_hip_heights', label: 'Fore step length', unit: 'hip heights', def: 'hind stride x fore duty factor', range: '(0, 10]', type: 'number' },
+  { name: 'fore.step_length_cm', label: 'Fore step length (overrides)', unit: 'cm', def: 'unset', range: '(0, 10000]', type: 'number' },
 ] };
 
-// Study parameters (issue 6: {"base": spec, "sweep": [{"field", "values"}], "repeats"}).
+// Study parameters ({"base": spec, "sweep": [{"field", "values"}], "repeats"}).
 export const SWEEP_FIELDS = [
   'ga.tournament_probability', 'ga.crossover', 'ga.mutation', 'ga.population', 'ga.iterations',
   'ga.weights.pitch', 'ga.weights.yaw', 'ga.weights.roll', 'ga.weights.lateral', 'ga.weights.vertical', 'ga.weights.fdof',
