@@ -14,7 +14,7 @@ import { createRequire } from 'node:module';
 import os from 'node:os';
 import path from 'node:path';
 import { after, before, describe, it } from 'node:test';
-import { fileURLToPath } from 'node:url';
+import { fileURLToPath, pathToFileURL } from 'node:url';
 
 const here = path.dirname(fileURLToPath(import.meta.url));
 const arg = (name, fallback) => {
@@ -52,7 +52,62 @@ const SMALL = { model: 'tyrannosaurus', explore: { angular_resolution_deg: 8 }, 
 const LONG = { model: 'tyrannosaurus', explore: { angular_resolution_deg: 8 }, ga: { population: 1000, iterations: 10000000 } };
 
 let server, base, tmp, context, page;
-const pageErrors = [];
+
+// Starts gaga-server on `httpPort` (0: a free one) with the suite's database;
+// resolves to {proc, base} once it listens.
+async function startServer(httpPort) {
+  const proc = spawn(serverBin, ['serve', '--grpc-listen', '127.0.0.1:0', '--http-listen', `127.0.0.1:${httpPort}`,
+    '--db', path.join(tmp, 'gaga.db'), '--web-dir', webDir, '--workers', '2', '--token', TOKEN, '--drain-seconds', '0'],
+  { stdio: ['ignore', 'pipe', 'pipe'] });
+  proc.stderr.pipe(fs.createWriteStream(path.join(artifacts, 'server.log'), { flags: 'a' }));
+  const url = await new Promise((resolve, reject) => {
+    let out = '';
+    const timer = setTimeout(() => reject(new Error(`gaga-server did not start: ${out}`)), 20000);
+    proc.stdout.on('data', (chunk) => {
+      out += chunk;
+      const m = out.match(/listening grpc (\d+) http (\d+)/);
+      if (m) { clearTimeout(timer); resolve(`http://127.0.0.1:${m[2]}`); }
+    });
+    proc.on('exit', (code) => reject(new Error(`gaga-server exited with ${code}: ${out}`)));
+  });
+  return { proc, base: url };
+}
+
+// Stops the suite's server (SIGTERM: it drains, then exits) and waits for it.
+async function stopServer() {
+  if (!server || server.exitCode !== null) return;
+  const exited = new Promise((r) => server.once('exit', r));
+  server.kill('SIGTERM');
+  await Promise.race([exited, new Promise((r) => setTimeout(r, 10000))]);
+}
+
+// Uncaught page errors and console errors of the current journey. Each journey
+// asserts at its end that there were none but those it expects (`allow`:
+// patterns of the failed requests it provokes on purpose).
+const problems = [];
+// Long jobs a journey submits: cancelled when it ends, pass or fail, so a
+// failed journey does not hold a worker for the ones after it.
+const longJobs = new Set();
+async function submitLong(spec) {
+  const { id } = await api('POST', '/v1/jobs', spec);
+  longJobs.add(id);
+  return id;
+}
+function journey(name, allow, fn) {
+  it(name, async () => {
+    problems.length = 0;
+    try {
+      await fn();
+    } finally {
+      for (const id of longJobs) await api('POST', `/v1/jobs/${id}:cancel`).catch(() => {});
+      longJobs.clear();
+    }
+    const unexpected = problems.filter((p) => !allow.some((re) => re.test(p)));
+    assert.deepEqual(unexpected, [], `errors in the page:\n${unexpected.join('\n')}`);
+  });
+}
+// A request the server refuses on purpose (e.g. 400 for a bad field, 401 before the token).
+const refused = (status) => new RegExp(`Failed to load resource: the server responded with a status of ${status}\\b`);
 
 async function api(method, route, body) {
   const res = await fetch(`${base}${route}`, {
@@ -99,31 +154,21 @@ async function canvasStats(selector) {
   }, selector);
 }
 
+// Opens a view afresh (a reload when the page is already at that URL).
 async function go(hash) {
-  await page.goto(`${base}/?poll=250${hash}`);
+  const url = `${base}/?poll=250${hash}`;
+  if (page.url() === url) await page.reload();
+  else await page.goto(url);
 }
 
 describe('dashboard', { concurrency: false }, () => {
-  let formJobId = '', smallJobId = '';
+  let formJobId = '', smallJobId = '', exploreOnlyId = '';
 
   before(async () => {
     fs.mkdirSync(artifacts, { recursive: true });
+    fs.writeFileSync(path.join(artifacts, 'server.log'), '');
     tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'gaga-web-test-'));
-    server = spawn(serverBin, ['serve', '--grpc-listen', '127.0.0.1:0', '--http-listen', '127.0.0.1:0',
-      '--db', path.join(tmp, 'gaga.db'), '--web-dir', webDir, '--workers', '2', '--token', TOKEN],
-    { stdio: ['ignore', 'pipe', 'pipe'] });
-    const log = fs.createWriteStream(path.join(artifacts, 'server.log'));
-    server.stderr.pipe(log);
-    base = await new Promise((resolve, reject) => {
-      let out = '';
-      const timer = setTimeout(() => reject(new Error(`gaga-server did not start: ${out}`)), 20000);
-      server.stdout.on('data', (chunk) => {
-        out += chunk;
-        const m = out.match(/listening grpc (\d+) http (\d+)/);
-        if (m) { clearTimeout(timer); resolve(`http://127.0.0.1:${m[2]}`); }
-      });
-      server.on('exit', (code) => reject(new Error(`gaga-server exited with ${code}: ${out}`)));
-    });
+    ({ proc: server, base } = await startServer(0));
     context = await chromium.launchPersistentContext(path.join(tmp, 'profile'), {
       executablePath: chromiumPath, headless: true, acceptDownloads: true,
       viewport: { width: 1280, height: 800 },
@@ -132,21 +177,20 @@ describe('dashboard', { concurrency: false }, () => {
         '--enable-unsafe-swiftshader'],
     });
     page = context.pages()[0] || await context.newPage();
-    page.on('pageerror', (e) => pageErrors.push(String(e)));
-    page.on('console', (m) => { if (m.type() === 'error' && !/Failed to load resource/.test(m.text())) pageErrors.push(m.text()); });
+    page.on('pageerror', (e) => problems.push(`page error: ${e.message}`));
+    page.on('console', (m) => {
+      if (m.type() === 'error') problems.push(`console error: ${m.text()} (${m.location().url || 'no url'})`);
+    });
     page.setDefaultTimeout(20000);
   });
 
   after(async () => {
     if (context) await context.close();
-    if (server) {
-      server.kill('SIGTERM');
-      await new Promise((r) => { server.on('exit', r); setTimeout(r, 5000); });
-    }
+    await stopServer();
     if (tmp) fs.rmSync(tmp, { recursive: true, force: true });
   });
 
-  it('submits a job from the form (asking for the token) and its progress bar advances to done', async () => {
+  journey('submits a job from the form (asking for the token) and its progress bar advances to done', [refused(401)], async () => {
     await go('#/submit');
     await page.selectOption('#f-model', 'tyrannosaurus');
     await page.fill('#f-explore-angular_resolution_deg', '8');
@@ -190,7 +234,7 @@ describe('dashboard', { concurrency: false }, () => {
     await shot('job-detail');
   });
 
-  it('lists jobs with live progress, filters by state and model, and pages', async () => {
+  journey('lists jobs with live progress, filters by state and model, and pages', [], async () => {
     // Five more finished jobs: three explore-only, one dog, one that fails.
     const ids = [];
     for (const seed of [1, 2, 3]) ids.push((await api('POST', '/v1/jobs', { ...SMALL, explore_only: true, ga: { seed } })).id);
@@ -199,6 +243,7 @@ describe('dashboard', { concurrency: false }, () => {
     smallJobId = (await api('POST', '/v1/jobs', SMALL)).id;
     for (const id of [...ids, failing, smallJobId]) await waitJob(id, ['SUCCEEDED', 'FAILED', 'CANCELLED']);
     assert.equal((await api('GET', `/v1/jobs/${failing}`)).state, 'FAILED');
+    [exploreOnlyId] = ids;
 
     await go('#/jobs');
     await page.waitForSelector(`#jobs-body tr[data-id="${formJobId}"]`);
@@ -208,6 +253,8 @@ describe('dashboard', { concurrency: false }, () => {
     assert.match(await row.textContent(), /tyrannosaurus/);
     assert.match(await row.textContent(), /biped \(hind\)/);
     assert.equal(await row.locator('progress').evaluate((p) => p.value), 1);
+    // An explore-only job is listed as one, not as a gait job.
+    assert.match(await page.textContent(`#jobs-body tr[data-id="${exploreOnlyId}"]`), /explore only \(hind\)/);
     await shot('jobs-list');
 
     // A job submitted now appears without a reload and shows live progress.
@@ -251,7 +298,7 @@ describe('dashboard', { concurrency: false }, () => {
     await shot('job-failed');
   });
 
-  it('marks stages served from the cache', async () => {
+  journey('marks stages served from the cache', [], async () => {
     await go(`#/jobs/${smallJobId}`);
     await page.waitForSelector('#stages-table');
     // The form job had the same explore and organize inputs: both spaces come from the cache.
@@ -261,7 +308,7 @@ describe('dashboard', { concurrency: false }, () => {
     await shot('job-cached');
   });
 
-  it('draws the gait viewer, and play advances the frame counter', async () => {
+  journey('draws the gait viewer, and play advances the frame counter', [], async () => {
     await go(`#/jobs/${formJobId}/gait`);
     await page.waitForSelector('#gait-canvas');
     await page.waitForFunction(() => /frame 1 \//.test(document.querySelector('#gait-frame').textContent));
@@ -308,7 +355,7 @@ describe('dashboard', { concurrency: false }, () => {
     assert.equal(Number(await page.getAttribute('#gait-frame', 'data-frame')), f0 + 1);
   });
 
-  it('shows the space viewer, and a bad sample limit shows the field message', async () => {
+  journey('shows the space viewer, and a bad sample limit shows the field message', [refused(400)], async () => {
     await go(`#/jobs/${formJobId}/space`);
     await page.waitForFunction(() => Number(document.querySelector('#space-status')?.dataset.shown || 0) > 0, null, { timeout: 30000 });
     const status = await page.textContent('#space-status');
@@ -333,7 +380,7 @@ describe('dashboard', { concurrency: false }, () => {
     assert.equal(await page.getAttribute('#space-limit', 'aria-invalid'), null);
   });
 
-  it('shows the convergence plot, the observables table and the trackway', async () => {
+  journey('shows the convergence plot, the observables table and the trackway', [], async () => {
     await go(`#/jobs/${formJobId}/plots`);
     await page.waitForSelector('#convergence-plot canvas');
     const series = await page.$$eval('#convergence-plot .u-legend .u-series', (s) => s.map((x) => x.textContent));
@@ -346,7 +393,7 @@ describe('dashboard', { concurrency: false }, () => {
     await shot('plots');
   });
 
-  it('lists every export for download', async () => {
+  journey('lists every export for download', [], async () => {
     await go(`#/jobs/${formJobId}/downloads`);
     await page.waitForSelector('#downloads a');
     const links = await page.$$eval('#downloads a', (a) => a.map((x) => x.getAttribute('href')));
@@ -359,7 +406,7 @@ describe('dashboard', { concurrency: false }, () => {
     await shot('downloads');
   });
 
-  it('plots a study table (M with SD error bars, one panel per metric) and downloads it as CSV', async () => {
+  journey('plots a study table (M with SD error bars, one panel per metric) and downloads it as CSV', [], async () => {
     const fixture = path.join(here, 'fixtures', 'study_table.json');
     const table = JSON.parse(fs.readFileSync(fixture, 'utf8'));
     await go('#/study');
@@ -384,7 +431,7 @@ describe('dashboard', { concurrency: false }, () => {
     assert.match(await page.textContent('#study-error'), /study table: no swept field/);
   });
 
-  it('shows the field message from the server for invalid input', async () => {
+  journey('shows the field message from the server for invalid input', [refused(400)], async () => {
     await go('#/submit');
     await page.selectOption('#f-model', 'tyrannosaurus');
     await page.fill('#f-explore-angular_resolution_deg', '0');
@@ -412,12 +459,97 @@ describe('dashboard', { concurrency: false }, () => {
     assert.match(page.url(), /#\/submit$/, 'an invalid job must not navigate away');
   });
 
-  it('cancels a running job from its detail page', async () => {
-    const id = (await api('POST', '/v1/jobs', LONG)).id;
+  journey('resets the submit form to a biped job with its defaults, and submits after the reset', [refused(400)], async () => {
+    await go('#/submit');
+    await page.waitForFunction(() => document.querySelectorAll('#f-model option').length > 0);
+    const initial = JSON.parse(await page.textContent('#spec-preview'));
+    await page.check('#kind-quad');
+    await page.selectOption('#f-model', 'dog');
+    await page.fill('#f-quad-ipsilateral_phase', '0.3');
+    await page.fill('#f-ga-population', '5');
+    assert.equal(JSON.parse(await page.textContent('#spec-preview')).quad.ipsilateral_phase, 0.3);
+    await page.click('#submit-form button[type="reset"]');
+    // The form is back where it started: a biped job, the first model, an empty spec.
+    await page.waitForFunction(() => document.querySelector('#kind-biped').checked, null, { timeout: 5000 });
+    await page.waitForFunction((want) => document.querySelector('#spec-preview').textContent === want,
+      JSON.stringify(initial, null, 2), { timeout: 5000 });
+    assert.equal(await page.isHidden('#quad-section'), true);
+    assert.equal(await page.inputValue('#f-model'), initial.model);
+    assert.equal(await page.inputValue('#f-ga-population'), '');
+    // The preview follows the form again, and Submit reaches the server (which names the bad field).
+    await page.fill('#f-ga-population', '1');
+    assert.deepEqual(JSON.parse(await page.textContent('#spec-preview')).ga, { population: 1 });
+    await page.click('#submit-job');
+    await page.waitForFunction(() => document.querySelector('#f-ga-population-error').textContent.length > 0, null, { timeout: 5000 });
+    assert.match(await page.textContent('#submit-errors'), /INVALID_ARGUMENT/);
+    assert.match(page.url(), /#\/submit$/);
+  });
+
+  journey('submits every field of the form for each job kind, and the server accepts each', [], async () => {
+    // A value the server accepts for a form field: its numeric default, else
+    // the middle of its range (params.js shows both to the user).
+    const { BIPED_SECTIONS, QUAD_SECTION } = await import(pathToFileURL(path.join(webDir, 'src/params.js')));
+    const valueFor = (f) => {
+      if (f.type === 'select') return f.options[f.options.length - 1];
+      if (f.type === 'bool') return 'true';
+      if (Number.isFinite(Number(f.def))) return f.def;
+      const m = f.range.match(/^[[(]\s*(-?[\d.]+),\s*(-?[\d.]+)\s*[\])]$/);
+      assert.ok(m, `${f.name}: no numeric default and no range to pick a value from`);
+      const mid = (Number(m[1]) + Number(m[2])) / 2;
+      return String(f.type === 'int' ? Math.round(mid) : mid);
+    };
+    const kinds = { biped: BIPED_SECTIONS, quad: [QUAD_SECTION, ...BIPED_SECTIONS], study: BIPED_SECTIONS };
+    for (const [kind, sections] of Object.entries(kinds)) {
+      await go('#/submit');
+      await page.waitForFunction(() => document.querySelectorAll('#f-model option').length > 0);
+      await page.check(`#kind-${kind}`);
+      await page.selectOption('#f-model', kind === 'quad' ? 'dog' : 'tyrannosaurus');
+      if (kind !== 'quad') await page.selectOption('#f-limb', 'hind');
+      await page.fill('#f-priority', '1');
+      const filled = [];
+      for (const s of sections) {
+        for (const f of s.fields) {
+          const id = `#f-${`${s.key}.${f.name}`.replace(/\./g, '-')}`;
+          assert.equal(await page.isVisible(id), true, `${kind}: ${id} is not on the form`);
+          const v = valueFor(f);
+          if (f.type === 'select' || f.type === 'bool') await page.selectOption(id, v);
+          else await page.fill(id, v);
+          filled.push(`${s.key}.${f.name}`);
+        }
+      }
+      if (kind === 'study') {
+        await page.fill('#f-sweep-values', '0.5, 0.9');
+        await page.fill('#f-repeats', '1');
+      }
+      // Every field is in the spec that is sent.
+      const preview = JSON.parse(await page.textContent('#spec-preview'));
+      const spec = kind === 'study' ? preview.base : preview;
+      for (const p of filled) {
+        assert.notEqual(p.split('.').reduce((o, k) => (o === undefined ? o : o[k]), spec), undefined, `${kind}: ${p} is not in the spec`);
+      }
+      await page.click('#submit-job');
+      await page.waitForFunction(() => /^#\/jobs\/[0-9a-f]{16}$/.test(location.hash) || document.querySelector('#submit-errors .error-box'));
+      const refusal = await page.$eval('#submit-errors', (e) => e.textContent).catch(() => '');
+      assert.match(page.url(), /#\/jobs\/[0-9a-f]{16}$/, `the server refused the ${kind} form: ${refusal}`);
+      const id = page.url().split('/').pop();
+      longJobs.add(id);
+      await api('POST', `/v1/jobs/${id}:cancel`).catch(() => {});
+      const job = await waitJob(id, ['CANCELLED', 'FAILED', 'SUCCEEDED']);
+      assert.equal(job.priority, 1);
+      if (kind === 'quad') assert.ok(job.spec.quad && job.spec.quad.hind && job.spec.quad.fore, JSON.stringify(job.spec));
+      if (kind === 'study') assert.equal(job.spec.sweep[0].values.length, 2);
+    }
+  });
+
+  journey('shows a running job\'s stages so far, and cancels it from its detail page', [], async () => {
+    const id = await submitLong(LONG);
     await waitJob(id, ['RUNNING']);
     await go(`#/jobs/${id}`);
     await page.waitForSelector('#cancel-job');
     await page.waitForFunction(() => document.querySelector('#job-state').textContent === 'RUNNING');
+    // The stages as far as the job got: the running one with its progress.
+    await page.waitForSelector('#stages-table tr[data-stage="find_path"][data-status="running"]', { timeout: 10000 });
+    assert.match(await page.textContent('#stages-table tr[data-stage="find_path"]'), /running \(job \d+%\)/);
     await shot('job-running');
     await page.click('#cancel-job');
     await page.waitForFunction(() => document.querySelector('#job-state').textContent === 'CANCELLED', null, { timeout: 10000 });
@@ -426,7 +558,142 @@ describe('dashboard', { concurrency: false }, () => {
     await shot('job-cancelled');
   });
 
-  it('browses models and shows validation errors with their line numbers', async () => {
+  journey('recovers a job page across a server restart, and the header tells when the server is gone',
+    [/ERR_CONNECTION_REFUSED|ERR_CONNECTION_RESET|ERR_EMPTY_RESPONSE/, refused(503)], async () => {
+      const id = await submitLong({ ...LONG, ga: { population: 1000, iterations: 300000, seed: 7 } });
+      await waitJob(id, ['RUNNING']);
+      await go(`#/jobs/${id}`);
+      await page.waitForFunction(() => document.querySelector('#job-state').textContent === 'RUNNING');
+      await page.waitForFunction(() => /serving/.test(document.querySelector('#health').textContent));
+      const port = new URL(base).port;
+      await stopServer();
+      // The header says so promptly, and the page keeps trying (the server is
+      // started again whatever happens, for the journeys after this one).
+      let gone = null;
+      try {
+        await page.waitForFunction(() => /unreachable|not serving/.test(document.querySelector('#health').textContent), null, { timeout: 4000 });
+        await page.waitForFunction(() => /retrying/i.test(document.querySelector('#job-message').textContent), null, { timeout: 4000 });
+        await shot('job-server-gone');
+      } catch (e) {
+        gone = e;
+      }
+      ({ proc: server } = await startServer(Number(port)));
+      if (gone) throw gone;
+      // The job runs again after the restart (it was interrupted, so requeued) and the page follows it to the end.
+      await page.waitForFunction(() => document.querySelector('#job-state').textContent === 'SUCCEEDED', null, { timeout: 90000 });
+      await page.waitForFunction(() => /server serving/.test(document.querySelector('#health').textContent), null, { timeout: 5000 });
+      assert.equal((await page.textContent('#job-progress .ptext')).trim(), 'done');
+      assert.equal((await page.textContent('#job-message')).trim(), '');
+      assert.equal(await page.locator('#panel-summary').count(), 1);
+      await page.waitForSelector('#stages-table tr[data-stage="animate"]');
+      assert.equal(await page.locator('main .error-box').count(), 0);
+    });
+
+  journey('a job page left open while its job finishes shows one summary, the final one', [], async () => {
+    const id = await submitLong({ ...LONG, ga: { population: 1000, iterations: 100000, seed: 8 } });
+    await waitJob(id, ['RUNNING']);
+    await go(`#/jobs/${id}`);
+    await page.waitForFunction(() => document.querySelector('#job-state').textContent === 'RUNNING');
+    await page.waitForSelector('#panel-summary #job-spec');
+    await page.waitForFunction(() => document.querySelector('#job-state').textContent === 'SUCCEEDED', null, { timeout: 60000 });
+    await page.waitForFunction(() => [...document.querySelectorAll('#panel-summary dt')].some((d) => d.textContent === 'Fitness'));
+    assert.equal(await page.locator('#panel-summary').count(), 1);
+    assert.equal(await page.locator('#job-spec').count(), 1);
+    assert.equal(await page.locator('#stages-table').count(), 1);
+    assert.equal(await page.locator('#stages-table tr[data-status="running"]').count(), 0);
+  });
+
+  journey('routes the skip link and job list URLs with filters', [], async () => {
+    await page.goto('about:blank');  // a fresh page: the first Tab reaches the skip link
+    await go('#/jobs');
+    await page.waitForSelector('#jobs-body tr');
+    // The skip link moves the focus to the content and keeps the view.
+    await page.keyboard.press('Tab');
+    assert.equal(await page.evaluate(() => document.activeElement.className), 'skip');
+    await page.keyboard.press('Enter');
+    await page.waitForFunction(() => document.activeElement.id === 'main');
+    assert.equal(await page.textContent('main h1'), 'Jobs');
+    assert.equal(await page.locator('#jobs-body tr').count() > 0, true);
+    // A list URL with filters opens the list so filtered.
+    await go('#/jobs?state=SUCCEEDED');
+    await page.waitForSelector('#jobs-body tr', { timeout: 5000 });
+    assert.equal(await page.inputValue('#filter-state'), 'SUCCEEDED');
+    const states = await page.$$eval('#jobs-body tr td:nth-child(2)', (t) => t.map((x) => x.textContent));
+    assert.ok(states.length > 0 && states.every((x) => x === 'SUCCEEDED'), String(states));
+    // Changing a filter changes the URL, so the view can be shared or reloaded.
+    await page.selectOption('#filter-state', 'FAILED');
+    await page.waitForFunction(() => /state=FAILED/.test(location.hash));
+    await page.reload();
+    await page.waitForSelector('#jobs-body tr');
+    assert.equal(await page.inputValue('#filter-state'), 'FAILED');
+    await page.waitForFunction(() => [...document.querySelectorAll('#jobs-body tr td:nth-child(2)')].every((x) => x.textContent === 'FAILED'));
+  });
+
+  journey('offers only the tabs a job has: no gait or space for a study, no gait for an explore-only job', [], async () => {
+    const study = (await api('POST', '/v1/jobs', {
+      base: { ...SMALL, ga: { population: 200, iterations: 200 } },
+      sweep: [{ field: 'ga.tournament_probability', values: [0.5, 0.9] }], repeats: 1,
+    })).id;
+    assert.equal((await waitJob(study, ['SUCCEEDED', 'FAILED', 'CANCELLED'], 90000)).state, 'SUCCEEDED');
+    const tabs = async () => page.$$eval('[role="tab"]', (t) => t.map((x) => x.id));
+    await go(`#/jobs/${study}`);
+    await page.waitForSelector('#stages-table, #panel-summary p');
+    await page.waitForSelector('#tab-plots');
+    assert.deepEqual(await tabs(), ['tab-summary', 'tab-plots', 'tab-downloads']);
+    await page.click('#tab-plots');
+    await page.waitForSelector('#study-box .panel');
+    await go(`#/jobs/${study}/gait`);  // a tab the job does not have: its summary
+    await page.waitForSelector('#panel-summary #job-spec');
+    assert.equal(await page.getAttribute('#tab-summary', 'aria-selected'), 'true');
+    assert.equal(await page.locator('main .error-box').count(), 0);
+    await shot('study-job');
+
+    await go(`#/jobs/${exploreOnlyId}`);
+    await page.waitForSelector('#tab-space');
+    assert.deepEqual(await tabs(), ['tab-summary', 'tab-space', 'tab-downloads']);
+    await page.click('#tab-space');
+    await page.waitForFunction(() => Number(document.querySelector('#space-status')?.dataset.shown || 0) > 0, null, { timeout: 30000 });
+    // Without a constrained space no sample is "pruned": all are drawn coloured by their own RMS.
+    assert.doesNotMatch(await page.textContent('#space-status'), /pruned/);
+    assert.doesNotMatch(await page.textContent('#space-legend'), /pruned/);
+    await page.waitForFunction(() => document.querySelector('#space-status').dataset.drawn === 'explored');
+    const coloured = await page.evaluate(() => {
+      const src = document.querySelector('#space-canvas');
+      const c = document.createElement('canvas');
+      c.width = src.width; c.height = src.height;
+      const g = c.getContext('2d');
+      g.drawImage(src, 0, 0);
+      const d = g.getImageData(0, 0, c.width, c.height).data;
+      let n = 0;
+      for (let i = 0; i < d.length; i += 4) if (Math.max(d[i], d[i + 1], d[i + 2]) - Math.min(d[i], d[i + 1], d[i + 2]) > 60) n++;
+      return n;
+    });
+    assert.ok(coloured > 200, `the explore-only space is drawn grey (${coloured} coloured pixels)`);
+    assert.equal(await page.locator('main .error-box').count(), 0);
+    await shot('space-explore-only');
+  });
+
+  journey('an empty sample limit means the default, and the page has an icon', [], async () => {
+    await go(`#/jobs/${formJobId}/space`);
+    await page.waitForFunction(() => Number(document.querySelector('#space-status')?.dataset.shown || 0) > 0, null, { timeout: 30000 });
+    await page.fill('#space-limit', '3000');
+    await page.click('#space-reload');
+    await page.waitForFunction(() => document.querySelector('#space-status').dataset.shown === '3000');
+    await page.fill('#space-limit', '');
+    await page.click('#space-reload');
+    await page.waitForFunction(() => document.querySelector('#space-status').dataset.shown === '20000'
+      || document.querySelector('#space-limit-error').textContent.length > 0);
+    assert.equal(await page.textContent('#space-limit-error'), '');
+    assert.equal(await page.getAttribute('#space-limit', 'aria-invalid'), null);
+    // The icon the page names is served (and no request for /favicon.ico fails: see the journey's errors).
+    const icon = await page.getAttribute('link[rel~="icon"]', 'href', { timeout: 2000 }).catch(() => null);
+    assert.ok(icon, 'no <link rel="icon"> in the page');
+    const res = await fetch(new URL(icon, base));
+    assert.equal(res.status, 200, icon);
+    assert.match(res.headers.get('content-type'), /^image\//);
+  });
+
+  journey('browses models and shows validation errors with their line numbers', [refused(400)], async () => {
     await go('#/models');
     await page.waitForSelector('#models-body tr');
     const names = await page.$$eval('#models-body tr', (r) => r.map((x) => x.dataset.model));
@@ -450,7 +717,7 @@ describe('dashboard', { concurrency: false }, () => {
     await page.waitForSelector('#model-diagnostics .error-box');
   });
 
-  it('works at a narrow width and by keyboard', async () => {
+  journey('works at a narrow width and by keyboard', [], async () => {
     await page.setViewportSize({ width: 390, height: 844 });
     for (const [hash, name] of [['#/jobs', 'narrow-jobs'], [`#/jobs/${formJobId}/gait`, 'narrow-gait'], ['#/submit', 'narrow-submit']]) {
       await go(hash);
@@ -472,6 +739,5 @@ describe('dashboard', { concurrency: false }, () => {
     await page.waitForFunction(() => document.querySelectorAll('#f-model option').length > 0);
     const unlabelled = await page.$$eval('input, select, textarea', (els) => els.filter((e) => e.type !== 'hidden' && !e.labels?.length && !e.getAttribute('aria-label')).map((e) => e.id));
     assert.deepEqual(unlabelled, []);
-    assert.deepEqual(pageErrors, [], `errors in the page: ${pageErrors.join('\n')}`);
   });
 });

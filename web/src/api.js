@@ -15,6 +15,33 @@ export class ApiError extends Error {
   }
 }
 
+// Whether the server answered the last request: listeners hear each change
+// (false when a request cannot reach it at all, true when one is answered again).
+let reachable = true;
+const reachListeners = new Set();
+export function onReachability(fn) { reachListeners.add(fn); }
+function reached(ok) {
+  if (ok === reachable) return;
+  reachable = ok;
+  for (const fn of reachListeners) fn(ok);
+}
+
+// fetch, with a request that reaches no server as an ApiError with
+// httpStatus 0 and `unreachable` set.
+export async function request(path, init) {
+  let res;
+  try {
+    res = await fetch(path, init);
+  } catch (e) {
+    reached(false);
+    const err = new ApiError(0, null, `the server cannot be reached (${e.message})`);
+    err.unreachable = true;
+    throw err;
+  }
+  reached(true);
+  return res;
+}
+
 const TOKEN_KEY = 'gaga.token';
 export function token() { return sessionStorage.getItem(TOKEN_KEY) || ''; }
 export function setToken(t) { if (t) sessionStorage.setItem(TOKEN_KEY, t); else sessionStorage.removeItem(TOKEN_KEY); }
@@ -29,12 +56,12 @@ async function parse(res) {
 }
 
 export async function get(path) {
-  return parse(await fetch(path, { headers: { Accept: 'application/json' } }));
+  return parse(await request(path, { headers: { Accept: 'application/json' } }));
 }
 
 // Text of an export or any non-JSON resource.
 export async function getText(path) {
-  const res = await fetch(path);
+  const res = await request(path);
   if (!res.ok) {
     let body = null;
     try { body = await res.json(); } catch { /* not JSON */ }
@@ -53,7 +80,7 @@ export async function send(method, path, body = undefined, contentType = 'applic
     const headers = { Accept: 'application/json' };
     if (body !== undefined) headers['Content-Type'] = contentType;
     if (token()) headers.Authorization = `Bearer ${token()}`;
-    const res = await fetch(path, { method, headers, body: body === undefined ? undefined : body });
+    const res = await request(path, { method, headers, body: body === undefined ? undefined : body });
     if (res.status === 401 && attempt < 5) {
       const t = await askToken(attempt > 0 || Boolean(token()));
       if (t) { setToken(t); continue; }
@@ -66,7 +93,8 @@ export const jobsApi = {
   list: (q) => get(`/v1/jobs?${new URLSearchParams(q)}`),
   get: (id) => get(`/v1/jobs/${encodeURIComponent(id)}`),
   result: (id) => get(`/v1/jobs/${encodeURIComponent(id)}/result`),
-  space: (id, limit) => get(`/v1/jobs/${encodeURIComponent(id)}/space?limit=${encodeURIComponent(limit)}`),
+  // An empty limit is left out: the server's default.
+  space: (id, limit) => get(`/v1/jobs/${encodeURIComponent(id)}/space${limit === '' || limit === undefined ? '' : `?limit=${encodeURIComponent(limit)}`}`),
   exportUrl: (id, name) => `/v1/jobs/${encodeURIComponent(id)}/exports/${encodeURIComponent(name)}`,
   submit: (spec) => send('POST', '/v1/jobs', JSON.stringify(spec)),
   cancel: (id) => send('POST', `/v1/jobs/${encodeURIComponent(id)}:cancel`),

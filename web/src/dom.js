@@ -68,11 +68,14 @@ export function stateBadge(state) {
   return h('span', { class: `state state-${state || 'PENDING'}` }, state || 'PENDING');
 }
 
-// The kind of a job from its spec: biped (hind|fore), quad, or study.
+// The kind of a job from its spec: biped (hind|fore), quad, study, or
+// explore only (hind|fore|quad) for a job that stops after Explore Space.
 export function jobKind(spec = {}) {
+  spec = spec || {};
   if (spec.sweep || spec.base) return 'study';
-  if (spec.quad) return 'quad';
-  return `biped (${spec.limb || 'hind'})`;
+  const limbs = spec.quad ? 'quad' : spec.limb || 'hind';
+  if (spec.explore_only) return `explore only (${limbs})`;
+  return spec.quad ? 'quad' : `biped (${limbs})`;
 }
 
 export const FINISHED = new Set(['SUCCEEDED', 'FAILED', 'CANCELLED']);

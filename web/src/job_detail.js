@@ -1,7 +1,11 @@
 // One job: live state and progress, the spec, per-stage timings with cache
-// hits, the error with its field violations, cancel and delete, and (once it
-// has SUCCEEDED) the gait viewer, the space viewer, the plots and the
-// downloads as tabs (#/jobs/ID/summary|gait|space|plots|downloads).
+// hits (as far as the job got, the running stage with its progress), the
+// error with its field violations, cancel and delete, and (once it has
+// SUCCEEDED) the gait viewer, the space viewer, the plots and the downloads as
+// tabs (#/jobs/ID/summary|gait|space|plots|downloads), only those the job's
+// kind has (tabsFor). Polls GET /v1/jobs/ID until the job ends; a failed poll
+// says so and retries (backing off up to MAX_RETRY_MS), so the page follows
+// the job across a server restart.
 import { ApiError, jobsApi } from './api.js';
 import { FINISHED, clear, h, jobKind, num, pageParam, seconds, stateBadge, time } from './dom.js';
 import { progressCell, updateProgress } from './jobs.js';
@@ -13,6 +17,16 @@ const TABS = [
   ['plots', 'Plots'],
   ['downloads', 'Downloads'],
 ];
+const MAX_RETRY_MS = 5000;
+
+// The tabs of a job by its spec: a study has its table (plots) but no gait or
+// space of its own; an explore-only job has a space but no gait or plots.
+export function tabsFor(spec = {}) {
+  const s = spec || {};
+  if (s.base || s.sweep) return TABS.filter(([k]) => !['gait', 'space'].includes(k));
+  if (s.explore_only) return TABS.filter(([k]) => !['gait', 'plots'].includes(k));
+  return TABS;
+}
 
 export function errorBox(err, title = 'Error') {
   const violations = err.violations || err.field_violations || [];
@@ -22,9 +36,15 @@ export function errorBox(err, title = 'Error') {
       violations.map((v) => h('li', {}, h('code', {}, v.field), `: ${v.description}`))) : null);
 }
 
+// "running (job 45%)": the running stage's cell.
+function runningText(job) {
+  return `running (job ${Math.round(100 * Number((job.progress || {}).fraction || 0))}%)`;
+}
+
 export async function renderJob(id, initialTab) {
   const poll = Number(pageParam('poll', 1000));
   let job = null, result = null, timer = null, stopped = false, tab = initialTab, shownState = '', summarySig = '';
+  let tabs = [], failures = 0;
   const mounted = new Map();  // tab -> {el, cleanup}
 
   const title = h('h1', {}, 'Job ', h('code', {}, id));
@@ -37,23 +57,28 @@ export async function renderJob(id, initialTab) {
   const el = h('section', {}, h('p', {}, h('a', { href: '#/jobs' }, '\u2190 All jobs')), title,
     h('div', { class: 'row' }, badge, progress, actions), message, tablist, panels);
 
-  const tabButtons = TABS.map(([key, label]) => {
-    const b = h('button', {
-      role: 'tab', id: `tab-${key}`, 'aria-controls': `panel-${key}`, 'aria-selected': 'false', tabindex: '-1',
-      onclick: () => { location.hash = `#/jobs/${id}/${key}`; },
-      onkeydown: (e) => {
-        const i = TABS.findIndex((t) => t[0] === key);
-        const j = e.key === 'ArrowRight' ? i + 1 : e.key === 'ArrowLeft' ? i - 1 : e.key === 'Home' ? 0 : e.key === 'End' ? TABS.length - 1 : null;
-        if (j === null) return;
-        e.preventDefault();
-        const k = TABS[(j + TABS.length) % TABS.length][0];
-        location.hash = `#/jobs/${id}/${k}`;
-        document.getElementById(`tab-${k}`).focus();
-      },
-    }, label);
-    tablist.append(b);
-    return b;
-  });
+  let tabButtons = [];
+  // The tab buttons, once the job (so its kind) is known.
+  function renderTabs() {
+    tabs = tabsFor(job.spec);
+    tabButtons = tabs.map(([key, label]) => {
+      const b = h('button', {
+        role: 'tab', id: `tab-${key}`, 'aria-controls': `panel-${key}`, 'aria-selected': 'false', tabindex: '-1',
+        onclick: () => { location.hash = `#/jobs/${id}/${key}`; },
+        onkeydown: (e) => {
+          const i = tabs.findIndex((t) => t[0] === key);
+          const j = e.key === 'ArrowRight' ? i + 1 : e.key === 'ArrowLeft' ? i - 1 : e.key === 'Home' ? 0 : e.key === 'End' ? tabs.length - 1 : null;
+          if (j === null) return;
+          e.preventDefault();
+          const k = tabs[(j + tabs.length) % tabs.length][0];
+          location.hash = `#/jobs/${id}/${k}`;
+          document.getElementById(`tab-${k}`).focus();
+        },
+      }, label);
+      tablist.append(b);
+      return b;
+    });
+  }
 
   function renderActions() {
     clear(actions);
@@ -92,49 +117,102 @@ export async function renderJob(id, initialTab) {
     if (!progress.firstChild) progress.append(progressCell(job, 'job-progress-bar'));
     updateProgress(progress, job);
     if (shownState !== job.state) { shownState = job.state; renderActions(); }  // keeps focus while it runs
+    const running = panels.querySelector('#stages-table tr[data-status="running"] .stage-progress');
+    if (running) running.textContent = runningText(job);
+  }
+
+  // A failed poll: the last state stays, the message says why and that it retries.
+  let troubled = false;
+  function pollFailed(e) {
+    failures++;
+    const wait = Math.min(MAX_RETRY_MS, poll * 2 ** Math.min(failures, 8));
+    troubled = true;
+    clear(message).append(h('p', { class: 'field-error', role: 'alert' },
+      `Could not load the job: ${e.message}. Retrying every ${seconds(wait / 1000)}\u2026`));
+    timer = setTimeout(load, wait);
   }
 
   async function load() {
     clearTimeout(timer);
+    let fresh;
     try {
-      job = await jobsApi.get(id);
+      fresh = await jobsApi.get(id);
     } catch (e) {
-      clear(panels).append(errorBox(e, e.httpStatus === 404 ? 'No such job' : 'Could not load the job'));
+      if (stopped) return;
+      if (e.httpStatus === 404) {  // deleted (or never was): nothing more to poll
+        clear(message);
+        clear(panels).append(errorBox(e, 'No such job'));
+        return;
+      }
+      pollFailed(e);
       return;
     }
     if (stopped) return;
+    failures = 0;
+    if (troubled) { troubled = false; clear(message); }
+    job = fresh;
+    if (!tabButtons.length) renderTabs();
     update();
     if (job.state === 'SUCCEEDED' && !result) {
-      try { result = await jobsApi.result(id); } catch (e) { clear(message).append(errorBox(e, 'Could not load the result')); }
-      for (const [k, m] of mounted) { if (m.cleanup) m.cleanup(); mounted.delete(k); }
+      try {
+        result = await jobsApi.result(id);
+      } catch (e) {
+        if (stopped) return;
+        pollFailed(e);
+        return;
+      }
+      if (stopped) return;
+      // The placeholders of the result tabs give way to the result.
+      for (const [k, m] of mounted) {
+        if (k === 'summary') continue;
+        if (m.cleanup) m.cleanup();
+        m.el.remove();
+        mounted.delete(k);
+      }
     }
-    const sig = `${job.state}/${(job.stages || []).length}/${result ? 1 : 0}`;
-    showTab(tab, sig !== summarySig);
+    const p = job.progress || {};
+    const sig = `${job.state}/${(job.stages || []).map((x) => x.stage).join(',')}/${p.stage || ''}/${result ? 1 : 0}`;
+    if (sig !== summarySig && mounted.has('summary')) refreshSummary();
     summarySig = sig;
+    showTab(tab);
     if (!FINISHED.has(job.state) && !stopped) timer = setTimeout(load, poll);
   }
 
-  function showTab(key, refreshSummary = false) {
-    tab = TABS.some((t) => t[0] === key) ? key : 'summary';
+  function mount(key) {
+    const panel = h('div', { role: 'tabpanel', id: `panel-${key}`, 'aria-labelledby': `tab-${key}`, tabindex: '0' });
+    const m = { el: panel, cleanup: null };
+    fillTab(key, panel).then((c) => { m.cleanup = c || null; }).catch((e) => {
+      console.error(e);
+      clear(panel).append(errorBox(e, 'This view failed'));
+    });
+    return m;
+  }
+
+  // Rebuilds the summary in place (one summary, the current one).
+  function refreshSummary() {
+    const old = mounted.get('summary');
+    if (old.cleanup) old.cleanup();
+    const m = mount('summary');
+    m.el.hidden = old.el.hidden;
+    old.el.replaceWith(m.el);
+    mounted.set('summary', m);
+  }
+
+  function showTab(key) {
+    if (!job) { tab = key; return; }
+    const wanted = tabs.some((t) => t[0] === key) ? key : 'summary';
+    if (wanted !== key && location.hash.startsWith(`#/jobs/${id}/`)) history.replaceState(null, '', `#/jobs/${id}/${wanted}`);
+    tab = wanted;
     tabButtons.forEach((b, i) => {
-      const on = TABS[i][0] === tab;
+      const on = tabs[i][0] === tab;
       b.setAttribute('aria-selected', String(on));
       b.tabIndex = on ? 0 : -1;
     });
     for (const [k, m] of mounted) m.el.hidden = k !== tab;
-    if (tab === 'summary' && refreshSummary && mounted.has('summary')) {
-      mounted.get('summary').el.remove();
-      mounted.delete('summary');
-    }
     if (!mounted.has(tab)) {
-      const panel = h('div', { role: 'tabpanel', id: `panel-${tab}`, 'aria-labelledby': `tab-${tab}`, tabindex: '0' });
-      const m = { el: panel, cleanup: null };
+      const m = mount(tab);
       mounted.set(tab, m);
-      panels.append(panel);
-      fillTab(tab, panel).then((c) => { m.cleanup = c || null; }).catch((e) => {
-        console.error(e);
-        clear(panel).append(errorBox(e, 'This view failed'));
-      });
+      panels.append(m.el);
     }
   }
 
@@ -186,20 +264,7 @@ export async function renderJob(id, initialTab) {
         status: job.error.code, message: job.error.message, violations: job.error.field_violations || [],
       }, 'The job failed')));
     }
-    const stages = (result && result.stages) || job.stages || [];
-    panel.append(h('h2', {}, 'Stages'));
-    if (stages.length) {
-      const total = stages.reduce((a, s) => a + Number(s.seconds || 0), 0);
-      panel.append(h('div', { class: 'table-wrap' }, h('table', { id: 'stages-table' },
-        h('thead', {}, h('tr', {}, h('th', { scope: 'col' }, 'Stage'), h('th', { scope: 'col', class: 'num' }, 'Time'),
-          h('th', { scope: 'col' }, 'Stage cache'))),
-        h('tbody', {}, stages.map((s) => h('tr', { dataset: { stage: s.stage } },
-          h('td', {}, s.stage), h('td', { class: 'num' }, seconds(s.seconds)),
-          h('td', {}, s.cached ? h('span', { class: 'cached', 'aria-label': 'cache hit' }, '\u2713 cache hit') : h('span', { class: 'muted' }, 'computed'))))),
-        h('tfoot', {}, h('tr', {}, h('th', { scope: 'row' }, 'total'), h('td', { class: 'num' }, seconds(total)), h('td'))))));
-    } else {
-      panel.append(h('p', { class: 'muted' }, 'No stage has finished yet.'));
-    }
+    panel.append(h('h2', {}, 'Stages'), stagesTable());
     if (result && result.gait) {
       const g = result.gait;
       panel.append(h('h2', {}, 'Gait'), h('div', { class: 'card' }, h('dl', { class: 'kv' },
@@ -211,6 +276,31 @@ export async function renderJob(id, initialTab) {
     }
     panel.append(h('h2', {}, 'Spec'), h('pre', { id: 'job-spec' }, JSON.stringify(spec, null, 2)));
     return null;
+  }
+
+  // The stages as far as the job got: the finished ones with their times and
+  // cache hits, then (while it runs) the current one with the job's progress.
+  function stagesTable() {
+    const stages = (result && result.stages) || job.stages || [];
+    const p = job.progress || {};
+    const current = !FINISHED.has(job.state) && p.stage && !stages.some((x) => x.stage === p.stage) ? p.stage : '';
+    if (!stages.length && !current) {
+      return h('p', { class: 'muted' }, job.state === 'PENDING' ? 'The job is queued: no stage has started yet.' : 'No stage timings.');
+    }
+    const total = stages.reduce((a, x) => a + Number(x.seconds || 0), 0);
+    const rows = stages.map((x) => h('tr', { dataset: { stage: x.stage, status: 'done' } },
+      h('td', {}, x.stage), h('td', { class: 'num' }, seconds(x.seconds)),
+      h('td', {}, x.cached ? h('span', { class: 'cached', 'aria-label': 'cache hit' }, '\u2713 cache hit') : h('span', { class: 'muted' }, 'computed'))));
+    if (current) {
+      rows.push(h('tr', { dataset: { stage: current, status: 'running' } },
+        h('td', {}, current), h('td', { class: 'num stage-progress' }, runningText(job)), h('td', { class: 'muted' }, '\u2014')));
+    }
+    return h('div', { class: 'table-wrap' }, h('table', { id: 'stages-table' },
+      h('thead', {}, h('tr', {}, h('th', { scope: 'col' }, 'Stage'), h('th', { scope: 'col', class: 'num' }, 'Time'),
+        h('th', { scope: 'col' }, 'Stage cache'))),
+      h('tbody', {}, rows),
+      h('tfoot', {}, h('tr', {}, h('th', { scope: 'row' }, current ? 'so far' : 'total'), h('td', { class: 'num' }, seconds(total)), h('td')))),
+    current && !stages.length ? h('p', { class: 'muted' }, 'The times of the finished stages show when the server reports them.') : null);
   }
 
   function downloads(panel) {
@@ -228,7 +318,7 @@ export async function renderJob(id, initialTab) {
   return {
     el,
     title: `Job ${id}`,
-    onHash: (hash) => showTab(hash.split('/')[3] || 'summary'),
+    onHash: (hash) => showTab(hash.split('?')[0].split('/')[3] || 'summary'),
     cleanup: () => {
       stopped = true;
       clearTimeout(timer);

@@ -1,11 +1,14 @@
 // The job list: state, model, kind, live progress (stage, percent, ETA) and
 // times; filters by state and model; pagination by page tokens. Polls
-// GET /v1/jobs and updates rows in place (focus and scroll stay put).
+// GET /v1/jobs and updates rows in place (focus and scroll stay put). The
+// filters live in the route's query (#/jobs?state=FAILED&model=dog&page_size=5),
+// so a filtered list can be shared or reloaded.
 import { jobsApi, modelsApi } from './api.js';
 import { FINISHED, clear, h, jobKind, pageParam, seconds, stateBadge, time } from './dom.js';
 
 const STATES = ['PENDING', 'RUNNING', 'SUCCEEDED', 'FAILED', 'CANCELLED'];
 const PAGE_SIZES = [5, 10, 25, 50, 100];
+const DEFAULT_PAGE_SIZE = 25;
 
 // The progress cell content of a job: <progress> plus "stage 45% - ETA 3 s".
 export function progressText(job) {
@@ -44,7 +47,12 @@ function duration(job) {
 export async function renderJobs() {
   const poll = Number(pageParam('poll', 2000));
   const query = new URLSearchParams(location.hash.split('?')[1] || '');
-  const filter = { state: query.get('state') || '', model: query.get('model') || '', page_size: Number(query.get('page_size') || 25) };
+  const size = Number(query.get('page_size'));
+  const filter = {
+    state: STATES.includes(query.get('state')) ? query.get('state') : '',
+    model: query.get('model') || '',
+    page_size: PAGE_SIZES.includes(size) ? size : DEFAULT_PAGE_SIZE,
+  };
   const tokens = [''];  // page tokens of the pages seen so far (tokens[i] opens page i)
   let page = 0, nextToken = '', timer = null, stopped = false;
 
@@ -137,10 +145,22 @@ export async function renderJobs() {
     if (!stopped) timer = setTimeout(load, poll);
   }
 
+  // Writes the filters into the URL (no history entry, no re-render).
+  function filterUrl() {
+    const q = new URLSearchParams();
+    if (filter.state) q.set('state', filter.state);
+    if (filter.model) q.set('model', filter.model);
+    if (filter.page_size !== DEFAULT_PAGE_SIZE) q.set('page_size', String(filter.page_size));
+    const qs = q.toString();
+    const hash = `#/jobs${qs ? `?${qs}` : ''}`;
+    if (location.hash !== hash) history.replaceState(null, '', hash);
+  }
+
   function refilter() {
     filter.state = stateSel.value;
     filter.model = modelSel.value;
     filter.page_size = Number(sizeSel.value);
+    filterUrl();
     tokens.length = 1;
     page = 0;
     for (const row of rows.values()) row.tr.remove();

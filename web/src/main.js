@@ -1,11 +1,11 @@
 // The dashboard shell: hash routes, the token prompt, the health indicator.
-//   #/jobs                    the job list (filters, pagination, live progress)
+//   #/jobs[?state=&model=&page_size=]  the job list (filters, pagination, live progress)
 //   #/jobs/ID[/TAB]           a job: summary | gait | space | plots | downloads
 //   #/submit                  the submit form (biped, quad, study)
 //   #/models[/NAME]           models: browse, validate and upload
 //   #/study                   a study table from a file (M with SD plots, CSV)
-import { get, onTokenRequired } from './api.js';
-import { clear, h } from './dom.js';
+import { get, onReachability, onTokenRequired } from './api.js';
+import { clear, h, pageParam } from './dom.js';
 
 const routes = [
   [/^#\/jobs\/([^/]+)(?:\/(\w+))?$/, async (m) => (await import('./job_detail.js')).renderJob(m[1], m[2] || 'summary')],
@@ -15,20 +15,27 @@ const routes = [
   [/^#\/jobs$|^#?\/?$/, async () => (await import('./jobs.js')).renderJobs()],
 ];
 
+// A route's query ("#/jobs?state=FAILED") belongs to its view: routes match
+// the part before it.
+const routePath = (hash) => hash.split('?')[0];
+
 let current = null;  // {path, view}: the mounted view
 let seq = 0;         // the latest route() call; older ones drop their view
 
 async function route() {
+  // A fragment that is not a route (e.g. "#main") is an in-page anchor: the
+  // view stays (or, on a fresh page, the job list shows).
+  if (!location.hash.startsWith('#/') && current) return;
   const mine = ++seq;
-  const hash = location.hash || '#/jobs';
+  const hash = location.hash.startsWith('#/') ? location.hash : '#/jobs';
   const main = document.getElementById('main');
-  const section = hash.split('/')[1] || 'jobs';
+  const section = routePath(hash).split('/')[1] || 'jobs';
   for (const a of document.querySelectorAll('nav a')) {
     if (a.dataset.nav === section) a.setAttribute('aria-current', 'page');
     else a.removeAttribute('aria-current');
   }
   // A tab change inside the same job keeps the mounted view.
-  const path = hash.replace(/^(#\/jobs\/[^/]+)\/\w+$/, '$1');
+  const path = routePath(hash).replace(/^(#\/jobs\/[^/]+)\/\w+$/, '$1');
   if (current && current.path === path && current.view.onHash) { current.view.onHash(hash); return; }
   if (current && current.view.cleanup) {
     try { current.view.cleanup(); } catch (e) { console.error(e); }
@@ -36,7 +43,7 @@ async function route() {
   current = null;
   clear(main);
   for (const [re, load] of routes) {
-    const m = hash.match(re);
+    const m = routePath(hash).match(re);
     if (!m) continue;
     try {
       const view = await load(m);
@@ -77,19 +84,37 @@ function askToken(retry) {
 }
 onTokenRequired(askToken);
 
+// The health indicator: GET /healthz every HEALTH_MS, and at once whenever
+// a request stops (or starts again) reaching the server.
+const HEALTH_MS = Math.min(5000, Number(pageParam('poll', 5000)) * 4);
+let healthTimer = null;
 async function health() {
+  clearTimeout(healthTimer);
   const el = document.getElementById('health');
   try {
     const r = await fetch('/healthz');
     const b = await r.json();
-    el.textContent = `server ${b.status === 'SERVING' ? 'serving' : (b.status || 'unknown').toLowerCase()}`;
+    const status = String(b.status || 'unknown').toLowerCase().replace(/_/g, ' ');
+    el.textContent = `server ${status}`;
   } catch {
     el.textContent = 'server unreachable';
   }
+  healthTimer = setTimeout(health, HEALTH_MS);
 }
+onReachability((ok) => {
+  if (!ok) document.getElementById('health').textContent = 'server unreachable';
+  health();
+});
+
+// The skip link focuses the content without leaving the view.
+document.querySelector('a.skip').addEventListener('click', (e) => {
+  e.preventDefault();
+  const main = document.getElementById('main');
+  main.focus();
+  main.scrollIntoView();
+});
 
 window.addEventListener('hashchange', route);
 route();
 health();
-setInterval(health, 15000);
 export { get };

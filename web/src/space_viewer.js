@@ -2,8 +2,9 @@
 // explored space with the kept flags and the organize boxes) as 3D point
 // clouds. Kept (constrained) samples are coloured by their box's minimum RMS
 // orientation change in the dissertation's bands; pruned samples are small and
-// grey; the kept boxes can be drawn as outlines. World axes: x lateral, y up,
-// z forward; cm.
+// grey; the kept boxes can be drawn as outlines. An explore-only job has no
+// constrained space: then every sample is drawn, coloured by its own RMS, and
+// none is called pruned. World axes: x lateral, y up, z forward; cm.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 import { jobsApi } from './api.js';
@@ -33,10 +34,13 @@ export class SpaceViewer {
       h('div', { class: 'group' }, ['side', 'top', 'front'].map((k) =>
         h('button', { class: 'secondary', id: `space-view-${k}`, type: 'button', onclick: () => this.setView(k) }, k[0].toUpperCase() + k.slice(1)))));
     this.viewerEl = h('div', { class: 'viewer', id: 'space-canvas-box', tabindex: '0', role: 'img', 'aria-label': 'LROM space point cloud; drag to orbit, scroll to zoom' });
-    const legend = h('div', { class: 'legend', id: 'space-legend' },
+    this.prunedLegend = h('span', {}, h('span', { class: 'swatch', style: 'background:#9aa0a6' }), 'pruned');
+    this.legend = h('div', { class: 'legend', id: 'space-legend' },
       RMS_BANDS.map((b) => h('span', {}, h('span', { class: 'swatch', style: `background:${b.colour}` }), b.label)),
-      h('span', {}, h('span', { class: 'swatch', style: 'background:#9aa0a6' }), 'pruned'));
-    container.append(h('h2', {}, 'LROM space'), form, this.status, toggles, this.viewerEl, legend);
+      this.prunedLegend);
+    this.constrainedOnly = [this.showPruned.parentElement, this.showBoxes.parentElement, this.colourBy.parentElement];
+    this.keptLabel = toggles.querySelector('label[for="space-show-kept"]');
+    container.append(h('h2', {}, 'LROM space'), form, this.status, toggles, this.viewerEl, this.legend);
     this.initScene();
     this.load();
   }
@@ -93,7 +97,13 @@ export class SpaceViewer {
     for (const o of [this.kept, this.pruned, this.boxes]) if (o) { this.scene.remove(o); o.geometry.dispose(); }
     const n = (d.samples || []).length;
     const kept = [], pruned = [];
-    for (let i = 0; i < n; i++) (d.kept && d.kept[i] ? kept : pruned).push(i);
+    // Without a constrained space nothing was pruned: every sample is "kept" here.
+    const explored = !d.has_constrained;
+    for (let i = 0; i < n; i++) (explored || (d.kept && d.kept[i]) ? kept : pruned).push(i);
+    for (const el of this.constrainedOnly) el.hidden = explored;
+    this.keptLabel.textContent = explored ? 'Explored samples' : 'Kept (constrained) samples';
+    if (explored) this.prunedLegend.remove();
+    else if (!this.prunedLegend.isConnected) this.legend.append(this.prunedLegend);
     const cloud = (list, size, colour) => {
       const pos = new Float32Array(3 * list.length);
       list.forEach((i, k) => { for (let a = 0; a < 3; a++) pos[3 * k + a] = d.positions_cm[3 * i + a]; });
@@ -130,10 +140,14 @@ export class SpaceViewer {
     // Frame the cloud once.
     if (!this.framed) { this.framed = true; this.setView('side'); }
     const keptBoxes = (d.boxes || []).filter((b) => b.kept_count).length;
-    this.status.textContent = `Showing ${num(n)} of ${num(Number(d.explored_count))} explored samples: ` +
-      `${num(d.kept_shown || 0)} kept of ${num(Number(d.constrained_count || 0))} constrained, ${num(d.pruned_shown || 0)} pruned. ` +
-      (d.has_constrained ? `${num((d.boxes || []).length)} boxes of ${num(box)} cm, ${num(keptBoxes)} with kept samples.` : 'No constrained space (explore-only job).');
+    this.status.textContent = explored
+      ? `Showing ${num(n)} of ${num(Number(d.explored_count))} explored samples, coloured by their own RMS orientation change. ` +
+        'An explore-only job has no constrained space, so no sample was kept or dropped.'
+      : `Showing ${num(n)} of ${num(Number(d.explored_count))} explored samples: ` +
+        `${num(d.kept_shown || 0)} kept of ${num(Number(d.constrained_count || 0))} constrained, ${num(d.pruned_shown || 0)} pruned. ` +
+        `${num((d.boxes || []).length)} boxes of ${num(box)} cm, ${num(keptBoxes)} with kept samples.`;
     this.status.dataset.shown = String(n);
+    this.status.dataset.drawn = explored ? 'explored' : 'kept';
     this.render();
   }
 
@@ -150,7 +164,7 @@ export class SpaceViewer {
           const b = d.boxes && d.box && d.box[i] >= 0 ? d.boxes[d.box[i]] : null;
           const a = d.angles_deg;
           const own = Math.sqrt((a[3 * i] ** 2 + a[3 * i + 1] ** 2 + a[3 * i + 2] ** 2) / 3);
-          c = new THREE.Color(rmsColour(byBox && b ? (b.kept_min_rms_deg || 0) : own));
+          c = new THREE.Color(rmsColour(byBox && b && d.has_constrained ? (b.kept_min_rms_deg || 0) : own));
         }
         col.setXYZ(k, c.r, c.g, c.b);
       });

@@ -1,4 +1,4 @@
-// Study tables (issue 6): one row per sweep point with the swept value(s) and
+// Study tables: one row per sweep point with the swept value(s) and
 // M and SD over the repeats of each metric. This module is the boundary: it
 // normalises the table, renders one panel per metric (M with SD error bars
 // against the swept value) and writes the CSV. The shape it expects (see

@@ -28,7 +28,7 @@ export async function renderStudyPage() {
   });
   const el = h('section', {},
     h('h1', {}, 'Study table'),
-    h('p', { class: 'muted' }, 'A study sweeps one parameter and repeats the GA at each value (issue 6). Open its table to plot M with SD error bars against the swept value, one panel per metric, and download it as CSV. Study jobs show the same panels under their Plots tab.'),
+    h('p', { class: 'muted' }, 'A study sweeps one parameter and repeats the GA at each value. Open its table to plot M with SD error bars against the swept value, one panel per metric, and download it as CSV. Study jobs show the same panels under their Plots tab.'),
     h('div', { class: 'card' },
       h('label', { for: 'study-file' }, 'Study table file (JSON)'), file,
       h('label', { for: 'study-text', style: 'margin-top: 0.8em' }, 'or paste the JSON'), text,

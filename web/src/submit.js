@@ -2,7 +2,7 @@
 // shows its default, unit and range (params.js, from job.proto); empty inputs
 // are left out so the server applies its defaults. The server validates: its
 // field violations appear inline next to the named input (and in a summary).
-import { jobsApi, modelsApi, send } from './api.js';
+import { ApiError, jobsApi, modelsApi, send } from './api.js';
 import { clear, h } from './dom.js';
 import { BIPED_SECTIONS, QUAD_SECTION, SWEEP_FIELDS } from './params.js';
 
@@ -80,7 +80,7 @@ export async function renderSubmit() {
     SWEEP_FIELDS.map((f) => h('option', { value: f }, f)));
   const sweepValues = h('input', { type: 'text', id: 'f-sweep-values', dataset: { field: 'sweep.values' }, placeholder: '0.0, 0.5, 0.9', 'aria-describedby': 'f-sweep-values-hint f-sweep-values-error' });
   const repeats = h('input', { type: 'text', inputmode: 'numeric', id: 'f-repeats', dataset: { field: 'repeats', type: 'int' }, placeholder: '10', 'aria-describedby': 'f-repeats-hint f-repeats-error' });
-  const studySection = h('fieldset', { id: 'study-section', hidden: true }, h('legend', {}, 'Study (issue 6)'), h('div', { class: 'fields' },
+  const studySection = h('fieldset', { id: 'study-section', hidden: true }, h('legend', {}, 'Study (sweep with repeats)'), h('div', { class: 'fields' },
     h('div', {}, h('label', { for: 'f-sweep-field' }, 'Swept field'), sweepField, errorOf('f-sweep-field')),
     h('div', {}, h('label', { for: 'f-sweep-values' }, 'Values'), sweepValues, h('p', { class: 'hint', id: 'f-sweep-values-hint' }, 'comma-separated'), errorOf('f-sweep-values')),
     h('div', {}, h('label', { for: 'f-repeats' }, 'Repeats per value'), repeats, h('p', { class: 'hint', id: 'f-repeats-hint' }, 'default 10 (seeds)'), errorOf('f-repeats'))));
@@ -93,7 +93,7 @@ export async function renderSubmit() {
   const submitBtn = h('button', { type: 'submit', id: 'submit-job' }, 'Submit job');
   const form = h('form', { id: 'submit-form', novalidate: true },
     kindGroup, basics, quadSection, BIPED_SECTIONS.map(section), studySection,
-    summary, h('div', { class: 'buttons' }, submitBtn, h('button', { type: 'reset', class: 'secondary' }, 'Reset')),
+    summary, h('div', { class: 'buttons' }, submitBtn, h('button', { type: 'reset', class: 'secondary', id: 'submit-reset' }, 'Reset')),
     h('details', {}, h('summary', {}, 'The spec that will be sent (JSON)'), preview));
   const el = h('section', {}, h('h1', {}, 'Submit a job'),
     h('p', { class: 'muted' }, 'Leave a field empty for its default. The server checks every value and names any field it refuses.'), form);
@@ -104,14 +104,26 @@ export async function renderSubmit() {
   } catch (e) {
     summary.append(h('p', { class: 'error-box' }, `Could not load the models: ${e.message}`));
   }
-  const kind = () => form.querySelector('input[name="kind"]:checked').value;
-  function fillModels() {
-    const keep = modelSel.value;
+  const kind = () => (form.querySelector('input[name="kind"]:checked') || { value: 'biped' }).value;
+  // The models the job kind can use; keeps the chosen one unless `fresh`.
+  function fillModels(fresh = false) {
+    const keep = fresh ? '' : modelSel.value;
     clear(modelSel);
     const list = kind() === 'quad' ? models.filter((m) => m.quadruped) : models;
     for (const m of list) modelSel.append(h('option', { value: m.name }, `${m.name}${m.display_name ? ` \u2014 ${m.display_name}` : ''}`));
     if (list.some((m) => m.name === keep)) modelSel.value = keep;
     else if (list.some((m) => m.name === 'tyrannosaurus') && kind() !== 'quad') modelSel.value = 'tyrannosaurus';
+  }
+
+  // Reset: the form as it first showed (a biped job, the default model, every field empty).
+  function resetForm() {
+    for (const input of form.querySelectorAll('input[type="text"]')) input.value = '';
+    for (const sel of form.querySelectorAll('select:not(#f-model)')) sel.selectedIndex = 0;
+    exploreOnly.checked = false;
+    form.querySelector('#kind-biped').checked = true;
+    clearErrors();
+    fillModels(true);
+    refresh();
   }
 
   function spec() {
@@ -150,7 +162,12 @@ export async function renderSubmit() {
   function showViolations(err) {
     let first = null;
     const unplaced = [];
-    for (const v of err.violations) {
+    const violations = Array.isArray(err.violations) ? err.violations : [];
+    if (!(err instanceof ApiError)) {  // not the server's answer: the spec could not be sent
+      summary.append(h('div', { class: 'error-box', role: 'alert' }, h('strong', {}, 'The job could not be sent: '), String(err.message || err)));
+      return null;
+    }
+    for (const v of violations) {
       const path = String(v.field || '').replace(/^(base|spec)\./, '').replace(/\[\d+\]/g, '');
       const input = form.querySelector(`[data-field="${CSS.escape(path)}"]`);
       if (input && !input.closest('fieldset[hidden]')) {
@@ -164,14 +181,14 @@ export async function renderSubmit() {
     }
     summary.append(h('div', { class: 'error-box', role: 'alert' },
       h('strong', {}, `The server refused the job (${err.status || err.httpStatus}): `), err.message,
-      err.violations.length ? h('ul', {}, err.violations.map((v) => h('li', {}, h('code', {}, v.field), `: ${v.description}`))) : null,
+      violations.length ? h('ul', {}, violations.map((v) => h('li', {}, h('code', {}, v.field), `: ${v.description}`))) : null,
       unplaced.length ? h('p', { class: 'muted' }, 'Fields not on this form are listed above.') : null));
     return first;
   }
 
   form.addEventListener('input', refresh);
   form.addEventListener('change', (e) => { if (e.target.name === 'kind') fillModels(); refresh(); });
-  form.addEventListener('reset', () => setTimeout(() => { clearErrors(); fillModels(); refresh(); }, 0));
+  form.addEventListener('reset', (e) => { e.preventDefault(); resetForm(); });
   form.addEventListener('submit', async (e) => {
     e.preventDefault();
     clearErrors();
