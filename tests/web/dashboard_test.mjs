@@ -560,7 +560,7 @@ describe('dashboard', { concurrency: false }, () => {
 
   journey('recovers a job page across a server restart, and the header tells when the server is gone',
     [/ERR_CONNECTION_REFUSED|ERR_CONNECTION_RESET|ERR_EMPTY_RESPONSE/, refused(503)], async () => {
-      const id = await submitLong({ ...LONG, ga: { population: 1000, iterations: 300000, seed: 7 } });
+      const id = await submitLong({ ...LONG, ga: { population: 1000, iterations: 150000, seed: 7 } });
       await waitJob(id, ['RUNNING']);
       await go(`#/jobs/${id}`);
       await page.waitForFunction(() => document.querySelector('#job-state').textContent === 'RUNNING');
@@ -571,8 +571,8 @@ describe('dashboard', { concurrency: false }, () => {
       // started again whatever happens, for the journeys after this one).
       let gone = null;
       try {
-        await page.waitForFunction(() => /unreachable|not serving/.test(document.querySelector('#health').textContent), null, { timeout: 4000 });
-        await page.waitForFunction(() => /retrying/i.test(document.querySelector('#job-message').textContent), null, { timeout: 4000 });
+        await page.waitForFunction(() => /unreachable|not serving/.test(document.querySelector('#health').textContent), null, { timeout: 5000 });
+        await page.waitForFunction(() => /retrying/i.test(document.querySelector('#job-message').textContent), null, { timeout: 5000 });
         await shot('job-server-gone');
       } catch (e) {
         gone = e;

@@ -128,17 +128,22 @@ export async function renderJob(id, initialTab) {
     const wait = Math.min(MAX_RETRY_MS, poll * 2 ** Math.min(failures, 8));
     troubled = true;
     clear(message).append(h('p', { class: 'field-error', role: 'alert' },
-      `Could not load the job: ${e.message}. Retrying every ${seconds(wait / 1000)}\u2026`));
+      `Could not load the job: ${e.message}. Retrying in ${seconds(wait / 1000)}\u2026`));
     timer = setTimeout(load, wait);
   }
 
+  // One poll. A newer load() (e.g. after a cancel) supersedes one in flight,
+  // so there is one chain of polls.
+  let generation = 0;
   async function load() {
     clearTimeout(timer);
+    const mine = ++generation;
+    const current = () => !stopped && mine === generation;
     let fresh;
     try {
       fresh = await jobsApi.get(id);
     } catch (e) {
-      if (stopped) return;
+      if (!current()) return;
       if (e.httpStatus === 404) {  // deleted (or never was): nothing more to poll
         clear(message);
         clear(panels).append(errorBox(e, 'No such job'));
@@ -147,7 +152,7 @@ export async function renderJob(id, initialTab) {
       pollFailed(e);
       return;
     }
-    if (stopped) return;
+    if (!current()) return;
     failures = 0;
     if (troubled) { troubled = false; clear(message); }
     job = fresh;
@@ -157,11 +162,10 @@ export async function renderJob(id, initialTab) {
       try {
         result = await jobsApi.result(id);
       } catch (e) {
-        if (stopped) return;
-        pollFailed(e);
+        if (current()) pollFailed(e);
         return;
       }
-      if (stopped) return;
+      if (!current()) return;
       // The placeholders of the result tabs give way to the result.
       for (const [k, m] of mounted) {
         if (k === 'summary') continue;
