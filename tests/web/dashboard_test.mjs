@@ -656,6 +656,7 @@ describe('dashboard', { concurrency: false }, () => {
     // Without a constrained space no sample is "pruned": all are drawn coloured by their own RMS.
     assert.doesNotMatch(await page.textContent('#space-status'), /pruned/);
     assert.doesNotMatch(await page.textContent('#space-legend'), /pruned/);
+    assert.equal(await page.isHidden('#space-show-pruned'), true, 'a toggle for pruned samples without any');
     await page.waitForFunction(() => document.querySelector('#space-status').dataset.drawn === 'explored');
     const coloured = await page.evaluate(() => {
       const src = document.querySelector('#space-canvas');
