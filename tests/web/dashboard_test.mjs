@@ -155,6 +155,33 @@ async function canvasStats(selector) {
 }
 
 // Opens a view afresh (a reload when the page is already at that URL).
+// Resolves after the page has drawn `n` more animation frames (what a paused
+// viewer must not change, or what a screenshot must include).
+async function animationFrames(n) {
+  await page.evaluate((count) => new Promise((resolve) => {
+    let k = 0;
+    const step = () => (++k >= count ? resolve() : requestAnimationFrame(step));
+    requestAnimationFrame(step);
+  }), n);
+}
+
+// Waits until a WebGL canvas shows more than its background.
+async function canvasDrawn(selector) {
+  await page.waitForFunction((sel) => {
+    const src = document.querySelector(sel);
+    if (!src || !src.width) return false;
+    const c = document.createElement('canvas');
+    c.width = src.width;
+    c.height = src.height;
+    const g = c.getContext('2d');
+    g.drawImage(src, 0, 0);
+    const d = g.getImageData(0, 0, c.width, c.height).data;
+    let differ = 0;
+    for (let i = 0; i < d.length; i += 4) if (Math.abs(d[i] - d[0]) + Math.abs(d[i + 1] - d[1]) + Math.abs(d[i + 2] - d[2]) > 30) differ++;
+    return differ / (d.length / 4) > 0.01;
+  }, selector, { timeout: 20000 });
+}
+
 async function go(hash) {
   const url = `${base}/?poll=250${hash}`;
   if (page.url() === url) await page.reload();
@@ -218,7 +245,10 @@ describe('dashboard', { concurrency: false }, () => {
       if (state === 'SUCCEEDED') break;
       assert.ok(!['FAILED', 'CANCELLED'].includes(state), `the form job ended ${state}`);
       assert.ok(Date.now() - t0 < 90000, 'the form job did not finish in 90 s');
-      await page.waitForTimeout(100);
+      await page.waitForFunction((v0) => {  // the next change of the bar or the state
+        const p = document.querySelector('#job-progress progress');
+        return document.querySelector('#job-state')?.textContent === 'SUCCEEDED' || (p && p.value !== v0);
+      }, v, { timeout: 90000 });
     }
     assert.ok(seen.some((v) => v > 0 && v < 1), `no intermediate progress seen: ${seen.slice(0, 50)}`);
     for (let i = 1; i < seen.length; i++) assert.ok(seen[i] >= seen[i - 1] - 1e-9, 'progress went backwards');
@@ -312,7 +342,7 @@ describe('dashboard', { concurrency: false }, () => {
     await go(`#/jobs/${formJobId}/gait`);
     await page.waitForSelector('#gait-canvas');
     await page.waitForFunction(() => /frame 1 \//.test(document.querySelector('#gait-frame').textContent));
-    await page.waitForTimeout(300);
+    await canvasDrawn('#gait-canvas');
     const stats = await canvasStats('#gait-canvas');
     assert.ok(stats.width > 300 && stats.height > 200, JSON.stringify(stats));
     assert.ok(stats.differ > 0.01, `the gait canvas looks blank: ${JSON.stringify(stats)}`);
@@ -323,13 +353,13 @@ describe('dashboard', { concurrency: false }, () => {
     await shot('gait-viewer');
     const before = Number(await page.getAttribute('#gait-frame', 'data-frame'));
     await page.click('#gait-play');
-    await page.waitForTimeout(700);
+    await page.waitForFunction((f) => Number(document.querySelector('#gait-frame').dataset.frame) > f, before, { timeout: 5000 }).catch(() => {});
     const during = Number(await page.getAttribute('#gait-frame', 'data-frame'));
     assert.ok(during > before, `play did not advance the frame (${before} -> ${during})`);
     assert.equal(await page.getAttribute('#gait-play', 'aria-pressed'), 'true');
     await page.click('#gait-play');  // pause
     const paused = await page.getAttribute('#gait-frame', 'data-frame');
-    await page.waitForTimeout(300);
+    await animationFrames(20);
     assert.equal(await page.getAttribute('#gait-frame', 'data-frame'), paused, 'pause did not stop the animation');
     // Footprints appear as the body advances: more prints later in the cycles.
     const prints = async () => Number((await page.textContent('#gait-frame')).match(/(\d+) prints/)[1]);
@@ -347,7 +377,7 @@ describe('dashboard', { concurrency: false }, () => {
     await page.click('#gait-markers .marker[data-event="RLU"]');
     await page.click('#gait-view-top');
     assert.equal(await page.getAttribute('#gait-view-top', 'aria-pressed'), 'true');
-    await page.waitForTimeout(200);
+    await animationFrames(2);
     await shot('gait-viewer-top');
     await page.focus('#gait-canvas-box');
     const f0 = Number(await page.getAttribute('#gait-frame', 'data-frame'));
@@ -360,14 +390,14 @@ describe('dashboard', { concurrency: false }, () => {
     await page.waitForFunction(() => Number(document.querySelector('#space-status')?.dataset.shown || 0) > 0, null, { timeout: 30000 });
     const status = await page.textContent('#space-status');
     assert.match(status, /Showing 20,000 of [\d,]+ explored samples: [\d,]+ kept/);
-    await page.waitForTimeout(200);
+    await canvasDrawn('#space-canvas');
     const stats = await canvasStats('#space-canvas');
     assert.ok(stats.differ > 0.01 && stats.colours > 4, `the space canvas looks blank: ${JSON.stringify(stats)}`);
     await shot('space-viewer');
     await page.uncheck('#space-show-pruned');
     await page.check('#space-show-boxes');
     await page.click('#space-view-top');
-    await page.waitForTimeout(200);
+    await animationFrames(2);
     await shot('space-viewer-kept-boxes');
     await page.fill('#space-limit', '250000');
     await page.click('#space-reload');
@@ -720,9 +750,12 @@ describe('dashboard', { concurrency: false }, () => {
 
   journey('works at a narrow width and by keyboard', [], async () => {
     await page.setViewportSize({ width: 390, height: 844 });
+    const ready = { '#/jobs': '#jobs-body tr', '#/submit': '#f-model option' };
     for (const [hash, name] of [['#/jobs', 'narrow-jobs'], [`#/jobs/${formJobId}/gait`, 'narrow-gait'], ['#/submit', 'narrow-submit']]) {
       await go(hash);
-      await page.waitForTimeout(hash.includes('gait') ? 1500 : 600);
+      if (ready[hash]) await page.waitForSelector(ready[hash], { state: 'attached' });
+      else await canvasDrawn('#gait-canvas');
+      await animationFrames(2);
       const overflow = await page.evaluate(() => document.documentElement.scrollWidth - window.innerWidth);
       assert.ok(overflow <= 1, `${hash} overflows the narrow viewport by ${overflow}px`);
       await shot(name);
