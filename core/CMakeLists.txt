@@ -12,6 +12,7 @@ add_library(gaga_core
   animate.cc
   pipeline.cc
   export.cc
+  gltf.cc
   stage_keys.cc
   space_view.cc
   model_ops.cc

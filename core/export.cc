@@ -3,10 +3,14 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <functional>
 #include <limits>
+#include <span>
+#include <tuple>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "core/kinematics.h"
 
 namespace gaga {
 namespace {
@@ -60,13 +64,6 @@ std::vector<std::string> JointNames(const Limb& limb) {
   return names;
 }
 
-std::vector<std::string> FdofNames(const Limb& limb) {
-  std::vector<std::string> names;
-  for (const Joint& j : limb.joints)
-    for (const Fdof& f : j.fdofs) names.push_back(f.name);
-  return names;
-}
-
 }  // namespace
 
 Trackway ComputeTrackway(const GaitAnimation& a, int strides) {
@@ -86,27 +83,201 @@ Trackway ComputeTrackway(const GaitAnimation& a, int strides) {
   return t;
 }
 
-std::string AnimationCsv(const Limb& right, const GaitAnimation& a) {
-  const std::vector<std::string> fdofs = FdofNames(right), joints = JointNames(right);
-  std::string s = "frame,t,root_x_cm,root_y_cm,root_z_cm,pitch_deg,yaw_deg,roll_deg,right_stance,left_stance";
-  for (const char* side : {"r", "l"})
-    for (const auto& f : fdofs) absl::StrAppend(&s, ",", f, "_", side);
-  for (const char* side : {"r", "l"})
-    for (const auto& j : joints) absl::StrAppend(&s, ",", j, "_", side, "_x_cm,", j, "_", side, "_y_cm,", j, "_", side, "_z_cm");
-  s += "\n";
-  const int nf = a.fdofs, nj = a.joints;
-  for (int f = 0; f < a.frames; ++f) {
-    absl::StrAppendFormat(&s, "%d,%.6f", f, a.time[f]);
-    for (int k = 0; k < 3; ++k) absl::StrAppendFormat(&s, ",%.4f", a.root_position_cm[3 * f + k]);
-    for (int k = 0; k < 3; ++k) absl::StrAppendFormat(&s, ",%.4f", a.root_angles_rad[3 * f + k] * kRadToDeg);
-    absl::StrAppendFormat(&s, ",%d,%d", a.right_stance[f], a.left_stance[f]);
-    for (const auto* v : {&a.right_values, &a.left_values})
-      for (int k = 0; k < nf; ++k) absl::StrAppendFormat(&s, ",%.6f", (*v)[static_cast<size_t>(f) * nf + k]);
-    for (const auto* p : {&a.right_joints_cm, &a.left_joints_cm})
-      for (int k = 0; k < nj * 3; ++k) absl::StrAppendFormat(&s, ",%.4f", (*p)[static_cast<size_t>(f) * nj * 3 + k]);
-    s += "\n";
+// ---- The animation CSVs and their column dictionaries ----
+
+namespace {
+
+// One CSV column: its name, unit and meaning (the dictionary's row) and its
+// cell at a frame.
+struct CsvColumn {
+  std::string name, unit, description;
+  std::function<std::string(int)> cell;
+};
+
+std::string CsvQuote(const std::string& v) {
+  if (v.find_first_of(",\"\n") == std::string::npos) return v;
+  std::string s = "\"";
+  for (char c : v) s += c == '"' ? std::string("\"\"") : std::string(1, c);
+  return s + "\"";
+}
+
+CsvExport WriteCsv(const std::vector<CsvColumn>& cols, int frames) {
+  CsvExport out;
+  out.columns = "column,unit,description\n";
+  for (size_t c = 0; c < cols.size(); ++c) {
+    absl::StrAppend(&out.data, c ? "," : "", cols[c].name);
+    absl::StrAppend(&out.columns, cols[c].name, ",", CsvQuote(cols[c].unit), ",", CsvQuote(cols[c].description), "\n");
   }
-  return s;
+  out.data += "\n";
+  for (int f = 0; f < frames; ++f) {
+    for (size_t c = 0; c < cols.size(); ++c) absl::StrAppend(&out.data, c ? "," : "", cols[c].cell(f));
+    out.data += "\n";
+  }
+  return out;
+}
+
+std::function<std::string(int)> Fixed(const double* first, size_t stride, int decimals) {
+  return [=](int f) { return absl::StrFormat("%.*f", decimals, first[static_cast<size_t>(f) * stride]); };
+}
+
+// frame, t and time_s.
+void TimeColumns(const std::vector<double>& time, double cycle_seconds, std::vector<CsvColumn>* cols) {
+  cols->push_back({"frame", "", "frame index, 0 to frames - 1", [](int f) { return absl::StrCat(f); }});
+  cols->push_back({"t", "stride fraction", "time as a fraction of the stride cycle, frame / frames, in [0, 1); the right limb's touchdown (RD) is at 0",
+                   Fixed(time.data(), 1, 6)});
+  cols->push_back({"time_s", "s", absl::StrFormat("time since the cycle's start, t x the cycle's duration (%g s)", cycle_seconds),
+                   [&time, cycle_seconds](int f) { return absl::StrFormat("%.6f", time[f] * cycle_seconds); }});
+}
+
+// The component an FDOF mainly moves: the rotation component (0-2) with the
+// largest range over its keyframes, else (a translation-only FDOF) the
+// translation component (3-5).
+int FdofMainComponent(const Fdof& f) {
+  int best = -1;
+  double best_range = 0;
+  for (int c = 0; c < 6; ++c) {
+    if (c == 3 && best >= 0) break;
+    const auto get = [c](const Pose6& p) { return c < 3 ? p.r_deg[c] : p.t_cm[c - 3]; };
+    const double range = std::max({get(f.min), get(f.neutral), get(f.max)}) - std::min({get(f.min), get(f.neutral), get(f.max)});
+    if (range > best_range) best = c, best_range = range;
+  }
+  return std::max(best, 0);
+}
+
+// Each FDOF of a limb: its normalised value and, beside it, its angle (or
+// length) on its main component. values(f) is the limb's FDOF vector at f.
+void FdofColumns(const Limb& limb, const std::string& prefix, const std::string& suffix, const std::string& who,
+                 std::function<const double*(int)> values, std::vector<CsvColumn>* cols) {
+  size_t i = 0;
+  for (const Joint& j : limb.joints) {
+    for (const Fdof& fd : j.fdofs) {
+      const std::string name = prefix + fd.name + suffix;
+      cols->push_back({name, "normalised, [-1, 1]",
+                       absl::StrCat(who, " ", j.name, " FDOF ", fd.name, ": -1 at the model's min keyframe, 0 neutral, +1 max"),
+                       [values, i](int f) { return absl::StrFormat("%.6f", values(f)[i]); }});
+      const int c = FdofMainComponent(fd);
+      const char axis = "xyz"[c % 3];
+      std::string coupled;
+      for (int k = 0; k < 6; ++k) {
+        const auto get = [k](const Pose6& p) { return k < 3 ? p.r_deg[k] : p.t_cm[k - 3]; };
+        if (k != c && (get(fd.min) != get(fd.neutral) || get(fd.max) != get(fd.neutral)))
+          absl::StrAppend(&coupled, coupled.empty() ? "" : ", ", k < 3 ? "rotation about " : "translation along ", std::string(1, "xyz"[k % 3]));
+      }
+      const std::string what = c < 3 ? absl::StrCat("rotation about the ", j.name, " frame's ", std::string(1, axis), " axis")
+                                     : absl::StrCat("translation along the ", j.name, " frame's ", std::string(1, axis), " axis");
+      cols->push_back({name + (c < 3 ? "_deg" : "_cm"), c < 3 ? "deg" : "cm",
+                       absl::StrCat(who, " ", fd.name, " as ", c < 3 ? "an angle: its " : "a length: its ", what,
+                                    " (the FDOF's largest component; rotations R = Rz Ry Rx), on the spline through the "
+                                    "model's min, neutral and max keyframes at the value in ", name,
+                                    coupled.empty() ? "" : absl::StrCat("; the FDOF also moves ", coupled)),
+                       [values, i, fd, c](int f) {
+                         const Pose6 p = EvaluateFdof(fd, values(f)[i]);
+                         return absl::StrFormat("%.4f", c < 3 ? p.r_deg[c] : p.t_cm[c - 3]);
+                       }});
+      ++i;
+    }
+  }
+}
+
+// x, y, z of a point; p(f) is its position at frame f.
+void PointColumns(const std::string& name, const std::string& what, std::function<const double*(int)> p,
+                  std::vector<CsvColumn>* cols) {
+  const char* axes[3] = {"x, lateral (the animal's left is +x)", "y, up (the ground is y = 0)", "z, forward"};
+  for (int k = 0; k < 3; ++k) {
+    cols->push_back({absl::StrCat(name, "_", std::string(1, "xyz"[k]), "_cm"), "cm",
+                     absl::StrCat(what, ": world position, ", axes[k]),
+                     [p, k](int f) { return absl::StrFormat("%.4f", p(f)[k]); }});
+  }
+}
+
+// 1 when the end effector at p(f) lies within kStanceToleranceCm of the print
+// or of a copy of it a whole number of strides along z.
+std::function<std::string(int)> StanceCell(std::function<const double*(int)> p, Vec3 print, double stride_cm) {
+  return [p, print, stride_cm](int f) {
+    const double* q = p(f);
+    const double k = stride_cm > 0 ? std::round((q[2] - print.z) / stride_cm) : 0.0;
+    const Vec3 d = Vec3{q[0], q[1], q[2]} - (print + Vec3{0, 0, k * stride_cm});
+    return std::string(Norm(d) <= kStanceToleranceCm ? "1" : "0");
+  };
+}
+
+std::string StanceText(const std::string& who, const std::string& end_effector, double stride_cm) {
+  return absl::StrFormat(
+      "1 while the %s end effector (%s) is on its print: within %g cm of the touchdown print or of its copies "
+      "every stride (%.2f cm) along z; else 0 (swing, or a foot not yet on its print)",
+      who, end_effector, kStanceToleranceCm, stride_cm);
+}
+
+}  // namespace
+
+CsvExport AnimationCsv(const Limb& right, const GaitAnimation& a, double cycle_seconds) {
+  std::vector<CsvColumn> cols;
+  TimeColumns(a.time, cycle_seconds, &cols);
+  const char* names[3] = {"x", "y", "z"};
+  for (int k = 0; k < 3; ++k) {
+    cols.push_back({absl::StrCat("root_", names[k], "_cm"), "cm",
+                    absl::StrCat("root (the body frame's origin, where the limb roots are): world position, ", names[k]),
+                    Fixed(a.root_position_cm.data() + k, 3, 4)});
+  }
+  const char* angles[3] = {"pitch_deg", "yaw_deg", "roll_deg"};
+  const char* about[3] = {"x (lateral)", "y (vertical)", "z (forward)"};
+  for (int k = 0; k < 3; ++k) {
+    cols.push_back({angles[k], "deg",
+                    absl::StrCat("body orientation relative to neutral about world ", about[k],
+                                 "; R = Rz(roll) Ry(yaw) Rx(pitch)"),
+                    [&a, k](int f) { return absl::StrFormat("%.4f", a.root_angles_rad[3 * f + k] * kRadToDeg); }});
+  }
+  const int nj = a.joints;
+  const size_t nf = a.fdofs;
+  const std::string ee = right.joints.empty() ? "" : right.joints.back().name;
+  auto joint_at = [nj](const std::vector<double>& v, int j) {
+    return [&v, nj, j](int f) { return &v[(static_cast<size_t>(f) * nj + j) * 3]; };
+  };
+  cols.push_back({"right_stance", "0 or 1", StanceText("right", ee, a.timing.stride_cm),
+                  StanceCell(joint_at(a.right_joints_cm, nj - 1), a.right_print.p, a.timing.stride_cm)});
+  cols.push_back({"left_stance", "0 or 1", StanceText("left", ee, a.timing.stride_cm),
+                  StanceCell(joint_at(a.left_joints_cm, nj - 1), a.left_print.p, a.timing.stride_cm)});
+  FdofColumns(right, "", "_r", "right", [&a, nf](int f) { return &a.right_values[f * nf]; }, &cols);
+  FdofColumns(right, "", "_l", "left", [&a, nf](int f) { return &a.left_values[f * nf]; }, &cols);
+  for (const auto& [side, v, who] : {std::tuple{"_r", &a.right_joints_cm, "right"}, std::tuple{"_l", &a.left_joints_cm, "left"}})
+    for (int j = 0; j < nj; ++j)
+      PointColumns(right.joints[j].name + side, absl::StrCat(who, " ", right.joints[j].name, " joint"), joint_at(*v, j), &cols);
+  return WriteCsv(cols, a.frames);
+}
+
+CsvExport QuadAnimationCsv(const Limb& hind_right, const Limb& fore_right, const QuadAnimationFrames& q,
+                           const SkeletonTrack& t, double cycle_seconds) {
+  const GaitAnimation& h = *q.hind;
+  const GaitAnimation& fa = *q.fore;
+  std::vector<CsvColumn> cols;
+  TimeColumns(t.time, cycle_seconds, &cols);
+  auto point_at = [&t](const ChainTrack& c, size_t k) {
+    return [&c, k](int f) { return &c.positions_cm[(static_cast<size_t>(f) * c.point_names.size() + k) * 3]; };
+  };
+  for (const ChainTrack& c : t.chains) {
+    for (size_t k = 0; k < c.point_names.size(); ++k) {
+      const std::string what = c.kind == "trunk" ? absl::StrCat("trunk curve point ", c.point_names[k])
+                               : k == 0          ? absl::StrCat(c.name, " limb root (its body frame's origin)")
+                                                 : absl::StrCat(c.name, " ", c.point_names[k], " joint");
+      PointColumns(c.name + "_" + c.point_names[k], what, point_at(c, k), &cols);
+    }
+  }
+  for (const ChainTrack& c : t.chains) {
+    if (c.kind != "limb" || c.point_names.empty()) continue;
+    Vec3 print;
+    for (const TrackPrint& p : t.prints)
+      if (p.chain == c.name) print = p.position_cm;
+    const double stride = c.name.rfind("fore", 0) == 0 ? fa.timing.stride_cm : h.timing.stride_cm;
+    cols.push_back({c.name + "_stance", "0 or 1", StanceText(c.name, c.point_names.back(), stride),
+                    StanceCell(point_at(c, c.point_names.size() - 1), print, stride)});
+  }
+  const size_t nh = h.fdofs, nfo = fa.fdofs;
+  const std::vector<int>& g = q.fore_frame;
+  FdofColumns(hind_right, "hind_right_", "", "hind right", [&h, nh](int f) { return &h.right_values[f * nh]; }, &cols);
+  FdofColumns(hind_right, "hind_left_", "", "hind left", [&h, nh](int f) { return &h.left_values[f * nh]; }, &cols);
+  FdofColumns(fore_right, "fore_right_", "", "fore right", [&fa, &g, nfo](int f) { return &fa.right_values[g[f] * nfo]; }, &cols);
+  FdofColumns(fore_right, "fore_left_", "", "fore left", [&fa, &g, nfo](int f) { return &fa.left_values[g[f] * nfo]; }, &cols);
+  return WriteCsv(cols, t.frames);
 }
 
 SkeletonTrack BipedSkeletonTrack(const Limb& right, const GaitAnimation& a, const std::string& prefix) {
@@ -188,107 +359,228 @@ std::string AnimationJson(const std::string& model, const std::string& kind, dou
   return s;
 }
 
+// ---- The posed skeleton (BVH and glTF) ----
+
 namespace {
 
-// BVH pieces shared by the bipedal and quadrupedal files: a limb chain's
-// hierarchy below a body frame, and its channels for one frame.
-void BvhChain(const Limb& limb, const std::string& suffix, const Mat3& R_Broot, std::string indent, std::string* s) {
-  bool first = true;
-  for (const Joint& j : limb.joints) {
-    absl::StrAppendFormat(s, "%sJOINT %s_%s\n%s{\n", indent, j.name, suffix, indent);
-    indent += "  ";
-    // The first joint hangs from the body frame through the limb root's
-    // fixed orientation R_Broot.
-    const Vec3 off = (first ? R_Broot : Mat3::Identity()) * Vec3{j.base.t_cm[0], j.base.t_cm[1], j.base.t_cm[2]};
-    first = false;
-    absl::StrAppendFormat(s, "%sOFFSET %.6f %.6f %.6f\n", indent, off.x, off.y, off.z);
-    absl::StrAppendFormat(s, "%sCHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation\n", indent);
-  }
-  absl::StrAppendFormat(s, "%sEnd Site\n%s{\n%s  OFFSET 0 0 0\n%s}\n", indent, indent, indent, indent);
-  for (size_t k = 0; k < limb.joints.size(); ++k) {
-    indent.resize(indent.size() - 2);
-    absl::StrAppendFormat(s, "%s}\n", indent);
-  }
+// Rotation about a unit axis (Rodrigues).
+Mat3 AxisAngle(Vec3 u, double angle) {
+  const double c = std::cos(angle), s = std::sin(angle), k = 1 - c;
+  return {{c + k * u.x * u.x, k * u.x * u.y - s * u.z, k * u.x * u.z + s * u.y,  //
+           k * u.y * u.x + s * u.z, c + k * u.y * u.y, k * u.y * u.z - s * u.x,  //
+           k * u.z * u.x - s * u.y, k * u.z * u.y + s * u.x, c + k * u.z * u.z}};
 }
 
-void BvhChainMotion(const Limb& limb, const double* values, const Mat3& R_Broot, std::string* s) {
-  bool first = true;
-  for (const Joint& j : limb.joints) {
-    const Pose6 c = RomConfiguration(j, std::span<const double>(values, j.fdofs.size()));
-    values += j.fdofs.size();
-    // Local = Tr(base.t) R(base.r) Tr(rom.t) R(rom.r) = Tr(base.t + Rb rom.t) (Rb Rr).
-    Transform Rb = PoseTransform({j.base.r_deg, {0, 0, 0}});
-    if (first) Rb.R = R_Broot * Rb.R;
-    first = false;
-    const Transform Rr = PoseTransform({c.r_deg, {0, 0, 0}});
-    const Vec3 dp = Rb.R * Vec3{c.t_cm[0], c.t_cm[1], c.t_cm[2]};
-    const Vec3 e = EulerFromRotation(Rb.R * Rr.R);
-    absl::StrAppendFormat(s, " %.6f %.6f %.6f %.6f %.6f %.6f", dp.x, dp.y, dp.z, e.z * kRadToDeg, e.y * kRadToDeg,
-                          e.x * kRadToDeg);
-  }
+// The rotation a fraction s of the way from A to B along the shortest turn
+// (the two are far from opposite: a trunk bends by tens of degrees at most).
+Mat3 Interpolate(const Mat3& A, const Mat3& B, double s) {
+  const Mat3 R = A.Transposed() * B;
+  const Vec3 v{R(2, 1) - R(1, 2), R(0, 2) - R(2, 0), R(1, 0) - R(0, 1)};  // 2 sin(angle) axis
+  const double n = Norm(v);
+  const double angle = std::atan2(n, R(0, 0) + R(1, 1) + R(2, 2) - 1);
+  if (n < 1e-15) return A;
+  return A * AxisAngle((1 / n) * v, s * angle);
 }
 
-void BvhPose(const Transform& X, std::string* s) {
-  const Vec3 e = EulerFromRotation(X.R);
-  absl::StrAppendFormat(s, "%.6f %.6f %.6f %.6f %.6f %.6f", X.p.x, X.p.y, X.p.z, e.z * kRadToDeg, e.y * kRadToDeg,
-                        e.x * kRadToDeg);
+// Euler angles (x, y, z) with R = Rz(z) Ry(y) Rx(x), the BVH channel order
+// "Zrotation Yrotation Xrotation" (Blender's Euler order 'XYZ'). At the lock
+// (cos y = 0) z is 0 and x takes the whole turn, so R is always reproduced.
+Vec3 EulerZyx(const Mat3& R) {
+  const double cy = std::hypot(R(0, 0), R(1, 0));
+  if (cy < 1e-12) return {std::atan2(-R(1, 2), R(1, 1)), std::atan2(-R(2, 0), cy), 0.0};
+  return {std::atan2(R(2, 1), R(2, 2)), std::atan2(-R(2, 0), cy), std::atan2(R(1, 0), R(0, 0))};
+}
+
+// A limb chain of the skeleton: its joints' neutral orientations Q_k in the
+// body frame (the turn that makes each joint frame world-aligned at neutral)
+// and where its joints start in PosedSkeleton::joints.
+struct ChainFrames {
+  const Limb* limb = nullptr;
+  Mat3 R_BR;             // the limb root's orientation in the body frame
+  std::vector<Mat3> Q;   // (joints) neutral orientation of each joint frame in the body frame
+  int first = 0;         // index of the chain's first joint
+};
+
+// The model's local transforms of a chain at FDOF values v: the first one
+// includes the limb root's orientation in the body frame.
+std::vector<Transform> ChainLocals(const Limb& limb, const Mat3& R_BR, const double* v) {
+  std::vector<Transform> T;
+  T.reserve(limb.joints.size());
+  for (const Joint& j : limb.joints) {
+    T.push_back(JointTransform(j, std::span<const double>(v, j.fdofs.size())));
+    v += j.fdofs.size();
+  }
+  if (!T.empty()) T[0] = Transform::Rotation(R_BR) * T[0];
+  return T;
+}
+
+// Appends a chain's joints below `parent` (whose frame is the body frame) and
+// returns its frames; names are prefix + joint + suffix.
+ChainFrames AddChain(const Limb& limb, const Mat3& R_BR, int parent, const std::string& prefix,
+                     const std::string& suffix, PosedSkeleton* s) {
+  ChainFrames c{&limb, R_BR, {}, static_cast<int>(s->joints.size())};
+  const std::vector<double> zero(limb.FdofCount(), 0.0);
+  const std::vector<Transform> T = ChainLocals(limb, R_BR, zero.data());
+  Mat3 Q = Mat3::Identity();
+  double length = 0;
+  for (size_t k = 0; k < T.size(); ++k) {
+    SkeletonJoint j;
+    j.name = prefix + limb.joints[k].name + suffix;
+    j.parent = k == 0 ? parent : static_cast<int>(s->joints.size()) - 1;
+    j.rest_offset_cm = Q * T[k].p;
+    j.translates = JointTranslates(limb.joints[k]);
+    length += Norm(j.rest_offset_cm);
+    Q = Q * T[k].R;
+    c.Q.push_back(Q);
+    s->joints.push_back(std::move(j));
+  }
+  // The end effector's stub points forward at rest, a tenth of the chain long.
+  if (!T.empty()) s->joints.back().end_site_cm = {0, 0, 0.1 * length};
+  return c;
+}
+
+// Fills a chain's local poses at frame f from its FDOF values v:
+// L_k = Q_{k-1} T_k(v) Q_k^T (Q_{-1} = identity, the body frame).
+void PoseChain(const ChainFrames& c, int f, const double* v, PosedSkeleton* s) {
+  const std::vector<Transform> T = ChainLocals(*c.limb, c.R_BR, v);
+  const size_t n = s->joints.size();
+  Mat3 Qp = Mat3::Identity();
+  for (size_t k = 0; k < T.size(); ++k) {
+    s->local[f * n + c.first + k] = {Qp * T[k].R * c.Q[k].Transposed(), Qp * T[k].p};
+    Qp = c.Q[k];
+  }
 }
 
 const Mat3 kMirrorX{{-1, 0, 0, 0, 1, 0, 0, 0, 1}};
 
 }  // namespace
 
-std::string AnimationBvh(const Limb& right, const GaitAnimation& a, double cycle_seconds) {
+bool JointTranslates(const Joint& joint) {
+  for (const Fdof& f : joint.fdofs)
+    if (f.min.t_cm != f.neutral.t_cm || f.max.t_cm != f.neutral.t_cm) return true;
+  return false;
+}
+
+std::vector<Transform> PosedSkeleton::World(int frame) const {
+  std::vector<Transform> w(joints.size());
+  for (size_t j = 0; j < joints.size(); ++j)
+    w[j] = joints[j].parent < 0 ? Local(frame, static_cast<int>(j)) : w[joints[j].parent] * Local(frame, static_cast<int>(j));
+  return w;
+}
+
+PosedSkeleton BipedPosedSkeleton(const Limb& right, const GaitAnimation& a) {
   const Limb left = MirrorLimb(right);
-  std::string s = "HIERARCHY\nROOT root\n{\n  OFFSET 0 0 0\n"
-                  "  CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation\n";
-  const Mat3 R_BR = a.R_B_right_root, R_BL = kMirrorX * a.R_B_right_root * kMirrorX;
-  BvhChain(right, "r", R_BR, "  ", &s);
-  BvhChain(left, "l", R_BL, "  ", &s);
-  s += "}\nMOTION\n";
-  absl::StrAppendFormat(&s, "Frames: %d\nFrame Time: %.6f\n", a.frames, cycle_seconds / a.frames);
+  PosedSkeleton s;
+  s.joints.push_back({"root", -1, {}, true, {}});
+  const ChainFrames r = AddChain(right, a.R_B_right_root, 0, "", "_r", &s);
+  const ChainFrames l = AddChain(left, kMirrorX * a.R_B_right_root * kMirrorX, 0, "", "_l", &s);
+  s.frames = a.frames;
+  s.local.resize(static_cast<size_t>(a.frames) * s.joints.size());
   const size_t nf = a.fdofs;
   for (int f = 0; f < a.frames; ++f) {
-    BvhPose(a.root_pose[f], &s);
-    BvhChainMotion(right, a.right_values.data() + f * nf, R_BR, &s);
-    BvhChainMotion(left, a.left_values.data() + f * nf, R_BL, &s);
-    s += "\n";
+    s.local[f * s.joints.size()] = a.root_pose[f];
+    PoseChain(r, f, a.right_values.data() + f * nf, &s);
+    PoseChain(l, f, a.left_values.data() + f * nf, &s);
   }
   return s;
 }
 
-std::string QuadAnimationBvh(const Limb& hind_right, const Limb& fore_right, const QuadAnimationFrames& q,
-                             double cycle_seconds) {
+PosedSkeleton QuadPosedSkeleton(const Limb& hind_right, const Limb& fore_right, const QuadAnimationFrames& q,
+                                const SkeletonTrack& track) {
   const Limb hind_left = MirrorLimb(hind_right), fore_left = MirrorLimb(fore_right);
   const GaitAnimation& h = *q.hind;
   const GaitAnimation& fa = *q.fore;
-  std::string s = "HIERARCHY\nROOT hind_root\n{\n  OFFSET 0 0 0\n"
-                  "  CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation\n";
-  const Mat3 R_HR = h.R_B_right_root, R_HL = kMirrorX * h.R_B_right_root * kMirrorX;
-  const Mat3 R_FR = fa.R_B_right_root, R_FL = kMirrorX * fa.R_B_right_root * kMirrorX;
-  BvhChain(hind_right, "hr", R_HR, "  ", &s);
-  BvhChain(hind_left, "hl", R_HL, "  ", &s);
-  // The fore body frame hangs from the hind one with its own 6 channels (the
-  // trunk is not rigid).
-  s += "  JOINT fore_root\n  {\n    OFFSET 0 0 0\n"
-       "    CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation\n";
-  BvhChain(fore_right, "fr", R_FR, "    ", &s);
-  BvhChain(fore_left, "fl", R_FL, "    ", &s);
-  s += "  }\n}\nMOTION\n";
-  absl::StrAppendFormat(&s, "Frames: %d\nFrame Time: %.6f\n", h.frames, cycle_seconds / h.frames);
-  const size_t nh = h.fdofs, nfo = fa.fdofs;
+  const ChainTrack* trunk = nullptr;
+  for (const ChainTrack& c : track.chains)
+    if (c.kind == "trunk") trunk = &c;
+  // The trunk's inner points (its first is the hind root, its last the fore root).
+  const int inner = trunk ? std::max(0, static_cast<int>(trunk->point_names.size()) - 2) : 0;
+  PosedSkeleton s;
+  s.joints.push_back({"hind_root", -1, {}, true, {}});
+  const ChainFrames hr = AddChain(hind_right, h.R_B_right_root, 0, "hind_right_", "", &s);
+  const ChainFrames hl = AddChain(hind_left, kMirrorX * h.R_B_right_root * kMirrorX, 0, "hind_left_", "", &s);
+  const int first_trunk = static_cast<int>(s.joints.size());
+  for (int k = 0; k <= inner; ++k) {
+    const std::string name = k < inner ? "trunk_" + trunk->point_names[k + 1] : "fore_root";
+    s.joints.push_back({name, k == 0 ? 0 : first_trunk + k - 1, {}, true, {}});
+  }
+  const int fore_root = first_trunk + inner;
+  const ChainFrames fr = AddChain(fore_right, fa.R_B_right_root, fore_root, "fore_right_", "", &s);
+  const ChainFrames fl = AddChain(fore_left, kMirrorX * fa.R_B_right_root * kMirrorX, fore_root, "fore_left_", "", &s);
+  const size_t n = s.joints.size(), nh = h.fdofs, nfo = fa.fdofs;
+  s.frames = h.frames;
+  s.local.resize(static_cast<size_t>(h.frames) * n);
   for (int w = 0; w < h.frames; ++w) {
     const int g = q.fore_frame[w];
-    BvhPose(h.root_pose[w], &s);
-    BvhChainMotion(hind_right, h.right_values.data() + w * nh, R_HR, &s);
-    BvhChainMotion(hind_left, h.left_values.data() + w * nh, R_HL, &s);
-    s += " ";
-    BvhPose(h.root_pose[w].Inverse() * q.X_WF[w], &s);
-    BvhChainMotion(fore_right, fa.right_values.data() + g * nfo, R_FR, &s);
-    BvhChainMotion(fore_left, fa.left_values.data() + g * nfo, R_FL, &s);
-    s += "\n";
+    const Transform& X_WH = h.root_pose[w];
+    s.local[w * n] = X_WH;
+    PoseChain(hr, w, h.right_values.data() + w * nh, &s);
+    PoseChain(hl, w, h.left_values.data() + w * nh, &s);
+    // Trunk joint k: on the curve, turned k / (inner + 1) of the way from the
+    // hind body frame to the fore one; the last is the fore body frame.
+    Transform prev = X_WH;
+    const size_t per_frame = trunk ? trunk->point_names.size() * 3 : 0;
+    for (int k = 1; k <= inner + 1; ++k) {
+      Transform X = q.X_WF[w];
+      if (k <= inner) {
+        const double* p = &trunk->positions_cm[w * per_frame + 3 * k];
+        X = {Interpolate(X_WH.R, q.X_WF[w].R, static_cast<double>(k) / (inner + 1)), {p[0], p[1], p[2]}};
+      }
+      s.local[w * n + first_trunk + k - 1] = prev.Inverse() * X;
+      prev = X;
+    }
+    PoseChain(fr, w, fa.right_values.data() + g * nfo, &s);
+    PoseChain(fl, w, fa.left_values.data() + g * nfo, &s);
   }
+  // The trunk's rest shape is its first frame's.
+  for (int k = 0; k <= inner && h.frames > 0; ++k) s.joints[first_trunk + k].rest_offset_cm = s.local[first_trunk + k].p;
   return s;
+}
+
+std::string SkeletonBvh(const PosedSkeleton& s, double cycle_seconds) {
+  const int n = static_cast<int>(s.joints.size());
+  std::vector<std::vector<int>> children(n);
+  for (int j = 1; j < n; ++j) children[s.joints[j].parent].push_back(j);
+  auto six = [&](int j) { return j == 0 || s.joints[j].translates; };
+  std::string out = "HIERARCHY\n";
+  std::vector<int> order;  // the channels' order: the hierarchy's
+  auto write = [&](auto&& self, int j, const std::string& indent) -> void {
+    const SkeletonJoint& sj = s.joints[j];
+    order.push_back(j);
+    absl::StrAppendFormat(&out, "%s%s %s\n%s{\n", indent, j == 0 ? "ROOT" : "JOINT", sj.name, indent);
+    absl::StrAppendFormat(&out, "%s  OFFSET %.6f %.6f %.6f\n", indent, sj.rest_offset_cm.x, sj.rest_offset_cm.y,
+                          sj.rest_offset_cm.z);
+    absl::StrAppend(&out, indent, six(j) ? "  CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation\n"
+                                         : "  CHANNELS 3 Zrotation Yrotation Xrotation\n");
+    for (int c : children[j]) self(self, c, indent + "  ");
+    if (children[j].empty()) {
+      absl::StrAppendFormat(&out, "%s  End Site\n%s  {\n%s    OFFSET %.6f %.6f %.6f\n%s  }\n", indent, indent, indent,
+                            sj.end_site_cm.x, sj.end_site_cm.y, sj.end_site_cm.z, indent);
+    }
+    absl::StrAppend(&out, indent, "}\n");
+  };
+  if (n > 0) write(write, 0, "");
+  absl::StrAppendFormat(&out, "MOTION\nFrames: %d\nFrame Time: %.6f\n", s.frames,
+                        s.frames > 0 ? cycle_seconds / s.frames : cycle_seconds);
+  for (int f = 0; f < s.frames; ++f) {
+    for (size_t i = 0; i < order.size(); ++i) {
+      const Transform& L = s.Local(f, order[i]);
+      const Vec3 e = EulerZyx(L.R);
+      if (six(order[i])) absl::StrAppendFormat(&out, "%.6f %.6f %.6f ", L.p.x, L.p.y, L.p.z);
+      absl::StrAppendFormat(&out, "%.6f %.6f %.6f%s", e.z * kRadToDeg, e.y * kRadToDeg, e.x * kRadToDeg,
+                            i + 1 < order.size() ? " " : "\n");
+    }
+  }
+  return out;
+}
+
+std::string AnimationBvh(const Limb& right, const GaitAnimation& a, double cycle_seconds) {
+  return SkeletonBvh(BipedPosedSkeleton(right, a), cycle_seconds);
+}
+
+std::string QuadAnimationBvh(const Limb& hind_right, const Limb& fore_right, const QuadAnimationFrames& q,
+                             const SkeletonTrack& track, double cycle_seconds) {
+  return SkeletonBvh(QuadPosedSkeleton(hind_right, fore_right, q, track), cycle_seconds);
 }
 
 std::string KeyPosesSvg(const std::string& title, const GaitAnimation& a) {

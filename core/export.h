@@ -1,5 +1,7 @@
-// Exports of a gait a lab uses: CSV and BVH animation files and SVG pictures.
-// Pure functions returning the file text; no I/O.
+// Exports of a gait a lab uses: CSV and BVH animation files and SVG pictures
+// (the glTF file is core/gltf.h). Pure functions returning the file text; no
+// I/O; thread-compatible. Lengths in cm, angles in degrees, axes x lateral
+// (the animal's left is +x), y up, z forward (§1).
 #ifndef GAGA_CORE_EXPORT_H_
 #define GAGA_CORE_EXPORT_H_
 
@@ -23,15 +25,73 @@ struct Trackway {
 };
 Trackway ComputeTrackway(const GaitAnimation& anim, int strides = 3);
 
-// One row per frame: time, root pose (cm, deg), stance flags, both limbs' FDOF
-// values and joint world positions (cm).
-std::string AnimationCsv(const Limb& right, const GaitAnimation& anim);
+// A stance flag in the CSV exports is 1 exactly when the limb's end effector
+// is within this distance of one of its prints (the touchdown print, repeated
+// every stride along z): the foot is on the ground where it landed.
+inline constexpr double kStanceToleranceCm = 1.0;
 
-// BVH (Biovision hierarchy) of the skeleton and motion, centimetres: a 6-channel
-// root with the right ("_r") and left ("_l") chains below it. Each joint's
-// OFFSET is its base translation and its position channels add R(base.r) * rom.t;
-// rotation channels are Zrotation Yrotation Xrotation (R = Rz Ry Rx), degrees.
-// One cycle at cycle_seconds.
+// A CSV export and its column dictionary (animation_columns.csv): one row per
+// data column, "column,unit,description", RFC 4180 quoting. Both are plain
+// CSV with one header line, which pandas.read_csv and R's read.csv read with
+// their defaults.
+struct CsvExport {
+  std::string data;
+  std::string columns;
+};
+
+// The biped's animation.csv, one row per frame: frame, stride fraction t,
+// time_s (t * cycle_seconds), root pose (cm, deg), stance flags (see
+// kStanceToleranceCm), each FDOF's normalised value with its angle beside it
+// (deg, about the FDOF's main axis; cm for a translation-only FDOF), and every
+// joint's world position (cm). cycle_seconds > 0.
+CsvExport AnimationCsv(const Limb& right, const GaitAnimation& anim, double cycle_seconds = 1.0);
+
+// ---- The skeleton of the BVH and glTF exports.
+//
+// Every joint's frame is its model frame turned so that it is world-aligned at
+// the model's neutral pose (all FDOF values 0): the rest pose (every rotation
+// zero) is the neutral standing animal, each rest offset is a neutral bone
+// vector in world axes (x lateral, y up, z forward, cm), and rotations are
+// small turns from neutral (no gimbal lock in a walk). A joint's world pose at
+// frame f is the product of the local poses from the root down; its position
+// is the model joint's position (the CSV's) exactly.
+struct SkeletonJoint {
+  std::string name;         // the CSV point name: "hip_r", "hind_right_knee", "trunk_t2", ...
+  int parent = -1;          // index of the parent joint (always smaller); -1 for the root
+  Vec3 rest_offset_cm;      // position in the parent's frame at rest
+  bool translates = false;  // the position in the parent's frame changes over the cycle
+  Vec3 end_site_cm;         // leaves: a short stub (the toe) in the joint's frame; zero otherwise
+};
+struct PosedSkeleton {
+  std::vector<SkeletonJoint> joints;  // depth-first order: root first, each chain after its parent
+  int frames = 0;
+  std::vector<Transform> local;       // (frames x joints) pose in the parent's frame; the root's in the world
+  const Transform& Local(int frame, int joint) const { return local[static_cast<size_t>(frame) * joints.size() + joint]; }
+  // World poses of every joint at a frame.
+  std::vector<Transform> World(int frame) const;
+};
+
+// True when one of the joint's FDOFs moves its translation (a keyframe's
+// translation differs from the neutral's); such a joint carries position
+// channels in the BVH and a translation track in the glTF.
+bool JointTranslates(const Joint& joint);
+
+// The biped: ROOT "root" (the body frame, world-aligned at neutral) with the
+// right chain (joints "<name>_r") and the left ("<name>_l").
+PosedSkeleton BipedPosedSkeleton(const Limb& right, const GaitAnimation& anim);
+
+// BVH (Biovision hierarchy) of a posed skeleton, centimetres, as Blender's and
+// Assimp's importers read it: the ROOT has 6 channels (Xposition Yposition
+// Zposition Zrotation Yrotation Xrotation, world position and orientation);
+// a joint that translates has the same 6, its position channels holding the
+// ABSOLUTE position in the parent's frame (they replace OFFSET, which holds
+// the rest value); every other joint has the 3 rotation channels only.
+// Rotations in degrees, R = Rz Ry Rx (the channels' listed order, Blender's
+// Euler order XYZ). OFFSET is the rest offset; each leaf ends in an End Site
+// (its stub). One cycle at cycle_seconds (Frame Time = cycle / frames).
+std::string SkeletonBvh(const PosedSkeleton& skeleton, double cycle_seconds);
+
+// SkeletonBvh(BipedPosedSkeleton(right, anim), cycle_seconds).
 std::string AnimationBvh(const Limb& right, const GaitAnimation& anim, double cycle_seconds = 1.0);
 
 // A viewer-neutral animation: named chains of points per frame, the key
@@ -84,12 +144,27 @@ struct QuadAnimationFrames {
   std::vector<int> fore_frame;  // (frames) fore animation frame at world frame w
   std::vector<Transform> X_WF;  // (frames) fore body frame in the world, cm
 };
-// BVH of the whole skeleton: ROOT hind_root (the hind body frame) with the
-// hind chains (_hr, _hl) and a 6-channel JOINT fore_root (the fore body frame
-// relative to the hind one; the trunk is not rigid) with the fore chains
-// (_fr, _fl). Conventions as AnimationBvh.
+// The quadruped as one connected body: ROOT "hind_root" (the hind body frame)
+// with the hind chains ("hind_right_<joint>", "hind_left_<joint>"), then the
+// trunk's inner points as a chain of joints "trunk_t1" ... (positions on the
+// track's trunk curve, orientations turning evenly from the hind body frame to
+// the fore one) ending in "fore_root" (the fore body frame), which carries the
+// fore chains ("fore_right_<joint>", "fore_left_<joint>"). The trunk joints
+// translate (the trunk is not rigid). `track` is the animation's track (its
+// "trunk" chain gives the curve); frames and track describe one animation.
+PosedSkeleton QuadPosedSkeleton(const Limb& hind_right, const Limb& fore_right, const QuadAnimationFrames& frames,
+                                const SkeletonTrack& track);
+
+// SkeletonBvh(QuadPosedSkeleton(...), cycle_seconds).
 std::string QuadAnimationBvh(const Limb& hind_right, const Limb& fore_right, const QuadAnimationFrames& frames,
-                             double cycle_seconds = 1.0);
+                             const SkeletonTrack& track, double cycle_seconds = 1.0);
+
+// The quadruped's animation.csv: frame, t, time_s, every chain's points
+// (<chain>_<point>_{x,y,z}_cm, as SkeletonTrackCsv), each limb chain's stance
+// flag (kStanceToleranceCm from its prints), then each limb chain's FDOFs
+// (<chain>_<fdof> normalised, <chain>_<fdof>_deg or _cm beside it).
+CsvExport QuadAnimationCsv(const Limb& hind_right, const Limb& fore_right, const QuadAnimationFrames& frames,
+                           const SkeletonTrack& track, double cycle_seconds = 1.0);
 
 // Side view (z forward, y up) and top view (z forward, x lateral) of every
 // chain at the frames of the track's first four events (RD, RLU, RLD, RU of

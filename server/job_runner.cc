@@ -7,6 +7,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "core/export.h"
+#include "core/gltf.h"
 #include "core/pipeline.h"
 #include "core/stage_keys.h"
 #include "server/job_options.h"
@@ -397,10 +398,14 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
   }
 
   const std::string title = absl::StrCat(model.display_name.empty() ? model.name : model.display_name, ", quadrupedal walk");
+  const PosedSkeleton skeleton = QuadPosedSkeleton(model.hind, *model.fore, qa.Frames(), qa.track);
+  CsvExport csv = QuadAnimationCsv(model.hind, *model.fore, qa.Frames(), qa.track, job.cycle_seconds);
   out.exports = {
       {"animation.json", AnimationJson(model.name, "quad", job.cycle_seconds, qa.track)},
-      {"animation.csv", SkeletonTrackCsv(qa.track)},
-      {"animation.bvh", QuadAnimationBvh(model.hind, *model.fore, qa.Frames(), job.cycle_seconds)},
+      {"animation.csv", std::move(csv.data)},
+      {"animation_columns.csv", std::move(csv.columns)},
+      {"animation.bvh", SkeletonBvh(skeleton, job.cycle_seconds)},
+      {"animation.glb", SkeletonGlb(skeleton, job.cycle_seconds, title)},
       {"key_poses.svg", SkeletonKeyPosesSvg(absl::StrCat(title, ": key poses"), qa.track)},
       {"trackway.svg", QuadTrackwaySvg(absl::StrCat(title, ": trackway"), pes, manus)},
       {"convergence.svg", ConvergenceSvg(absl::StrCat(title, ": GA convergence"), path->ga.trace)},
@@ -538,11 +543,15 @@ absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& optio
 
   const std::string title = absl::StrCat(job.model.display_name.empty() ? job.model.name : job.model.display_name, ", ",
                                          std::string(LimbKindName(job.limb)), " limbs");
+  const PosedSkeleton skeleton = BipedPosedSkeleton(limb, anim->animation);
+  CsvExport csv = AnimationCsv(limb, anim->animation, job.cycle_seconds);
   out.exports = {
-      {"animation.csv", AnimationCsv(limb, anim->animation)},
+      {"animation.csv", std::move(csv.data)},
+      {"animation_columns.csv", std::move(csv.columns)},
       {"animation.json", AnimationJson(job.model.name, "biped", job.cycle_seconds,
                                        BipedSkeletonTrack(limb, anim->animation))},
-      {"animation.bvh", AnimationBvh(limb, anim->animation, job.cycle_seconds)},
+      {"animation.bvh", SkeletonBvh(skeleton, job.cycle_seconds)},
+      {"animation.glb", SkeletonGlb(skeleton, job.cycle_seconds, title)},
       {"key_poses.svg", KeyPosesSvg(absl::StrCat(title, ": key poses"), anim->animation)},
       {"trackway.svg", TrackwaySvg(absl::StrCat(title, ": trackway"), tw, job.limb == LimbKind::kFore)},
       {"convergence.svg", ConvergenceSvg(absl::StrCat(title, ": GA convergence"), path->ga.trace)},

@@ -13,8 +13,10 @@
 
 #include <gtest/gtest.h>
 
+#include "tests/core/bvh_reader.h"
 #include "tests/core/reference_math.h"
 
+#include "core/gltf.h"
 #include "core/kinematics.h"
 #include "core/pipeline.h"
 
@@ -93,138 +95,47 @@ const Walk& TheWalk() {
   return *w;
 }
 
-// ---- An independent BVH reader.
-struct BvhJoint {
-  std::string name;
-  std::array<double, 3> offset{};
-  std::vector<std::string> channels;
-  std::vector<std::unique_ptr<BvhJoint>> children;
-  bool end_site = false;
-};
-
-struct Bvh {
-  std::unique_ptr<BvhJoint> root;
-  int frames = 0;
-  double frame_time = 0;
-  std::vector<std::vector<double>> motion;
-};
-
-class BvhParser {
- public:
-  explicit BvhParser(const std::string& text) {
-    std::istringstream in(text);
-    std::string tok;
-    while (in >> tok) tokens_.push_back(tok);
-  }
-
-  bool Parse(Bvh* bvh, std::string* error) {
-    if (!Expect("HIERARCHY", error) || !Expect("ROOT", error)) return false;
-    bvh->root = std::make_unique<BvhJoint>();
-    if (!ParseJoint(bvh->root.get(), error)) return false;
-    if (!Expect("MOTION", error) || !Expect("Frames:", error)) return false;
-    bvh->frames = std::stoi(Next());
-    if (!Expect("Frame", error) || !Expect("Time:", error)) return false;
-    bvh->frame_time = std::stod(Next());
-    const size_t channels = CountChannels(*bvh->root);
-    for (int f = 0; f < bvh->frames; ++f) {
-      std::vector<double> row;
-      for (size_t c = 0; c < channels; ++c) {
-        if (pos_ >= tokens_.size()) {
-          *error = "motion data ends early at frame " + std::to_string(f);
-          return false;
-        }
-        char* end = nullptr;
-        const std::string& t = tokens_[pos_++];
-        row.push_back(std::strtod(t.c_str(), &end));
-        if (*end != '\0') {
-          *error = "not a number: " + t;
-          return false;
-        }
-      }
-      bvh->motion.push_back(std::move(row));
-    }
-    if (pos_ != tokens_.size()) {
-      *error = "trailing tokens after the motion data";
-      return false;
-    }
-    return true;
-  }
-
-  static size_t CountChannels(const BvhJoint& j) {
-    size_t n = j.channels.size();
-    for (const auto& c : j.children) n += CountChannels(*c);
-    return n;
-  }
-
- private:
-  std::string Next() { return pos_ < tokens_.size() ? tokens_[pos_++] : std::string(); }
-  bool Expect(const std::string& want, std::string* error) {
-    const std::string got = Next();
-    if (got != want) *error = "expected '" + want + "', got '" + got + "' at token " + std::to_string(pos_);
-    return got == want;
-  }
-  bool ParseOffset(BvhJoint* j) {
-    for (double& v : j->offset) v = std::stod(Next());
-    return true;
-  }
-  bool ParseJoint(BvhJoint* j, std::string* error) {
-    j->name = Next();
-    if (!Expect("{", error)) return false;
-    while (true) {
-      const std::string t = Next();
-      if (t == "OFFSET") {
-        ParseOffset(j);
-      } else if (t == "CHANNELS") {
-        const int n = std::stoi(Next());
-        for (int i = 0; i < n; ++i) j->channels.push_back(Next());
-      } else if (t == "JOINT") {
-        j->children.push_back(std::make_unique<BvhJoint>());
-        if (!ParseJoint(j->children.back().get(), error)) return false;
-      } else if (t == "End") {
-        if (!Expect("Site", error) || !Expect("{", error) || !Expect("OFFSET", error)) return false;
-        auto site = std::make_unique<BvhJoint>();
-        site->end_site = true;
-        site->name = j->name + "/end";
-        ParseOffset(site.get());
-        if (!Expect("}", error)) return false;
-        j->children.push_back(std::move(site));
-      } else if (t == "}") {
-        return true;
-      } else {
-        *error = "unexpected token '" + t + "' in joint " + j->name;
-        return false;
-      }
-    }
-  }
-
-  std::vector<std::string> tokens_;
-  size_t pos_ = 0;
-};
-
+// ---- The posed skeleton, BVH and glTF
 using namespace refmath;  // tests/core/reference_math.h
-Mat4 Translate(double x, double y, double z) { return Trans({x, y, z}); }
+using bvh::Bvh;
+using bvh::BvhJoint;
+using bvh::BvhParser;
 
-// Walks the hierarchy for one frame: local = Translate(OFFSET + position
-// channels) * (rotations in the listed channel order); records world positions.
-void Pose(const BvhJoint& j, const Mat4& parent, const std::vector<double>& row, size_t* col,
-          std::map<std::string, std::array<double, 3>>* world) {
-  double t[3] = {j.offset[0], j.offset[1], j.offset[2]};
-  Mat4 R = Eye();
-  for (const std::string& c : j.channels) {
-    const double v = row[(*col)++];
-    if (c == "Xposition") t[0] += v;
-    else if (c == "Yposition") t[1] += v;
-    else if (c == "Zposition") t[2] += v;
-    else if (c == "Xrotation") R = Mul(R, RotAxis(0, v));
-    else if (c == "Yrotation") R = Mul(R, RotAxis(1, v));
-    else if (c == "Zrotation") R = Mul(R, RotAxis(2, v));
-    else ADD_FAILURE() << "unknown channel " << c;
+// Every joint's world position in the posed skeleton is the animation's.
+TEST(BipedPosedSkeleton, WorldPositionsAreTheAnimationsJointsAndFixedJointsKeepTheirOffset) {
+  const Walk& w = TheWalk();
+  ASSERT_TRUE(w.ok);
+  const GaitAnimation& a = w.anim;
+  const PosedSkeleton s = BipedPosedSkeleton(w.limb, a);
+  ASSERT_EQ(s.joints.size(), 1 + 2 * w.limb.joints.size());
+  ASSERT_EQ(s.frames, a.frames);
+  EXPECT_EQ(s.joints[0].name, "root");
+  EXPECT_EQ(s.joints[1].name, "hip_r");
+  EXPECT_EQ(s.joints.back().name, "pes_l");
+  for (size_t j = 1; j < s.joints.size(); ++j) EXPECT_LT(s.joints[j].parent, static_cast<int>(j));
+  // Only the knee (its glide FDOF) translates among the limb joints.
+  for (size_t j = 1; j < s.joints.size(); ++j)
+    EXPECT_EQ(s.joints[j].translates, s.joints[j].name.rfind("knee_", 0) == 0) << s.joints[j].name;
+  double worst = 0, drift = 0;
+  for (int f = 0; f < a.frames; ++f) {
+    const std::vector<Transform> world = s.World(f);
+    for (int k = 0; k < 3; ++k) worst = std::max(worst, std::fabs(world[0].p[k] - a.root_position_cm[3 * f + k]));
+    for (int j = 0; j < a.joints; ++j) {
+      for (int k = 0; k < 3; ++k) {
+        const size_t o = (static_cast<size_t>(f) * a.joints + j) * 3 + k;
+        worst = std::max({worst, std::fabs(world[1 + j].p[k] - a.right_joints_cm[o]),
+                          std::fabs(world[1 + a.joints + j].p[k] - a.left_joints_cm[o])});
+      }
+    }
+    for (size_t j = 1; j < s.joints.size(); ++j)
+      if (!s.joints[j].translates) drift = std::max(drift, Norm(s.Local(f, static_cast<int>(j)).p - s.joints[j].rest_offset_cm));
   }
-  const Mat4 X = Mul(parent, Mul(Translate(t[0], t[1], t[2]), R));
-  (*world)[j.name] = {X[0][3], X[1][3], X[2][3]};
-  for (const auto& c : j.children) Pose(*c, X, row, col, world);
+  EXPECT_LT(worst, 1e-9);
+  EXPECT_LT(drift, 1e-9);
 }
 
+// The file re-parsed by an independent reader that poses it as Blender and
+// Assimp do (position channels replace OFFSET).
 TEST(AnimationBvh, ReparsedJointPositionsMatchTheAnimation) {
   const Walk& w = TheWalk();
   ASSERT_TRUE(w.ok);
@@ -251,22 +162,114 @@ TEST(AnimationBvh, ReparsedJointPositionsMatchTheAnimation) {
   }
   double worst = 0;
   for (int f = 0; f < a.frames; ++f) {
-    std::map<std::string, std::array<double, 3>> world;
+    std::map<std::string, Mat4> world;
     size_t col = 0;
-    Pose(*bvh.root, Eye(), bvh.motion[f], &col, &world);
+    ASSERT_TRUE(bvh::PoseBvh(*bvh.root, Eye(), bvh.motion[f], &col, &world));
     ASSERT_EQ(col, bvh.motion[f].size());
-    for (int k = 0; k < 3; ++k) worst = std::max(worst, std::fabs(world.at("root")[k] - a.root_position_cm[3 * f + k]));
+    for (int k = 0; k < 3; ++k) worst = std::max(worst, std::fabs(world.at("root")[k][3] - a.root_position_cm[3 * f + k]));
     for (int j = 0; j < a.joints; ++j) {
       const std::string& name = w.limb.joints[j].name;
-      const auto& pr = world.at(name + "_r");
-      const auto& pl = world.at(name + "_l");
+      const Mat4& pr = world.at(name + "_r");
+      const Mat4& pl = world.at(name + "_l");
       for (int k = 0; k < 3; ++k) {
         const size_t o = (static_cast<size_t>(f) * a.joints + j) * 3 + k;
-        worst = std::max({worst, std::fabs(pr[k] - a.right_joints_cm[o]), std::fabs(pl[k] - a.left_joints_cm[o])});
+        worst = std::max({worst, std::fabs(pr[k][3] - a.right_joints_cm[o]), std::fabs(pl[k][3] - a.left_joints_cm[o])});
       }
     }
   }
   EXPECT_LT(worst, kBvhTolCm);
+}
+
+// Rotation-only channels where a joint does not translate: a non-root
+// joint's position channels replace its OFFSET in Blender and Assimp, so only
+// the root and the translating knee (knee_glide) carry them.
+TEST(AnimationBvh, PositionChannelsOnlyOnTheRootAndTranslatingJoints) {
+  const Walk& w = TheWalk();
+  ASSERT_TRUE(w.ok);
+  Bvh bvh;
+  std::string error;
+  ASSERT_TRUE(BvhParser(AnimationBvh(w.limb, w.anim)).Parse(&bvh, &error)) << error;
+  std::vector<const BvhJoint*> joints;
+  bvh::BvhJoints(*bvh.root, &joints);
+  ASSERT_EQ(joints.size(), 1 + 2 * w.limb.joints.size());
+  const std::vector<std::string> six{"Xposition", "Yposition", "Zposition", "Zrotation", "Yrotation", "Xrotation"};
+  const std::vector<std::string> three{"Zrotation", "Yrotation", "Xrotation"};
+  for (const BvhJoint* j : joints) {
+    const bool translates = j == joints[0] || j->name.rfind("knee_", 0) == 0;
+    EXPECT_EQ(j->channels, translates ? six : three) << j->name;
+  }
+}
+
+// The rest pose (every channel zero) is the neutral standing limb: summed
+// OFFSETs give each joint's neutral position relative to the root, computed
+// here with the reference kinematics. Blender builds its bones from them.
+TEST(AnimationBvh, RestPoseIsTheNeutralStance) {
+  const Walk& w = TheWalk();
+  ASSERT_TRUE(w.ok);
+  Bvh bvh;
+  std::string error;
+  ASSERT_TRUE(BvhParser(AnimationBvh(w.limb, w.anim)).Parse(&bvh, &error)) << error;
+  for (int k = 0; k < 3; ++k) EXPECT_EQ(bvh.root->offset[k], 0.0);
+  // The right chain at neutral: X_R = R(world_from_root), joints below it.
+  Mat4 X = Rot(w.limb.world_from_root_r_deg);
+  std::array<double, 3> rest{};
+  const BvhJoint* j = bvh.root->children[0].get();
+  for (const Joint& joint : w.limb.joints) {
+    const std::vector<double> zero(joint.fdofs.size(), 0.0);
+    X = Mul(X, RefJoint(joint, zero.data()));
+    for (int k = 0; k < 3; ++k) rest[k] += j->offset[k];
+    for (int k = 0; k < 3; ++k) EXPECT_NEAR(rest[k], X[k][3], 2e-6) << joint.name << " axis " << k;
+    j = j->children[0].get();
+  }
+  // The end site is a forward stub (a toe), not zero length.
+  ASSERT_TRUE(j->end_site);
+  EXPECT_GT(j->offset[2], 0.0);
+}
+
+// The .glb container: header, a JSON chunk and a BIN chunk, 4-byte aligned,
+// with one node per joint and one LINEAR sampler per animated channel.
+uint32_t U32(const std::string& s, size_t at) {
+  uint32_t v = 0;
+  for (int k = 3; k >= 0; --k) v = (v << 8) | static_cast<unsigned char>(s[at + k]);
+  return v;
+}
+
+TEST(SkeletonGlb, BinaryContainerHoldsOneNodePerJointAndTheirChannels) {
+  const Walk& w = TheWalk();
+  ASSERT_TRUE(w.ok);
+  const PosedSkeleton s = BipedPosedSkeleton(w.limb, w.anim);
+  const std::string glb = SkeletonGlb(s, 1.5, "walker \"test\"");
+  ASSERT_GE(glb.size(), 28u);
+  EXPECT_EQ(glb.substr(0, 4), "glTF");
+  EXPECT_EQ(U32(glb, 4), 2u);
+  EXPECT_EQ(U32(glb, 8), glb.size());
+  const uint32_t json_len = U32(glb, 12);
+  EXPECT_EQ(json_len % 4, 0u);
+  EXPECT_EQ(glb.substr(16, 4), "JSON");
+  ASSERT_LE(20 + json_len + 8, glb.size());
+  const std::string json = glb.substr(20, json_len);
+  const size_t bin_at = 20 + json_len;
+  const uint32_t bin_len = U32(glb, bin_at);
+  EXPECT_EQ(bin_len % 4, 0u);
+  EXPECT_EQ(glb.substr(bin_at + 4, 4), std::string("BIN\0", 4));
+  EXPECT_EQ(bin_at + 8 + bin_len, glb.size());
+  EXPECT_NE(json.find("\"buffers\":[{\"byteLength\":" + std::to_string(bin_len) + "}]"), std::string::npos);
+  EXPECT_EQ(json.rfind("{\"asset\":{\"version\":\"2.0\"", 0), 0u);
+  EXPECT_NE(json.find("\"name\":\"walker \\\"test\\\"\""), std::string::npos);  // escaped
+  auto count = [&](const std::string& needle) {
+    int n = 0;
+    for (size_t at = json.find(needle); at != std::string::npos; at = json.find(needle, at + 1)) ++n;
+    return n;
+  };
+  int translating = 0;
+  for (const SkeletonJoint& j : s.joints) {
+    translating += j.translates ? 1 : 0;
+    EXPECT_EQ(count("{\"name\":\"" + j.name + "\","), 1) << j.name;  // its node
+  }
+  EXPECT_EQ(count("\"interpolation\":\"LINEAR\""), static_cast<int>(s.joints.size()) + translating);
+  EXPECT_EQ(count("\"path\":\"rotation\""), static_cast<int>(s.joints.size()));
+  EXPECT_EQ(count("\"path\":\"translation\""), translating);
+  EXPECT_EQ(json.find("nan"), std::string::npos);
 }
 
 // ---- CSV
@@ -285,21 +288,52 @@ std::vector<std::string> Split(const std::string& line, char sep) {
   return out;
 }
 
-TEST(AnimationCsv, OneRowPerFrameWithTheHeaderColumns) {
+// RFC 4180 fields of one line (quoted fields may hold commas and "").
+std::vector<std::string> SplitQuoted(const std::string& line) {
+  std::vector<std::string> out(1);
+  bool quoted = false;
+  for (size_t i = 0; i < line.size(); ++i) {
+    const char c = line[i];
+    if (quoted && c == '"' && i + 1 < line.size() && line[i + 1] == '"') {
+      out.back() += '"';
+      ++i;
+    } else if (c == '"') {
+      quoted = !quoted;
+    } else if (c == ',' && !quoted) {
+      out.emplace_back();
+    } else {
+      out.back() += c;
+    }
+  }
+  return out;
+}
+
+// Distance from an end effector to the nearest copy of its print a whole
+// number of strides along z (three strides either way suffice in one cycle).
+double DistanceToPrints(const double* q, Vec3 print, double stride) {
+  double d = 1e300;
+  for (int k = -3; k <= 3; ++k) d = std::min(d, std::hypot(q[0] - print.x, q[1] - print.y, q[2] - print.z - k * stride));
+  return d;
+}
+
+TEST(AnimationCsv, OneRowPerFrameWithTimeDegreesAndGeometricStance) {
   const Walk& w = TheWalk();
   ASSERT_TRUE(w.ok);
   const GaitAnimation& a = w.anim;
-  const std::string csv = AnimationCsv(w.limb, a);
-  ASSERT_FALSE(csv.empty());
-  ASSERT_EQ(csv.back(), '\n');
-  std::vector<std::string> lines = Split(csv.substr(0, csv.size() - 1), '\n');
+  const double cycle = 1.25;
+  const CsvExport csv = AnimationCsv(w.limb, a, cycle);
+  ASSERT_FALSE(csv.data.empty());
+  ASSERT_EQ(csv.data.back(), '\n');
+  std::vector<std::string> lines = Split(csv.data.substr(0, csv.data.size() - 1), '\n');
   ASSERT_EQ(lines.size(), static_cast<size_t>(a.frames) + 1);
   const std::vector<std::string> header = Split(lines[0], ',');
-  // frame, t, root x y z, pitch yaw roll, two stance flags; FDOF values per
-  // side; joint x y z per side.
-  const size_t cols = 10 + 2 * static_cast<size_t>(a.fdofs) + 2 * 3 * static_cast<size_t>(a.joints);
+  // frame, t, time_s, root x y z, pitch yaw roll, two stance flags; per side
+  // each FDOF's value and its angle (or length); joint x y z per side.
+  const size_t cols = 11 + 2 * 2 * static_cast<size_t>(a.fdofs) + 2 * 3 * static_cast<size_t>(a.joints);
   ASSERT_EQ(header.size(), cols);
   EXPECT_EQ(header[0], "frame");
+  EXPECT_EQ(header[1], "t");
+  EXPECT_EQ(header[2], "time_s");
   std::map<std::string, size_t> index;
   for (size_t i = 0; i < header.size(); ++i) {
     EXPECT_TRUE(index.emplace(header[i], i).second) << "duplicate column " << header[i];
@@ -307,6 +341,15 @@ TEST(AnimationCsv, OneRowPerFrameWithTheHeaderColumns) {
   for (const char* name : {"hip_flex_r", "pes_flex_l", "knee_r_y_cm", "pes_l_z_cm", "root_z_cm", "pitch_deg"}) {
     EXPECT_TRUE(index.count(name)) << name;
   }
+  // The angle sits beside its normalised value.
+  ASSERT_TRUE(index.count("hip_flex_r_deg"));
+  EXPECT_EQ(index.at("hip_flex_r_deg"), index.at("hip_flex_r") + 1);
+  ASSERT_TRUE(index.count("knee_glide_l_cm"));  // a translation-only FDOF: a length
+  const Fdof& hip_flex = w.limb.joints[0].fdofs[0];
+  const Fdof& knee_glide = w.limb.joints[1].fdofs[1];
+  const Vec3 rp = a.right_print.p, lp = a.left_print.p;
+  const double S = a.timing.stride_cm;
+  int stance_frames = 0;
   for (int f = 0; f < a.frames; ++f) {
     const std::vector<std::string> cells = Split(lines[f + 1], ',');
     ASSERT_EQ(cells.size(), cols) << "row " << f;
@@ -316,17 +359,67 @@ TEST(AnimationCsv, OneRowPerFrameWithTheHeaderColumns) {
       v.push_back(std::strtod(c.c_str(), &end));
       ASSERT_TRUE(!c.empty() && *end == '\0') << "row " << f << ": '" << c << "'";
     }
+    const size_t o = static_cast<size_t>(f) * a.fdofs;
     EXPECT_EQ(v[0], f);
     EXPECT_NEAR(v[1], a.time[f], kCsv6Tol);
+    EXPECT_NEAR(v[2], a.time[f] * cycle, kCsv6Tol);
     EXPECT_NEAR(v[index.at("root_z_cm")], a.root_position_cm[3 * f + 2], kCsv4Tol);
     EXPECT_NEAR(v[index.at("pitch_deg")], a.root_angles_rad[3 * f] * 180 / std::numbers::pi, kCsv4Tol);
-    EXPECT_EQ(v[index.at("right_stance")], a.right_stance[f]);
-    EXPECT_EQ(v[index.at("left_stance")], a.left_stance[f]);
-    EXPECT_NEAR(v[index.at("knee_flex_l")], a.left_values[static_cast<size_t>(f) * a.fdofs + 2], kCsv6Tol);
-    EXPECT_NEAR(v[index.at("knee_glide_r")], a.right_values[static_cast<size_t>(f) * a.fdofs + 3], kCsv6Tol);
+    EXPECT_NEAR(v[index.at("knee_flex_l")], a.left_values[o + 2], kCsv6Tol);
+    EXPECT_NEAR(v[index.at("knee_glide_r")], a.right_values[o + 3], kCsv6Tol);
     EXPECT_NEAR(v[index.at("pes_r_y_cm")], a.right_joints_cm[(static_cast<size_t>(f) * a.joints + 3) * 3 + 1], kCsv4Tol);
+    // Degrees: the hip flexion's x rotation on the reference spline; the
+    // glide's z translation (its largest component) in cm.
+    EXPECT_NEAR(v[index.at("hip_flex_r_deg")],
+                Spline({-1, 0, 1}, {hip_flex.min.r_deg[0], hip_flex.neutral.r_deg[0], hip_flex.max.r_deg[0]}, a.right_values[o]),
+                kCsv4Tol);
+    EXPECT_NEAR(v[index.at("knee_glide_l_cm")],
+                Spline({-1, 0, 1}, {knee_glide.min.t_cm[2], knee_glide.neutral.t_cm[2], knee_glide.max.t_cm[2]},
+                       a.left_values[o + 3]),
+                kCsv4Tol);
+    // Stance: the foot on its print, within the stated tolerance.
+    const size_t ee = (static_cast<size_t>(f) * a.joints + a.joints - 1) * 3;
+    const double dr = DistanceToPrints(&a.right_joints_cm[ee], rp, S), dl = DistanceToPrints(&a.left_joints_cm[ee], lp, S);
+    EXPECT_EQ(v[index.at("right_stance")], dr <= kStanceToleranceCm ? 1 : 0) << "frame " << f << ": " << dr << " cm";
+    EXPECT_EQ(v[index.at("left_stance")], dl <= kStanceToleranceCm ? 1 : 0) << "frame " << f << ": " << dl << " cm";
+    stance_frames += static_cast<int>(v[index.at("right_stance")]);
+  }
+  // A walk: the right foot is down for part of the cycle, not all of it.
+  EXPECT_GT(stance_frames, 0);
+  EXPECT_LT(stance_frames, a.frames);
+}
+
+// The column dictionary: one row per data column, in order, with units, as
+// plain CSV (quoted where a description has commas).
+TEST(AnimationCsv, ColumnDictionaryNamesEveryColumnWithItsUnit) {
+  const Walk& w = TheWalk();
+  ASSERT_TRUE(w.ok);
+  const CsvExport csv = AnimationCsv(w.limb, w.anim, 1.0);
+  const std::vector<std::string> header = Split(csv.data.substr(0, csv.data.find('\n')), ',');
+  std::vector<std::string> rows = Split(csv.columns.substr(0, csv.columns.size() - 1), '\n');
+  ASSERT_EQ(rows.size(), header.size() + 1);
+  EXPECT_EQ(rows[0], "column,unit,description");
+  for (size_t i = 0; i < header.size(); ++i) {
+    const std::vector<std::string> f = SplitQuoted(rows[i + 1]);
+    ASSERT_EQ(f.size(), 3u) << rows[i + 1];
+    EXPECT_EQ(f[0], header[i]);
+    EXPECT_FALSE(f[2].empty()) << header[i];
+    const std::string& name = header[i];
+    if (name.size() > 3 && name.substr(name.size() - 3) == "_cm") {
+      EXPECT_EQ(f[1], "cm") << name;
+    }
+    if (name.size() > 4 && name.substr(name.size() - 4) == "_deg") {
+      EXPECT_EQ(f[1], "deg") << name;
+    }
+    if (name == "time_s") {
+      EXPECT_EQ(f[1], "s");
+    }
+    if (name == "right_stance") {
+      EXPECT_NE(f[2].find("within 1 cm"), std::string::npos) << f[2];
+    }
   }
 }
+
 
 // ---- Skeleton track and animation.json
 TEST(BipedSkeletonTrack, ChainsAreRootThenJointsAndStanceFeetStayOnTheirPrints) {

@@ -22,6 +22,7 @@
 
 #include "core/export.h"
 #include "core/pipeline.h"
+#include "tests/core/bvh_reader.h"
 #include "tests/core/quad_fixture.h"
 #include "tests/core/reference_math.h"
 
@@ -893,85 +894,52 @@ TEST(QuadExports, AnimationJsonCsvBvhAndSvgsOfASmallRun) {
     from = next;
   }
 
-  // animation.bvh: re-parsed, one motion line per frame with one value per
-  // declared channel.
-  const std::string bvh = QuadAnimationBvh(d.q.model.hind, *d.q.model.fore, a.Frames(), 1.5);
-  const std::vector<std::string> lines = Lines(bvh);
-  ASSERT_FALSE(lines.empty());
-  EXPECT_EQ(lines[0], "HIERARCHY");
-  size_t channels = 0, motion = 0, joints = 0;
-  int depth = 0;
-  bool has_fore_root = false;
-  for (size_t i = 0; i < lines.size(); ++i) {
-    std::istringstream in(lines[i]);
-    std::string tok;
-    in >> tok;
-    if (tok == "MOTION") {
-      motion = i;
-      break;
-    }
-    if (tok == "CHANNELS") {
-      int n = 0;
-      in >> n;
-      channels += n;
-      std::string ch;
-      int listed = 0;
-      while (in >> ch) ++listed;
-      EXPECT_EQ(listed, n) << lines[i];
-    } else if (tok == "JOINT") {
-      ++joints;
-      std::string name;
-      in >> name;
-      has_fore_root |= name == "fore_root";
-    } else if (tok == "{") {
-      ++depth;
-    } else if (tok == "}") {
-      --depth;
-      EXPECT_GE(depth, 0);
-    }
+  // animation.bvh: re-parsed and posed as Blender and Assimp read it (the
+  // independent reader of tests/core/bvh_reader.h): one connected body whose
+  // joints sit on the track's points, the roots on the two body frames.
+  const std::string bvh_text = QuadAnimationBvh(d.q.model.hind, *d.q.model.fore, a.Frames(), a.track, 1.5);
+  EXPECT_EQ(bvh_text.rfind("HIERARCHY\nROOT hind_root", 0), 0u);
+  bvh::Bvh bvh;
+  std::string why_bvh;
+  ASSERT_TRUE(bvh::BvhParser(bvh_text).Parse(&bvh, &why_bvh)) << why_bvh;
+  std::vector<const bvh::BvhJoint*> bvh_joints;
+  bvh::BvhJoints(*bvh.root, &bvh_joints);
+  const ChainTrack& trunk = *Chain(a.track, "trunk");
+  const size_t inner = trunk.point_names.size() - 2;
+  const size_t hind_joints = d.q.model.hind.joints.size(), fore_joints = d.q.model.fore->joints.size();
+  ASSERT_EQ(bvh_joints.size(), 1 + 2 * hind_joints + inner + 1 + 2 * fore_joints);
+  // 6 channels on the root and the trunk joints (the trunk is not rigid), 3
+  // rotation channels on every limb joint (the fixture's limbs do not translate).
+  for (const bvh::BvhJoint* j : bvh_joints) {
+    const bool trunk_joint = j == bvh_joints[0] || j->name == "fore_root" || j->name.rfind("trunk_", 0) == 0;
+    EXPECT_EQ(j->channels.size(), trunk_joint ? 6u : 3u) << j->name;
   }
-  EXPECT_EQ(depth, 0);
-  EXPECT_TRUE(has_fore_root);
-  EXPECT_EQ(joints, 2 * d.q.model.hind.joints.size() + 2 * d.q.model.fore->joints.size() + 1);
-  // 6 channels on the root, the fore root and every joint of the four chains.
-  const size_t hind_joints = d.q.model.hind.joints.size();
-  EXPECT_EQ(channels, 6 * (2 + 2 * hind_joints + 2 * d.q.model.fore->joints.size()));
-  // The fore root's channels follow the root's and the two hind chains'.
-  const size_t fore_at = 6 + 6 * 2 * hind_joints;
-  ASSERT_GT(motion, 0u);
-  ASSERT_GE(lines.size(), motion + 3);
-  EXPECT_EQ(lines[motion + 1], "Frames: " + std::to_string(F));
-  EXPECT_EQ(lines[motion + 2].rfind("Frame Time:", 0), 0u);
-  std::vector<std::string> rows;
-  for (size_t i = motion + 3; i < lines.size(); ++i)
-    if (!lines[i].empty()) rows.push_back(lines[i]);
-  ASSERT_EQ(rows.size(), static_cast<size_t>(F));
+  EXPECT_EQ(bvh.frames, F);
+  ASSERT_EQ(bvh.motion.size(), static_cast<size_t>(F));
   for (int w = 0; w < F; ++w) {
-    std::istringstream in(rows[w]);
-    std::vector<double> v;
-    for (double x; in >> x;) v.push_back(x);
-    EXPECT_TRUE(in.eof()) << "not a number in frame " << w;
-    ASSERT_EQ(v.size(), channels) << "frame " << w;
-    // The root channels are the hind body frame; the fore root's compose
-    // with them into the fore body frame (channels: position, then Z, Y, X
-    // rotations in degrees, R = Rz Ry Rx).
-    auto pose = [&](size_t first) {
-      const refmath::Mat4 R = refmath::Rot({v[first + 5], v[first + 4], v[first + 3]});
-      Transform X;
+    std::map<std::string, refmath::Mat4> world;
+    size_t col = 0;
+    ASSERT_TRUE(bvh::PoseBvh(*bvh.root, refmath::Eye(), bvh.motion[w], &col, &world));
+    ASSERT_EQ(col, bvh.motion[w].size());
+    // The root is the hind body frame; fore_root the fore body frame.
+    for (const auto& [name, X] : {std::pair{"hind_root", &a.hind.root_pose[w]}, std::pair{"fore_root", &a.X_WF[w]}}) {
+      const refmath::Mat4& M = world.at(name);
       for (int i = 0; i < 3; ++i) {
-        X.p[i] = v[first + i];
-        for (int j = 0; j < 3; ++j) X.R(i, j) = R[i][j];
+        EXPECT_NEAR(M[i][3], X->p[i], 1e-4) << name << " frame " << w;
+        for (int j = 0; j < 3; ++j) EXPECT_NEAR(M[i][j], X->R(i, j), 1e-6) << name << " frame " << w;
       }
-      return X;
-    };
-    const Transform H = pose(0), G = H * pose(fore_at);
-    for (int k = 0; k < 3; ++k) {
-      EXPECT_NEAR(H.p[k], a.hind.root_pose[w].p[k], 1e-5) << "frame " << w;
-      EXPECT_NEAR(G.p[k], a.X_WF[w].p[k], 1e-4) << "frame " << w;
     }
-    for (int m = 0; m < 9; ++m) {
-      EXPECT_NEAR(H.R.m[m], a.hind.root_pose[w].R.m[m], 1e-6) << "frame " << w;
-      EXPECT_NEAR(G.R.m[m], a.X_WF[w].R.m[m], 1e-6) << "frame " << w;
+    // Every limb joint and trunk point where the track has it.
+    for (const ChainTrack& c : a.track.chains) {
+      for (size_t k = 0; k < c.point_names.size(); ++k) {
+        if (c.kind == "limb" && k == 0) continue;  // the limb root: the body frame
+        const std::string& p = c.point_names[k];
+        const std::string name = c.kind == "trunk" ? (k == 0 ? "hind_root" : p == "fore_root" ? p : "trunk_" + p)
+                                                   : c.name + "_" + p;
+        const Vec3 want = Point(c, w, k);
+        const refmath::Mat4& M = world.at(name);
+        for (int i = 0; i < 3; ++i) EXPECT_NEAR(M[i][3], want[i], 1e-3) << name << " frame " << w;
+      }
     }
   }
 
