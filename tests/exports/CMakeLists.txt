@@ -17,7 +17,8 @@ endforeach()
 
 add_test(NAME exports_blender_bvh COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_blender.sh bvh ${exports_dirs})
 add_test(NAME exports_blender_gltf COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_blender.sh gltf ${exports_dirs})
-add_test(NAME exports_assimp COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_assimp.sh ${exports_dirs})
+add_test(NAME exports_assimp COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_assimp.sh
+                               --three ${PROJECT_SOURCE_DIR}/web/node_modules/three ${exports_dirs})
 if(GAGA_NODE)
   add_test(NAME exports_gltf_three
            COMMAND ${GAGA_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/gltf_three_test.mjs

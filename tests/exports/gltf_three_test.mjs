@@ -16,11 +16,27 @@ import { pathToFileURL } from 'node:url';
 
 const TOLERANCE_CM = 0.1;
 
+// Options: --three DIR (required); --file NAME (default animation.glb);
+// --foreign: NAME was written by another tool (Assimp's conversion of our
+// BVH): only the positions are compared, for every node named as a CSV point
+// (others, such as Assimp's EndSite_* nodes, are skipped); --cm-per-unit N
+// (default 100: glTF's metres; Assimp keeps the BVH's centimetres, 1).
 const args = process.argv.slice(2);
-const threeAt = args.indexOf('--three');
-assert.ok(threeAt >= 0, 'usage: gltf_three_test.mjs --three DIR EXPORT_DIR...');
-const threeDir = args[threeAt + 1];
-const dirs = args.filter((_, i) => i !== threeAt && i !== threeAt + 1);
+const option = (name, fallback) => {
+  const i = args.indexOf(name);
+  if (i < 0) return fallback;
+  const v = args[i + 1];
+  args.splice(i, 2);
+  return v;
+};
+const threeDir = option('--three', null);
+const fileName = option('--file', 'animation.glb');
+const cmPerUnit = Number(option('--cm-per-unit', '100'));
+const foreignAt = args.indexOf('--foreign');
+const foreign = foreignAt >= 0;
+if (foreign) args.splice(foreignAt, 1);
+assert.ok(threeDir, 'usage: gltf_three_test.mjs --three DIR [--file NAME] [--foreign] EXPORT_DIR...');
+const dirs = args;
 const loaderPath = path.join(threeDir, 'examples/jsm/loaders/GLTFLoader.js');
 if (!existsSync(loaderPath)) {
   console.log(`three.js not found at ${threeDir} (build the web_vendor target: npm ci in web/): skipped`);
@@ -48,10 +64,15 @@ function parse(buffer) {
 }
 
 // The CSV point of a joint: its own name, or the trunk's ends for the
-// quadruped's hind_root and fore_root.
-function csvPoint(name, points) {
+// quadruped's hind_root and fore_root; null when there is none.
+function csvPointOrNull(name, points) {
   for (const p of [name, `trunk_${name}`]) if (points.includes(p)) return p;
-  throw new Error(`node ${name} has no CSV point`);
+  return null;
+}
+function csvPoint(name, points) {
+  const p = csvPointOrNull(name, points);
+  if (p === null) throw new Error(`node ${name} has no CSV point`);
+  return p;
 }
 
 let passed = 0;
@@ -59,12 +80,13 @@ for (const dir of dirs) {
   const csv = readCsv(path.join(dir, 'animation.csv'));
   const times = csv.col('time_s');
   const frames = times.length;
-  const gltf = await parse(readFileSync(path.join(dir, 'animation.glb')));
+  const gltf = await parse(readFileSync(path.join(dir, fileName)));
   const json = gltf.parser.json;
   // Nodes: one per joint, and every CSV point but the limb roots (their body
   // frames' origins) is one.
-  const names = json.nodes.map((n) => n.name);
-  assert.equal(new Set(names).size, names.length, `${dir}: duplicate node names`);
+  const allNames = json.nodes.map((n) => n.name);
+  assert.equal(new Set(allNames).size, allNames.length, `${dir}: duplicate node names`);
+  const names = foreign ? allNames.filter((n) => csvPointOrNull(n, csv.points) !== null) : allNames;
   const mapped = new Set(names.map((n) => csvPoint(n, csv.points)));
   const missing = csv.points.filter((p) => !mapped.has(p) && !p.endsWith('_root'));
   assert.deepEqual(missing, [], `${dir}: CSV points without a node`);
@@ -73,14 +95,16 @@ for (const dir of dirs) {
   assert.equal(gltf.animations.length, 1, `${dir}: one animation`);
   const clip = gltf.animations[0];
   const byName = new Map(clip.tracks.map((t) => [t.name, t]));
-  for (const n of names) assert.ok(byName.has(`${n}.quaternion`), `${dir}: no rotation track for ${n}`);
-  const positionTracks = clip.tracks.filter((t) => t.name.endsWith('.position'));
-  assert.ok(positionTracks.length >= 1, `${dir}: the root must translate`);
-  assert.equal(clip.tracks.length, names.length + positionTracks.length, `${dir}: unexpected tracks`);
-  for (const t of clip.tracks) {
-    assert.equal(t.getInterpolation(), THREE.InterpolateLinear, `${t.name}: not LINEAR`);
-    assert.equal(t.times.length, frames, `${t.name}: keys`);
-    for (let f = 0; f < frames; ++f) assert.ok(Math.abs(t.times[f] - times[f]) < 1e-5, `${t.name}: key ${f}`);
+  if (!foreign) {
+    for (const n of names) assert.ok(byName.has(`${n}.quaternion`), `${dir}: no rotation track for ${n}`);
+    const positionTracks = clip.tracks.filter((t) => t.name.endsWith('.position'));
+    assert.ok(positionTracks.length >= 1, `${dir}: the root must translate`);
+    assert.equal(clip.tracks.length, names.length + positionTracks.length, `${dir}: unexpected tracks`);
+    for (const t of clip.tracks) {
+      assert.equal(t.getInterpolation(), THREE.InterpolateLinear, `${t.name}: not LINEAR`);
+      assert.equal(t.times.length, frames, `${t.name}: keys`);
+      for (let f = 0; f < frames; ++f) assert.ok(Math.abs(t.times[f] - times[f]) < 1e-5, `${t.name}: key ${f}`);
+    }
   }
   // Play it: world positions against the CSV at every frame.
   const mixer = new THREE.AnimationMixer(gltf.scene);
@@ -102,14 +126,15 @@ for (const dir of dirs) {
     gltf.scene.updateMatrixWorld(true);
     objects.forEach((o, i) => {
       o.getWorldPosition(v);
-      const d = Math.hypot(100 * v.x - columns[i][0][f], 100 * v.y - columns[i][1][f], 100 * v.z - columns[i][2][f]);
+      const d = Math.hypot(cmPerUnit * v.x - columns[i][0][f], cmPerUnit * v.y - columns[i][1][f],
+                           cmPerUnit * v.z - columns[i][2][f]);
       if (d > worst) {
         worst = d;
         worstAt = `${names[i]} frame ${f}`;
       }
     });
   }
-  console.log(`three.js ${path.basename(dir)}: ${names.length} nodes, ${clip.tracks.length} tracks x ${frames} keys: ` +
+  console.log(`three.js ${path.basename(dir)}/${fileName}: ${names.length} nodes, ${clip.tracks.length} tracks x ${frames} keys: ` +
               `worst ${worst.toFixed(5)} cm at ${worstAt}`);
   assert.ok(worst <= TOLERANCE_CM, `${dir}: worst ${worst} cm at ${worstAt}`);
   ++passed;
