@@ -56,7 +56,8 @@ CsvExport AnimationCsv(const Limb& right, const GaitAnimation& anim, double cycl
 // frame f is the product of the local poses from the root down; its position
 // is the model joint's position (the CSV's) exactly.
 struct SkeletonJoint {
-  std::string name;         // the CSV point name: "hip_r", "hind_right_knee", "trunk_t2", ...
+  std::string name;         // the CSV point's name ("hip_r", "hind_right_knee", "trunk_t2"); the quadruped's
+                            // "hind_root" and "fore_root" are the CSV's trunk_hind_root and trunk_fore_root
   int parent = -1;          // index of the parent joint (always smaller); -1 for the root
   Vec3 rest_offset_cm;      // position in the parent's frame at rest
   bool translates = false;  // the position in the parent's frame changes over the cycle
@@ -136,7 +137,7 @@ std::string AnimationJson(const std::string& model, const std::string& kind, dou
 // <chain>_<point>_x_cm ...), then each limb chain's stance flag.
 std::string SkeletonTrackCsv(const SkeletonTrack& track);
 
-// The frames of a four-limb cycle for the BVH: both systems' animations, the
+// The frames of a four-limb cycle for the exports: both systems' animations, the
 // fore frame shown at each world frame, and the fore body frame in the world.
 struct QuadAnimationFrames {
   const GaitAnimation* hind = nullptr;
