@@ -27,24 +27,33 @@ absl::StatusOr<const Limb*> Model::GetLimb(LimbKind kind) const {
 namespace {
 
 bool ValidName(const std::string& s) {
-  if (s.empty()) return false;
+  if (s.empty() || s.size() > kMaxModelNameLength) return false;
   for (char c : s) {
     if (!((c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_')) return false;
   }
   return true;
 }
 
+std::string NameRule() { return absl::StrCat("must be non-empty [a-z0-9_]+, at most ", kMaxModelNameLength, " characters"); }
+
+// An angle within [-kMaxAngleDeg, kMaxAngleDeg] (false for NaN and inf).
+void CheckAngle(double r, const std::string& field, std::vector<ModelIssue>* out) {
+  if (!std::isfinite(r)) {
+    out->push_back({field, "angle is not a finite number"});
+  } else if (r < -kMaxAngleDeg || r > kMaxAngleDeg) {
+    out->push_back({field, absl::StrCat("angle ", r, " deg is outside [", -kMaxAngleDeg, ", ", kMaxAngleDeg, "]")});
+  }
+}
+
 void CheckPose(const Pose6& pose, const std::string& path, std::vector<ModelIssue>* out) {
   for (int k = 0; k < 3; ++k) {
-    const double r = pose.r_deg[k];
-    const std::string rp = absl::StrCat(path, ".r_deg[", k, "]");
-    if (!std::isfinite(r)) {
-      out->push_back({rp, "angle is not a finite number"});
-    } else if (r < -180.0 || r > 180.0) {
-      out->push_back({rp, absl::StrCat("angle ", r, " deg is outside [-180, 180]")});
-    }
-    if (!std::isfinite(pose.t_cm[k])) {
-      out->push_back({absl::StrCat(path, ".t_cm[", k, "]"), "translation is not a finite number"});
+    CheckAngle(pose.r_deg[k], absl::StrCat(path, ".r_deg[", k, "]"), out);
+    const double t = pose.t_cm[k];
+    const std::string tp = absl::StrCat(path, ".t_cm[", k, "]");
+    if (!std::isfinite(t)) {
+      out->push_back({tp, "translation is not a finite number"});
+    } else if (t < -kMaxLengthCm || t > kMaxLengthCm) {
+      out->push_back({tp, absl::StrCat("translation ", t, " cm is outside [", -kMaxLengthCm, ", ", kMaxLengthCm, "]")});
     }
   }
 }
@@ -55,34 +64,48 @@ void CheckLimb(const Limb& limb, const std::string& lp, std::set<std::string>* j
     out->push_back({absl::StrCat(lp, ".joints"), "limb has no joints"});
     return;
   }
+  if (limb.joints.size() > static_cast<size_t>(kMaxLimbJoints)) {
+    // The joints themselves are not checked: one issue, not thousands.
+    out->push_back({absl::StrCat(lp, ".joints"),
+                    absl::StrCat("limb has ", limb.joints.size(), " joints; at most ", kMaxLimbJoints, " are supported")});
+    return;
+  }
+  if (limb.root.size() > kMaxModelNameLength) {
+    out->push_back({absl::StrCat(lp, ".root"), absl::StrCat("at most ", kMaxModelNameLength, " characters")});
+  }
   if (limb.FdofCount() == 0) {
     out->push_back({absl::StrCat(lp, ".joints"), "limb has no FDOF: its range of motion is a single pose"});
+  } else if (limb.FdofCount() > kMaxLimbFdofs) {
+    out->push_back({absl::StrCat(lp, ".joints"),
+                    absl::StrCat("limb has ", limb.FdofCount(), " FDOFs; at most ", kMaxLimbFdofs, " are supported")});
   }
-  if (!(limb.default_step_length_hip_heights > 0)) {
+  const double step = limb.default_step_length_hip_heights;
+  if (!(step > 0 && step <= kMaxStepLengthHipHeights)) {
     out->push_back({absl::StrCat(lp, ".default_step_length_hip_heights"),
-                    "must be > 0 (a multiple of hip height)"});
+                    absl::StrCat("must be in (0, ", kMaxStepLengthHipHeights, "] (a multiple of hip height), got ", step)});
   }
   for (int k = 0; k < 3; ++k) {
-    const double r = limb.world_from_root_r_deg[k];
-    if (!std::isfinite(r) || r < -180.0 || r > 180.0) {
-      out->push_back({absl::StrCat(lp, ".world_from_root_r_deg[", k, "]"),
-                      "angle must be finite and within [-180, 180]"});
-    }
+    CheckAngle(limb.world_from_root_r_deg[k], absl::StrCat(lp, ".world_from_root_r_deg[", k, "]"), out);
   }
   for (size_t i = 0; i < limb.joints.size(); ++i) {
     const Joint& joint = limb.joints[i];
     const std::string jp = absl::StrCat(lp, ".joints[", i, "]");
     if (!ValidName(joint.name)) {
-      out->push_back({absl::StrCat(jp, ".name"), "must be non-empty [a-z0-9_]+"});
+      out->push_back({absl::StrCat(jp, ".name"), NameRule()});
     } else if (!joint_names->insert(joint.name).second) {
       out->push_back({absl::StrCat(jp, ".name"), absl::StrCat("duplicate joint name '", joint.name, "'")});
     }
     CheckPose(joint.base, absl::StrCat(jp, ".base"), out);
+    if (joint.fdofs.size() > static_cast<size_t>(kMaxJointFdofs)) {
+      out->push_back({absl::StrCat(jp, ".fdofs"), absl::StrCat("joint has ", joint.fdofs.size(), " FDOFs; at most ",
+                                                               kMaxJointFdofs, " are supported")});
+      continue;
+    }
     for (size_t f = 0; f < joint.fdofs.size(); ++f) {
       const Fdof& fdof = joint.fdofs[f];
       const std::string fp = absl::StrCat(jp, ".fdofs[", f, "]");
       if (!ValidName(fdof.name)) {
-        out->push_back({absl::StrCat(fp, ".name"), "must be non-empty [a-z0-9_]+"});
+        out->push_back({absl::StrCat(fp, ".name"), NameRule()});
       } else if (!fdof_names->insert(fdof.name).second) {
         out->push_back({absl::StrCat(fp, ".name"), absl::StrCat("duplicate FDOF name '", fdof.name, "'")});
       }
@@ -102,11 +125,28 @@ void CheckLimb(const Limb& limb, const std::string& lp, std::set<std::string>* j
   }
 }
 
+void CheckTrunk(const Trunk& t, std::vector<ModelIssue>* out) {
+  if (t.vertebra_count < 1 || t.vertebra_count > kMaxVertebrae) {
+    out->push_back({"trunk.vertebra_count",
+                    absl::StrCat("must be >= 1 and <= ", kMaxVertebrae, ", got ", t.vertebra_count)});
+  }
+  if (!(t.length_cm > 0 && t.length_cm <= kMaxLengthCm)) {
+    out->push_back({"trunk.length_cm", absl::StrCat("must be in (0, ", kMaxLengthCm, "] cm, got ", t.length_cm)});
+  }
+  const std::pair<double, const char*> bends[] = {{t.mediolateral_deg, "trunk.mediolateral_deg"},
+                                                  {t.dorsoventral_deg, "trunk.dorsoventral_deg"}};
+  for (const auto& [deg, field] : bends) {
+    if (!(deg >= 0 && deg <= kMaxTrunkBendDeg)) {
+      out->push_back({field, absl::StrCat("must be within [0, ", kMaxTrunkBendDeg, "] deg, got ", deg)});
+    }
+  }
+}
+
 }  // namespace
 
 std::vector<ModelIssue> ValidateModel(const Model& model) {
   std::vector<ModelIssue> out;
-  if (!ValidName(model.name)) out.push_back({"name", "must be non-empty [a-z0-9_]+"});
+  if (!ValidName(model.name)) out.push_back({"name", NameRule()});
   std::set<std::string> joint_names, fdof_names;
   CheckLimb(model.hind, "hind", &joint_names, &fdof_names, &out);
   if (model.fore) CheckLimb(*model.fore, "fore", &joint_names, &fdof_names, &out);
@@ -114,15 +154,7 @@ std::vector<ModelIssue> ValidateModel(const Model& model) {
     out.push_back({model.fore ? "trunk" : "fore",
                    "a quadruped needs both fore and trunk; a biped has neither"});
   }
-  if (model.trunk) {
-    const Trunk& t = *model.trunk;
-    if (t.vertebra_count < 1) out.push_back({"trunk.vertebra_count", "must be >= 1"});
-    if (!(t.length_cm > 0) || !std::isfinite(t.length_cm)) out.push_back({"trunk.length_cm", "must be > 0"});
-    if (!(t.mediolateral_deg >= 0 && t.mediolateral_deg <= 90))
-      out.push_back({"trunk.mediolateral_deg", "must be within [0, 90]"});
-    if (!(t.dorsoventral_deg >= 0 && t.dorsoventral_deg <= 90))
-      out.push_back({"trunk.dorsoventral_deg", "must be within [0, 90]"});
-  }
+  if (model.trunk) CheckTrunk(*model.trunk, &out);
   return out;
 }
 

@@ -8,6 +8,7 @@
 #define GAGA_CORE_MODEL_H_
 
 #include <array>
+#include <cstddef>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -78,6 +79,19 @@ struct Model {
   absl::StatusOr<const Limb*> GetLimb(LimbKind kind) const;
 };
 
+// The bounds of every model value, stated once: ValidateModel enforces them
+// and the stages rely on them (the explorer's odometer holds kMaxLimbJoints
+// joints). Lengths in cm, angles in degrees.
+inline constexpr int kMaxLimbJoints = 32;            // joints per limb
+inline constexpr int kMaxJointFdofs = 16;            // FDOFs per joint
+inline constexpr int kMaxLimbFdofs = 64;             // FDOFs per limb (a GA candidate has 64 bits)
+inline constexpr int kMaxVertebrae = 1000;           // trunk.vertebra_count
+inline constexpr size_t kMaxModelNameLength = 128;   // model, joint and FDOF names
+inline constexpr double kMaxAngleDeg = 180;          // |r_deg|, |world_from_root_r_deg|
+inline constexpr double kMaxLengthCm = 1e5;          // |t_cm| and trunk.length_cm (1 km)
+inline constexpr double kMaxTrunkBendDeg = 90;       // trunk.mediolateral_deg, .dorsoventral_deg
+inline constexpr double kMaxStepLengthHipHeights = 10;  // default_step_length_hip_heights
+
 // One semantic problem in a model. `field` is a path into the model message
 // ("hind.joints[2].fdofs[0].max.r_deg[1]"); the server maps it to a file line.
 struct ModelIssue {
@@ -85,14 +99,21 @@ struct ModelIssue {
   std::string reason;
 };
 
-// Checks the semantic rules of §2-§3 that a well-formed file can still break:
-//   - a limb with no joints, or with no FDOF at all;
-//   - duplicate joint names, duplicate FDOF names, names not [a-z0-9_]+;
-//   - NaN/inf values, angles outside [-180, 180] degrees;
+// Checks the semantic rules of §2-§3 that a well-formed file can still break,
+// and the bounds above:
+//   - a limb with no joints, or with no FDOF at all; more than kMaxLimbJoints
+//     joints, kMaxJointFdofs FDOFs in a joint or kMaxLimbFdofs in a limb;
+//   - duplicate joint names, duplicate FDOF names, names not [a-z0-9_]+ or
+//     longer than kMaxModelNameLength;
+//   - NaN/inf values, angles outside [-kMaxAngleDeg, kMaxAngleDeg],
+//     translations outside [-kMaxLengthCm, kMaxLengthCm];
 //   - an FDOF whose min equals its max on every component;
 //   - FDOF neutrals that differ within a joint;
-//   - a non-positive default step length;
-//   - fore without trunk (or the reverse), or a trunk with bad counts/ranges.
+//   - a default step length outside (0, kMaxStepLengthHipHeights];
+//   - fore without trunk (or the reverse), or a trunk with a vertebra count
+//     outside [1, kMaxVertebrae], a length outside (0, kMaxLengthCm] or a
+//     bend outside [0, kMaxTrunkBendDeg].
+// Each issue names the field path and the reason, with the bound.
 // Returns every issue found (empty when the model is valid). Pure function.
 std::vector<ModelIssue> ValidateModel(const Model& model);
 
