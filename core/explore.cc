@@ -20,10 +20,26 @@ double Norm3(const std::array<double, 3>& a, const std::array<double, 3>& b) {
   return std::sqrt(dx * dx + dy * dy + dz * dz);
 }
 
-// ceil(x / r) with a small guard so that 20 / 5 counts 4, not 5.
-int StepsFor(double x, double r) {
+// ceil(x / r) with a small guard so that 20 / 5 counts 4, not 5. Saturates at
+// kStepsCap (also for an infinite quotient), so that na + nb + 1 cannot
+// overflow whatever the resolution.
+constexpr int64_t kStepsCap = kSampleCountCap / 4;
+int64_t StepsFor(double x, double r) {
   if (x <= 0) return 0;
-  return static_cast<int>(std::ceil(x / r - 1e-9));
+  const double q = std::ceil(x / r - 1e-9);
+  if (!(q < static_cast<double>(kStepsCap))) return kStepsCap;
+  return q < 0 ? 0 : static_cast<int64_t>(q);
+}
+
+// The kDissertation count n = max(1, floor(range / r)), saturated like StepsFor.
+int64_t DissertationCount(double range, double r) {
+  const double q = std::floor(range / r + 1e-9);
+  if (!(q < static_cast<double>(kStepsCap))) return kStepsCap;
+  return std::max<int64_t>(1, static_cast<int64_t>(q));
+}
+
+double Resolution(const FdofExcursion& e, const SamplingParams& params) {
+  return e.translational ? params.translational_resolution_cm : params.angular_resolution_deg;
 }
 
 }  // namespace
@@ -36,24 +52,47 @@ FdofExcursion ComputeExcursion(const Fdof& f) {
   return {Norm3(f.min.r_deg, f.neutral.r_deg), Norm3(f.max.r_deg, f.neutral.r_deg), false};
 }
 
-std::vector<double> SampleFdof(const Fdof& fdof, const SamplingParams& params) {
+int64_t FdofSampleCount(const Fdof& fdof, const SamplingParams& params) {
   const FdofExcursion e = ComputeExcursion(fdof);
-  const double r = e.translational ? params.translational_resolution_cm : params.angular_resolution_deg;
+  const double r = Resolution(e, params);
+  if (params.rule == SamplingRule::kDissertation) {
+    const double range = e.translational ? Norm3(fdof.max.t_cm, fdof.min.t_cm) : Norm3(fdof.max.r_deg, fdof.min.r_deg);
+    const int64_t n = DissertationCount(range, r);
+    return n >= kStepsCap ? kSampleCountCap : n;
+  }
+  const int64_t na = StepsFor(e.below, r), nb = StepsFor(e.above, r);
+  return na >= kStepsCap || nb >= kStepsCap ? kSampleCountCap : na + nb + 1;
+}
+
+int64_t SaturatingProduct(std::span<const int64_t> counts) {
+  int64_t total = 1;
+  for (int64_t c : counts) {
+    if (c <= 0) return 0;
+    total = total > kSampleCountCap / c ? kSampleCountCap : std::min(kSampleCountCap, total * c);
+  }
+  return total;
+}
+
+std::vector<double> SampleFdof(const Fdof& fdof, const SamplingParams& params) {
+  if (FdofSampleCount(fdof, params) > kMaxLimbSamples) return {};
+  const FdofExcursion e = ComputeExcursion(fdof);
+  const double r = Resolution(e, params);
   std::vector<double> v;
   if (params.rule == SamplingRule::kDissertation) {
     // n = floor(|max - min| / r) values over [-1, 1], |max - min| on the same
     // component group (rotation or translation) as the excursions.
     const double range = e.translational ? Norm3(fdof.max.t_cm, fdof.min.t_cm) : Norm3(fdof.max.r_deg, fdof.min.r_deg);
-    const int n = std::max(1, static_cast<int>(std::floor(range / r + 1e-9)));
+    const int64_t n = DissertationCount(range, r);
     if (n == 1) return {0.0};
-    for (int j = 0; j < n; ++j) v.push_back(-1.0 + 2.0 * j / (n - 1));
+    v.reserve(static_cast<size_t>(n));
+    for (int64_t j = 0; j < n; ++j) v.push_back(-1.0 + 2.0 * static_cast<double>(j) / static_cast<double>(n - 1));
     return v;
   }
-  const int na = StepsFor(e.below, r), nb = StepsFor(e.above, r);
-  v.reserve(na + nb + 1);
-  for (int j = 0; j < na; ++j) v.push_back(-1.0 + static_cast<double>(j) / na);
+  const int64_t na = StepsFor(e.below, r), nb = StepsFor(e.above, r);
+  v.reserve(static_cast<size_t>(na + nb + 1));
+  for (int64_t j = 0; j < na; ++j) v.push_back(-1.0 + static_cast<double>(j) / static_cast<double>(na));
   v.push_back(0.0);
-  for (int j = 1; j <= nb; ++j) v.push_back(static_cast<double>(j) / nb);
+  for (int64_t j = 1; j <= nb; ++j) v.push_back(static_cast<double>(j) / static_cast<double>(nb));
   return v;
 }
 
@@ -84,6 +123,17 @@ absl::StatusOr<FdofGrid> BuildFdofGrid(const Limb& limb, const SamplingParams& p
   if (!(params.translational_resolution_cm > 0) || !std::isfinite(params.translational_resolution_cm)) {
     return absl::InvalidArgumentError("explore.translational_resolution_cm: must be > 0");
   }
+  // Counted first (saturating), so that no value list is built for a grid
+  // that cannot be explored.
+  std::vector<int64_t> counts;
+  for (const Joint& j : limb.joints)
+    for (const Fdof& f : j.fdofs) counts.push_back(FdofSampleCount(f, params));
+  if (const int64_t total = SaturatingProduct(counts); total > kMaxLimbSamples) {
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "explore.angular_resolution_deg: the exploration would have ", total >= kSampleCountCap ? "over " : "",
+        static_cast<double>(total), " samples, more than ", kMaxLimbSamples,
+        "; use a coarser resolution or hold some FDOFs at neutral"));
+  }
   std::vector<std::vector<double>> values;
   std::vector<bool> translational;
   for (const Joint& j : limb.joints) {
@@ -108,8 +158,13 @@ struct JointTable {
   int64_t grid_stride = 1;         // grid stride of the joint's first FDOF
 };
 
-std::vector<JointTable> BuildTables(const Limb& limb, const FdofGrid& grid, const Mat3& R_WR0_T) {
-  std::vector<JointTable> tables;
+// Combinations between two cancel polls in the table and resize loops.
+constexpr int64_t kPollEvery = 4096;
+
+// Returns false (tables incomplete) when control is cancelled meanwhile.
+bool BuildTables(const Limb& limb, const FdofGrid& grid, const Mat3& R_WR0_T, const StageControl& control,
+                 std::vector<JointTable>* out) {
+  std::vector<JointTable>& tables = *out;
   int fdof = 0;
   std::vector<double> vals;
   for (size_t ji = 0; ji < limb.joints.size(); ++ji) {
@@ -120,9 +175,10 @@ std::vector<JointTable> BuildTables(const Limb& limb, const FdofGrid& grid, cons
     t.grid_stride = t.fdof_count > 0 ? grid.strides[fdof] : 1;
     int64_t combos = 1;
     for (int f = 0; f < t.fdof_count; ++f) combos *= grid.Count(fdof + f);
-    t.inverse.resize(combos);
+    t.inverse.reserve(static_cast<size_t>(combos));  // pages are touched as entries are written, between polls
     vals.assign(t.fdof_count, 0.0);
     for (int64_t c = 0; c < combos; ++c) {
+      if (c % kPollEvery == kPollEvery - 1 && control.IsCancelled()) return false;
       int64_t rem = c;
       for (int f = 0; f < t.fdof_count; ++f) {
         const int n = grid.Count(fdof + f);
@@ -133,12 +189,25 @@ std::vector<JointTable> BuildTables(const Limb& limb, const FdofGrid& grid, cons
       // Fold R_WR0^T into the innermost (first) joint so that the product's
       // rotation is directly R_rel = R_WR * R_WR0^T; its translation is unchanged.
       if (ji == 0) inv.R = inv.R * R_WR0_T;
-      t.inverse[c] = inv;
+      t.inverse.push_back(inv);
     }
-    tables.push_back(std::move(t));
     fdof += t.fdof_count;
+    tables.push_back(std::move(t));
   }
-  return tables;
+  return true;
+}
+
+// Sizes v to n zeroed floats in steps (the pages are touched as it grows),
+// polling control between steps. Returns false when cancelled.
+bool ResizePolling(std::vector<float>* v, size_t n, const StageControl& control) {
+  constexpr size_t kStep = size_t{16} << 20;  // floats: 64 MiB, a few tens of ms to fault in
+  v->clear();
+  v->reserve(n);
+  while (v->size() < n) {
+    if (control.IsCancelled()) return false;
+    v->resize(std::min(n, v->size() + kStep));
+  }
+  return true;
 }
 
 }  // namespace
@@ -148,7 +217,13 @@ absl::Status ExploreLimb(const Limb& limb, const NeutralPlacement& neutral, Fdof
   if (grid.FdofCount() != limb.FdofCount()) {
     return absl::InvalidArgumentError("explore: the FDOF grid does not belong to this limb");
   }
-  const std::vector<JointTable> tables = BuildTables(limb, grid, neutral.X_WR0.R.Transposed());
+  if (limb.joints.size() > static_cast<size_t>(kMaxLimbJoints)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("explore: limbs with more than ", kMaxLimbJoints, " joints are not supported"));
+  }
+  const absl::Status cancelled_status = absl::CancelledError("explore: cancelled");
+  std::vector<JointTable> tables;
+  if (!BuildTables(limb, grid, neutral.X_WR0.R.Transposed(), options.control, &tables)) return cancelled_status;
   const int k = static_cast<int>(tables.size());
   const int64_t n = grid.total;
   const int64_t inner = static_cast<int64_t>(tables[0].inverse.size());
@@ -157,8 +232,10 @@ absl::Status ExploreLimb(const Limb& limb, const NeutralPlacement& neutral, Fdof
   space->grid = std::move(grid);
   space->hip_height_cm = neutral.hip_height_cm;
   space->neutral_foot_x_cm = neutral.X_WE0.p.x;
-  space->positions_cm.resize(static_cast<size_t>(3 * n));
-  space->angles_rad.resize(static_cast<size_t>(3 * n));
+  if (!ResizePolling(&space->positions_cm, static_cast<size_t>(3 * n), options.control) ||
+      !ResizePolling(&space->angles_rad, static_cast<size_t>(3 * n), options.control)) {
+    return cancelled_status;
+  }
   float* const pos = space->positions_cm.data();
   float* const ang = space->angles_rad.data();
 
@@ -190,7 +267,7 @@ absl::Status ExploreLimb(const Limb& limb, const NeutralPlacement& neutral, Fdof
       for (int64_t o = b * block; o < o_end; ++o) {
         // Odometer: update levels from the outermost changed joint inwards.
         int64_t rem = o;
-        std::array<int64_t, 32> want{};
+        std::array<int64_t, kMaxLimbJoints> want{};
         for (int j = 1; j < k; ++j) {
           const int64_t size = static_cast<int64_t>(tables[j].inverse.size());
           want[j] = rem % size;
@@ -211,6 +288,12 @@ absl::Status ExploreLimb(const Limb& limb, const NeutralPlacement& neutral, Fdof
         const Transform* T0 = tables[0].inverse.data();
         const int64_t base = o * inner;
         for (int64_t i = 0; i < inner; ++i) {
+          // A block is one outer index when the innermost joint's table
+          // exceeds 2^16 combinations: the flag is polled within it too.
+          if ((i & 0xffff) == 0xffff && options.control.IsCancelled()) {
+            cancelled = true;
+            return;
+          }
           const Transform& T = T0[i];
           // Only the entries the Euler decomposition reads: column 0 and row 2.
           const double r00 = L.R(0, 0) * T.R(0, 0) + L.R(0, 1) * T.R(1, 0) + L.R(0, 2) * T.R(2, 0);
@@ -234,7 +317,6 @@ absl::Status ExploreLimb(const Limb& limb, const NeutralPlacement& neutral, Fdof
       }
     }
   };
-  if (k > 32) return absl::InvalidArgumentError("explore: limbs with more than 32 joints are not supported");
   if (threads == 1) {
     worker();
   } else {
@@ -243,7 +325,7 @@ absl::Status ExploreLimb(const Limb& limb, const NeutralPlacement& neutral, Fdof
     for (int t = 0; t < threads; ++t) pool.emplace_back(worker);
     for (std::thread& t : pool) t.join();
   }
-  if (cancelled) return absl::CancelledError("explore: cancelled");
+  if (cancelled) return cancelled_status;
   return absl::OkStatus();
 }
 

@@ -51,6 +51,9 @@ struct SamplingParams {
 // Upper bound on the number of LROM samples one exploration may produce
 // (24 bytes each: 2^28 samples is 6 GiB).
 inline constexpr int64_t kMaxLimbSamples = int64_t{1} << 28;
+// Where sample counts saturate (FdofSampleCount, SaturatingProduct): a count
+// of kSampleCountCap means "at least that many", never an overflowed value.
+inline constexpr int64_t kSampleCountCap = int64_t{1} << 62;
 
 // The sampled values of every FDOF of a limb and the mixed-radix layout of the
 // sample index: FDOF 0 (the first FDOF of the first joint) varies fastest.
@@ -82,9 +85,18 @@ struct FdofExcursion {
 };
 FdofExcursion ComputeExcursion(const Fdof& fdof);
 
+// The number of values SampleFdof gives for `fdof`, computed without
+// building them and without overflow for any positive resolution (even
+// 5e-324): saturates at kSampleCountCap.
+int64_t FdofSampleCount(const Fdof& fdof, const SamplingParams& params);
+
+// The product of counts, saturating at kSampleCountCap (0 if a count is <= 0).
+int64_t SaturatingProduct(std::span<const int64_t> counts);
+
 // The sampled values of one FDOF, ascending. Under SamplingRule::kSpec (§4):
 // ceil(a/r) evenly spaced values in [-1, 0), the neutral 0, and ceil(b/r)
-// values in (0, 1]; extremes and neutral are always included.
+// values in (0, 1]; extremes and neutral are always included. Empty when
+// FdofSampleCount exceeds kMaxLimbSamples (callers check the count first).
 std::vector<double> SampleFdof(const Fdof& fdof, const SamplingParams& params);
 
 // The grid from explicit per-FDOF value lists (each non-empty, in [-1, 1]).
@@ -92,7 +104,9 @@ std::vector<double> SampleFdof(const Fdof& fdof, const SamplingParams& params);
 // `field` (e.g. "explore.angular_resolution_deg") as the parameter to coarsen.
 absl::StatusOr<FdofGrid> MakeFdofGrid(std::vector<std::vector<double>> values, std::string_view field);
 
-// The grid of a limb under the §4 rule.
+// The grid of a limb under the §4 rule. RESOURCE_EXHAUSTED naming
+// explore.angular_resolution_deg when the saturating product of the counts
+// exceeds kMaxLimbSamples (checked before any value list is built).
 absl::StatusOr<FdofGrid> BuildFdofGrid(const Limb& limb, const SamplingParams& params);
 
 // The explored LROM: one root pose per FDOF combination, struct-of-arrays.
@@ -118,7 +132,12 @@ struct ExploreOptions {
 // precomputed inverse joint transforms, so a sample costs one partial transform
 // product plus three atan2 evaluations, and no allocation. Output is
 // bit-identical for every thread count. Returns CANCELLED if control.cancelled
-// is raised. `space` is owned by the caller and overwritten.
+// is raised: it is polled while the joint tables are built, while the output
+// is allocated (64 MiB steps) and every 2^16 samples, so the stage returns
+// within a few tens of milliseconds. INVALID_ARGUMENT for a limb of more than
+// kMaxLimbJoints joints. Memory: the output (24 bytes a sample, see
+// core/estimate.h) plus 96 bytes per combination of each joint's FDOF
+// samples. `space` is owned by the caller and overwritten.
 absl::Status ExploreLimb(const Limb& limb, const NeutralPlacement& neutral, FdofGrid grid,
                          const ExploreOptions& options, LimbSpace* space);
 

@@ -78,6 +78,11 @@ absl::Status RefineBipedGait(const Limb& limb, const OrganizeParams& organize, c
       space->grid.Decode(key, decoded);
       for (int g = 0; g < n; ++g) values[g].push_back(decoded[g]);
     }
+    if (const int64_t count = FdofSampleCount(*fdofs[f], fine); count > kMaxLimbSamples) {
+      return absl::ResourceExhaustedError(absl::StrCat("refine.resolution_deg: FDOF '", fdofs[f]->name, "' would have ",
+                                                       static_cast<double>(count), " samples, more than ",
+                                                       kMaxLimbSamples, "; use a coarser resolution"));
+    }
     std::vector<double> swept = SampleFdof(*fdofs[f], fine);
     swept.insert(swept.end(), values[f].begin(), values[f].end());
     values[f] = swept;
