@@ -310,6 +310,7 @@ absl::StatusOr<GaitAnimation> AnimateBipedGait(const Limb& right, const LimbSpac
   const Transform ds1_start = body_from_left(0.0), ds1_end = body_from_right(ds);
   const Transform ds2_start = body_from_right(0.5), ds2_end = body_from_left(beta);
   for (int f = 0; f < F; ++f) {
+    if (params.control.IsCancelled()) return absl::CancelledError("animate: cancelled");
     const double t = static_cast<double>(f) / F;
     a.time[f] = t;
     curves.Evaluate(t, vr);

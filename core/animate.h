@@ -27,6 +27,7 @@ double SolveEndEffectorIk(const Limb& limb, const Transform& X_WR, const Transfo
 struct AnimateParams {
   int frames_per_cycle = 100;         // >= 8
   double step_height_cm = 0;          // mid-swing lift of the end effector; > 0
+  StageControl control;               // polled every frame (a frame may run two IK solves)
 };
 
 // The eight events of one cycle (§6, §10) as times in [0, 1) of the stride.
@@ -75,6 +76,7 @@ struct GaitObservables {
 };
 
 // Reconstructs the cycle for the RD-RLU pair (positions into cs.samples).
+// CANCELLED when params.control.cancelled is raised.
 absl::StatusOr<GaitAnimation> AnimateBipedGait(const Limb& right, const LimbSpace& space, const ConstrainedSpace& cs,
                                                BipedProblem::Pair pair, const AnimateParams& params);
 

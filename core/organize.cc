@@ -209,6 +209,9 @@ struct TargetIndex {
   }
 };
 
+// Queries of a target box between two cancel polls in the sibling search.
+constexpr size_t kPollQueries = 4096;
+
 constexpr size_t CellBudget(size_t entries) { return std::max<size_t>(4096, 4 * entries); }
 
 // Builds the orientation grid of one target box: cells of width `cell` (the
@@ -469,8 +472,18 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
     }
     g.box_cm = extent_z / p.box_count;
     g.nz = p.box_count;
-    g.nx = std::max(1, static_cast<int>(std::ceil((g.max_cm.x - g.min_cm.x) / g.box_cm)));
-    g.ny = std::max(1, static_cast<int>(std::ceil((g.max_cm.y - g.min_cm.y) / g.box_cm)));
+    // The counts in double first: a space much wider than it is long would
+    // overflow int and allocate per-box tables beyond any memory.
+    const double nx = std::max(1.0, std::ceil((g.max_cm.x - g.min_cm.x) / g.box_cm));
+    const double ny = std::max(1.0, std::ceil((g.max_cm.y - g.min_cm.y) / g.box_cm));
+    if (!(nx * ny * g.nz <= static_cast<double>(kMaxBoxes))) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "organize.box_count: the box grid would have ", nx * ny * g.nz, " boxes (more than ", kMaxBoxes,
+          "): the explored space is ", box.max.x - box.min.x, " x ", box.max.y - box.min.y, " cm across but only ",
+          extent_z, " cm along the travel axis; lower organize.box_count"));
+    }
+    g.nx = static_cast<int>(nx);
+    g.ny = static_cast<int>(ny);
   }
   cs.swing_boxes = static_cast<int>(std::lround(cs.timing.swing_cm / g.box_cm));
   cs.dual_support_slices = static_cast<int>(std::lround(cs.timing.dual_support_cm / g.box_cm));
@@ -727,7 +740,15 @@ absl::Status OrganizeSpace(const LimbSpace& space, const OrganizeParams& p, Cons
       };
       const uint32_t* seg = q_seg.data() + 2 * k * threads;
       const size_t kept = SortQueries(queries.data(), seg, seg + threads, threads, &ix);
+      size_t next_poll = kPollQueries;  // one box may hold most of the space: poll within it
       for (size_t i0 = 0; i0 < kept;) {
+        if (i0 >= next_poll) {
+          next_poll = i0 + kPollQueries;
+          if (p.control.IsCancelled()) {
+            cancelled = true;
+            return;
+          }
+        }
         const uint32_t key = ix.query_key[i0];
         size_t i1 = i0 + 1;
         while (i1 < kept && ix.query_key[i1] == key) ++i1;

@@ -29,6 +29,11 @@ struct GaitTiming {
 
 struct BoxGrid;
 
+// The most boxes a box grid may have (OrganizeSpace fails with
+// FAILED_PRECONDITION naming organize.box_count beyond it): the per-box
+// tables take about 100 bytes a box and thread.
+inline constexpr int64_t kMaxBoxes = int64_t{1} << 24;
+
 struct OrganizeParams {
   double duty_factor = 0.6;          // (0.5, 1)
   double tolerance_deg = 2.0;        // epsilon: max RMS orientation offset of a sibling

@@ -66,8 +66,10 @@ absl::StatusOr<PathResult> RunFindPathStage(const LimbSpace& space, const Constr
 }
 
 absl::StatusOr<AnimationResult> RunAnimateStage(const Limb& limb, const LimbSpace& space, const ConstrainedSpace& cs,
-                                                const PathResult& path, const AnimateSpec& spec) {
+                                                const PathResult& path, const AnimateSpec& spec,
+                                                const StageControl& control) {
   AnimateParams p;
+  p.control = control;
   p.frames_per_cycle = spec.frames_per_cycle;
   p.step_height_cm = spec.step_height_hip_heights * space.hip_height_cm;
   absl::StatusOr<GaitAnimation> anim = AnimateBipedGait(limb, space, cs, path.pair, p);
@@ -94,11 +96,11 @@ TrunkMatch ResolveTrunkMatch(const QuadSpec& spec, const ConstrainedSpace& hind_
 }
 
 absl::Status RunExploreTrunkStage(const Model& model, const LimbSpace& hind, const LimbSpace& fore,
-                                  const TrunkSamplingParams& params, TrunkSpace* out) {
+                                  const TrunkSamplingParams& params, TrunkSpace* out, const StageControl& control) {
   if (!model.trunk) {
     return absl::FailedPreconditionError(absl::StrCat("model: ", model.name, " has no trunk (not a quadruped)"));
   }
-  return ExploreTrunk(*model.trunk, hind.hip_height_cm, fore.hip_height_cm, params, out);
+  return ExploreTrunk(*model.trunk, hind.hip_height_cm, fore.hip_height_cm, params, out, control);
 }
 
 absl::StatusOr<QuadPathResult> RunFindQuadPathStage(const LimbSpace& hind, const ConstrainedSpace& hind_cs,
@@ -114,6 +116,7 @@ absl::StatusOr<QuadPathResult> RunFindQuadPathStage(const LimbSpace& hind, const
   p.pose_grid = spec.pose_grid;
   p.match = ResolveTrunkMatch(spec, hind_cs, fore_cs);
   p.threads = threads;
+  p.cancelled = control.cancelled;
   absl::StatusOr<QuadProblem> problem = QuadProblem::Build(hind, hind_cs, fore, fore_cs, trunk, p);
   if (!problem.ok()) return problem.status();
   if (list_cache) {
@@ -128,9 +131,11 @@ absl::StatusOr<QuadPathResult> RunFindQuadPathStage(const LimbSpace& hind, const
 absl::StatusOr<QuadAnimationResult> RunAnimateQuadStage(const Model& model, const LimbSpace& hind,
                                                         const ConstrainedSpace& hind_cs, const LimbSpace& fore,
                                                         const ConstrainedSpace& fore_cs, const TrunkSpace& trunk,
-                                                        const QuadPathResult& path, const QuadSpec& spec) {
+                                                        const QuadPathResult& path, const QuadSpec& spec,
+                                                        const StageControl& control) {
   if (!model.fore || !model.trunk) return absl::FailedPreconditionError("model: not a quadruped");
   AnimateParams hp, fp;
+  hp.control = fp.control = control;
   hp.frames_per_cycle = fp.frames_per_cycle = spec.animate.frames_per_cycle;
   hp.step_height_cm = spec.animate.step_height_hip_heights * hind.hip_height_cm;
   fp.step_height_cm = spec.animate.step_height_hip_heights * fore.hip_height_cm;

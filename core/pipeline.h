@@ -84,7 +84,8 @@ struct AnimationResult {
   GaitObservables observables;
 };
 absl::StatusOr<AnimationResult> RunAnimateStage(const Limb& limb, const LimbSpace& space, const ConstrainedSpace& cs,
-                                                const PathResult& path, const AnimateSpec& spec);
+                                                const PathResult& path, const AnimateSpec& spec,
+                                                const StageControl& control = {});
 
 // ---- The quadrupedal pipeline (§11, §13): the bipedal Explore and Organize
 // stages for each pair, then Explore Trunk Space, the trunk constraint, Find
@@ -116,7 +117,8 @@ TrunkMatch ResolveTrunkMatch(const QuadSpec& spec, const ConstrainedSpace& hind_
 // Explore Trunk Space for a quadruped (FAILED_PRECONDITION naming "model" when
 // it has no trunk).
 absl::Status RunExploreTrunkStage(const Model& model, const LimbSpace& hind, const LimbSpace& fore,
-                                  const TrunkSamplingParams& params, TrunkSpace* out);
+                                  const TrunkSamplingParams& params, TrunkSpace* out,
+                                  const StageControl& control = {});
 
 // With `list_cache`, the fore lists an earlier run stored under `list_key`
 // are reused and this run's are stored back; the caller's key must cover
@@ -138,7 +140,8 @@ struct QuadAnimationResult {
 absl::StatusOr<QuadAnimationResult> RunAnimateQuadStage(const Model& model, const LimbSpace& hind,
                                                         const ConstrainedSpace& hind_cs, const LimbSpace& fore,
                                                         const ConstrainedSpace& fore_cs, const TrunkSpace& trunk,
-                                                        const QuadPathResult& path, const QuadSpec& spec);
+                                                        const QuadPathResult& path, const QuadSpec& spec,
+                                                        const StageControl& control = {});
 
 }  // namespace gaga
 

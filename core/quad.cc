@@ -379,6 +379,7 @@ void QuadProblem::Prepare(const std::vector<uint64_t>& pop) const {
       w.H = rlu ? ListPose(w.hind, t_fore_rlu_, rlu_on_grid_) : ListPose(w.hind, t_fore_rd_, rd_on_grid_);
     }
     auto run = [&](int64_t u) {
+      if (CancelRaised()) return;  // the flag never falls again: the check after the loop sees it
       const Pending& w = pending_[u / parts];
       const size_t part = static_cast<size_t>(u % parts);
       std::vector<uint32_t>& items = pending_items_[u];
@@ -395,6 +396,10 @@ void QuadProblem::Prepare(const std::vector<uint64_t>& pop) const {
       pool_->Run(m * parts, run);
     } else {
       for (int64_t u = 0; u < m * parts; ++u) run(u);
+    }
+    if (CancelRaised()) {  // some lists may be missing: memoise none of them
+      interrupted_ = true;
+      return;
     }
     std::vector<uint32_t>& all = rlu ? rlu_items_ : rd_items_;
     for (int64_t i = 0; i < m; ++i) {
@@ -443,6 +448,7 @@ void QuadProblem::Prepare(const std::vector<uint64_t>& pop) const {
     if (!rd_memo_.Find(key)) pending_.push_back({key, -1, st.hind});
   }
   compute(false);
+  if (interrupted_) return;
   // Phase 2: the RLU lists their fore RDs select.
   pending_.clear();
   for (size_t i = 0; i < pop.size(); ++i) {
@@ -546,6 +552,10 @@ double QuadProblem::PreparedFitness(uint64_t c, const Step& st) const {
 void QuadProblem::EvaluatePopulation(const std::vector<uint64_t>& pop, std::vector<double>* fit) const {
   Prepare(pop);
   fit->resize(pop.size());
+  if (interrupted_) {  // cancelled: the lists are incomplete, and the result is discarded
+    std::fill(fit->begin(), fit->end(), 0.0);
+    return;
+  }
   constexpr int64_t kChunk = 128;
   const int64_t n = static_cast<int64_t>(pop.size()), chunks = (n + kChunk - 1) / kChunk;
   auto run = [&](int64_t k) {

@@ -10,6 +10,7 @@
 #define GAGA_CORE_QUAD_H_
 
 #include <array>
+#include <atomic>
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -34,6 +35,13 @@ struct QuadProblemParams {
   double ipsilateral_phase = 0.5;    // p in [0, 1)
   TrunkMatch match;                  // the trunk rule of the candidate lists
   int threads = 1;                   // for Prepare's list computations (results do not depend on it)
+  // Optional cancel flag (not owned; must outlive the problem), polled per
+  // list while Prepare computes lists (a list takes 0.1-1 ms, a first
+  // population's lists can take seconds). Once it is raised, Prepare stops,
+  // memoises nothing more and EvaluatePopulation scores every candidate 0:
+  // the GA then returns CANCELLED at its next iteration, and the problem's
+  // results are not to be used.
+  const std::atomic<bool>* cancelled = nullptr;
   // The pose grid of the lists between key events. When the hind body pose
   // a list is for lies strictly between two key poses (it depends on both the
   // RD and the RLU), it is rounded to the nearest node of a grid whose cells
@@ -214,6 +222,8 @@ class QuadProblem {
   mutable std::vector<Step> prepared_;  // (the last Prepare's pop) each candidate's decoding
   mutable std::vector<std::vector<uint32_t>> pending_items_;
   mutable bool rd_all_tried_ = false;  // Prepare's first call considered computing every RD list
+  mutable bool interrupted_ = false;  // params_.cancelled was raised while Prepare computed lists (caller's thread)
+  bool CancelRaised() const { return params_.cancelled && params_.cancelled->load(std::memory_order_relaxed); }
   mutable std::unique_ptr<internal::WorkerPool> pool_;  // made by the first Prepare with threads > 1
 };
 

@@ -49,14 +49,16 @@ Transform TrunkTransform(const Trunk& trunk, const Vec3& p_HF0, double u, double
 }
 
 absl::Status ExploreTrunk(const Trunk& trunk, double hind_height_cm, double fore_height_cm,
-                          const TrunkSamplingParams& params, TrunkSpace* out) {
+                          const TrunkSamplingParams& params, TrunkSpace* out, const StageControl& control) {
   if (params.mediolateral_samples < 1 || params.mediolateral_samples > 201) {
     return absl::InvalidArgumentError("quad.trunk_samples.mediolateral: must be in [1, 201]");
   }
   if (params.dorsoventral_samples < 1 || params.dorsoventral_samples > 201) {
     return absl::InvalidArgumentError("quad.trunk_samples.dorsoventral: must be in [1, 201]");
   }
-  if (trunk.vertebra_count < 1) return absl::InvalidArgumentError("trunk.vertebra_count: must be >= 1");
+  if (trunk.vertebra_count < 1 || trunk.vertebra_count > kMaxVertebrae) {
+    return absl::InvalidArgumentError(absl::StrCat("trunk.vertebra_count: must be in [1, ", kMaxVertebrae, "]"));
+  }
   const double dh = fore_height_cm - hind_height_cm;
   if (!(trunk.length_cm > std::fabs(dh))) {
     return absl::InvalidArgumentError(absl::StrCat("trunk.length_cm: ", trunk.length_cm,
@@ -72,11 +74,13 @@ absl::Status ExploreTrunk(const Trunk& trunk, double hind_height_cm, double fore
   t.ml_value = NormalisedGrid(t.ml_samples);
   t.dv_value = NormalisedGrid(t.dv_samples);
   t.X_HF.reserve(t.size());
-  for (double u : t.ml_value) {
+  for (size_t i = 0; i < t.ml_value.size(); ++i) {
     for (double w : t.dv_value) {
-      t.X_HF.push_back(TrunkTransform(trunk, t.p_HF0_cm, u, w));
+      if (control.IsCancelled()) return absl::CancelledError("explore trunk: cancelled");
+      t.X_HF.push_back(TrunkTransform(trunk, t.p_HF0_cm, t.ml_value[i], w));
       t.max_reach_cm = std::max(t.max_reach_cm, Norm(t.X_HF.back().p));
     }
+    if (control.on_progress) control.on_progress(static_cast<double>(i + 1) / static_cast<double>(t.ml_value.size()));
   }
   *out = std::move(t);
   return absl::OkStatus();
@@ -425,8 +429,14 @@ absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace&
   };
   std::stable_sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) { return bend(a) < bend(b); });
   std::vector<uint8_t> keep_h(nh, 0);
+  // Per hind sample up to trunk.size() (40,401) queries: the flag is polled
+  // per sample, not only per chunk.
   ParallelFor(threads, nh, 64, control, &cancelled, [&](int64_t begin, int64_t end) {
     for (int64_t i = begin; i < end; ++i) {
+      if (control.IsCancelled()) {
+        cancelled = true;
+        return;
+      }
       const Transform X_h = BodyPose(hind, hind_cs, hind_cs.samples[i]);
       for (uint32_t s : order) {
         const Transform X = X_h * trunk.X_HF[s];
@@ -441,6 +451,7 @@ absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace&
     }
     progress(end - begin);
   });
+  if (cancelled || control.IsCancelled()) return absl::CancelledError("trunk constraint cancelled");
   // Fore: each kept hind sample's predictions mark the fore samples they
   // match, in rounds over the trunk samples (least bent first); between
   // rounds the index is rebuilt over the fore samples not yet reached, so a
@@ -489,6 +500,10 @@ absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace&
     const int64_t s1 = std::min<int64_t>(trunk.size(), s0 + round);
     ParallelFor(threads, static_cast<int64_t>(kept_h.size()), 64, control, &cancelled, [&](int64_t begin, int64_t end) {
       for (int64_t k = begin; k < end; ++k) {
+        if (control.IsCancelled()) {
+          cancelled = true;
+          return;
+        }
         for (int64_t s = s0; s < s1; ++s) {
           const Transform X = X_h[k] * trunk.X_HF[order[s]];
           open_index.ForEachMatch(X, box, tol, [&](const PoseIndex::Entry& e) {

@@ -57,9 +57,11 @@ struct TrunkSpace {
 // Samples the trunk ROM. hind/fore_height_cm are the two neutral root
 // heights. Fails with INVALID_ARGUMENT naming quad.trunk_samples.* or the
 // model's trunk field when the counts are < 1 or > 201, the trunk is shorter
-// than the height difference of the roots, or has no vertebrae.
+// than the height difference of the roots, or has no vertebrae or more than
+// kMaxVertebrae; CANCELLED when control.cancelled is raised (polled every
+// trunk sample: vertebra_count transform products). Progress per ML row.
 absl::Status ExploreTrunk(const Trunk& trunk, double hind_height_cm, double fore_height_cm,
-                          const TrunkSamplingParams& params, TrunkSpace* out);
+                          const TrunkSamplingParams& params, TrunkSpace* out, const StageControl& control = {});
 
 // X_HF of a trunk bent by normalised amounts (u, w) (see TrunkSpace).
 Transform TrunkTransform(const Trunk& trunk, const Vec3& p_HF0_cm, double u, double w);

@@ -300,7 +300,10 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
     if (options.on_stage) options.on_stage("explore_trunk", 0.0);
     absl::Status s = CachedStage(
         options, "trunk", trunk_key, "", [&](std::string_view b) { return DecodeTrunkSpace(b, &trunk); },
-        [&] { return RunExploreTrunkStage(model, *space[0], *space[1], spec.trunk_sampling, &trunk); },
+        [&] {
+          return RunExploreTrunkStage(model, *space[0], *space[1], spec.trunk_sampling, &trunk,
+                                      stage_control("explore_trunk"));
+        },
         [&] { return EncodeTrunkSpace(trunk); }, &cached);
     if (!s.ok()) return s;
     AddStage(&r, "explore_trunk", clock.Lap(), cached);
@@ -360,7 +363,7 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
   if (options.on_stage) options.on_stage("animate", 0.0);
   if (options.control.IsCancelled()) return absl::CancelledError("animate: cancelled");
   absl::StatusOr<QuadAnimationResult> anim =
-      RunAnimateQuadStage(model, *space[0], pruned[0], *space[1], pruned[1], trunk, *path, spec);
+      RunAnimateQuadStage(model, *space[0], pruned[0], *space[1], pruned[1], trunk, *path, spec, options.control);
   if (!anim.ok()) return anim.status();
   const QuadAnimation& qa = anim->animation;
   const Trackway pes = ComputeTrackway(qa.hind);
@@ -526,7 +529,7 @@ absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& optio
 
   if (options.on_stage) options.on_stage("animate", 0.0);
   if (options.control.IsCancelled()) return absl::CancelledError("animate: cancelled");
-  absl::StatusOr<AnimationResult> anim = RunAnimateStage(limb, space, cs, *path, job.biped.animate);
+  absl::StatusOr<AnimationResult> anim = RunAnimateStage(limb, space, cs, *path, job.biped.animate, options.control);
   if (!anim.ok()) return anim.status();
   const Trackway tw = ComputeTrackway(anim->animation);
   const double t_anim = clock.Lap();
