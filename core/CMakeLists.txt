@@ -17,6 +17,7 @@ add_library(gaga_core
   model_ops.cc
   refine.cc
   study_stats.cc
+  estimate.cc
 )
 target_include_directories(gaga_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(gaga_core
