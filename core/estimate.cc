@@ -135,11 +135,12 @@ const StageEstimate* JobEstimate::Peak() const {
   return best;
 }
 
-JobEstimate EstimateBipedJob(const Limb& limb, const BipedSpec& spec, bool explore_only, const RefineSpec* refine) {
+JobEstimate EstimateBipedJob(const Limb& limb, const BipedSpec& spec, bool explore_only, const RefineSpec* refine,
+                             const ConstrainedCounts* organized) {
   JobEstimate e;
   const SpaceEstimate s = EstimateLimbSpace(limb, spec.sampling);
   e.spaces.push_back(s);
-  const double n = Samples(s), m = kConstrainedFraction * n;
+  const double n = Samples(s), m = organized ? organized->hind : 0;
   const std::string ef = s.Field();
   // The output and its encoded copy while the stage cache stores it.
   e.stages.push_back(MakeStage("explore", {{ef, 2 * s.space_bytes + s.table_bytes, n, "samples"}}));
@@ -163,13 +164,13 @@ JobEstimate EstimateBipedJob(const Limb& limb, const BipedSpec& spec, bool explo
   return e;
 }
 
-JobEstimate EstimateQuadJob(const Model& model, const QuadSpec& spec) {
+JobEstimate EstimateQuadJob(const Model& model, const QuadSpec& spec, const ConstrainedCounts* organized) {
   JobEstimate e;
   const SpaceEstimate h = EstimateLimbSpace(model.hind, spec.sampling);
   const SpaceEstimate f = EstimateLimbSpace(*model.fore, spec.sampling);
   e.spaces = {h, f};
   const double nh = Samples(h), nf = Samples(f);
-  const double mh = kConstrainedFraction * nh, mf = kConstrainedFraction * nf;
+  const double mh = organized ? organized->hind : 0, mf = organized ? organized->fore : 0;
   const std::string hf = h.Field(), ff = f.Field();
   auto hind_live = [&](double extra) { return Term{hf, h.space_bytes + extra, nh, "samples"}; };
   auto fore_live = [&](double extra) { return Term{ff, f.space_bytes + extra, nf, "samples"}; };

@@ -14,9 +14,12 @@
 //   organize      at most 32 per explored sample of scratch (box-ordered
 //                 entries and queries) plus 32 per constrained sample, with
 //                 constrained <= explored (a bound);
-//   later stages  constrained samples estimated as kConstrainedFraction of the
-//                 explored ones (an assumption, not a bound: the shipped models
-//                 keep under a tenth at 5 to 15 deg; the test checks it);
+//   later stages  scale with the constrained counts, which only Organize
+//                 finds (the shipped limbs keep 1% to 34% of their samples):
+//                 before it they count 0 (the estimate at submit is then a
+//                 lower bound for these stages), after it the actual counts
+//                 (ConstrainedCounts), so a job can be checked again once its
+//                 spaces are organized;
 //   explore_trunk 96 per trunk sample;
 //   trunk constraint  about 374 per fore and 125 per hind constrained sample
 //                 (pose indexes, poses, flags, the pruned spaces) plus up to
@@ -49,8 +52,11 @@
 
 namespace gaga {
 
-// The fraction of explored samples assumed constrained downstream of Organize.
-inline constexpr double kConstrainedFraction = 0.25;
+// The constrained counts Organize found (hind, or the biped's limb, and
+// fore), for the stages after it.
+struct ConstrainedCounts {
+  double hind = 0, fore = 0;
+};
 
 // One space Explore Space would build.
 struct SpaceEstimate {
@@ -95,11 +101,13 @@ struct JobEstimate {
 // A bipedal job on `limb` (the spec's limb of the model after its §12
 // operations): explore, then (unless explore_only) organize, find path,
 // refine when `refine` is given, and animate.
-JobEstimate EstimateBipedJob(const Limb& limb, const BipedSpec& spec, bool explore_only, const RefineSpec* refine);
+// `organized`: the constrained count once known (nullptr: before Organize).
+JobEstimate EstimateBipedJob(const Limb& limb, const BipedSpec& spec, bool explore_only, const RefineSpec* refine,
+                             const ConstrainedCounts* organized = nullptr);
 
 // A quadrupedal job: both pairs, the trunk and the quad stages. Requires
 // model.fore and model.trunk.
-JobEstimate EstimateQuadJob(const Model& model, const QuadSpec& spec);
+JobEstimate EstimateQuadJob(const Model& model, const QuadSpec& spec, const ConstrainedCounts* organized = nullptr);
 
 }  // namespace gaga
 

@@ -155,9 +155,12 @@ absl::StatusOr<v1::Job> JobManager::Submit(const v1::SubmitJobRequest& request) 
     if (*existing) return Get((*existing)->id);
   }
   if (IsStudySpec(request.spec())) {  // a study: its plan validates every sweep point (server/study.h)
-    if (absl::StatusOr<StudyPlan> plan = PlanStudy(request.spec(), options_.models); !plan.ok()) return plan.status();
+    if (absl::StatusOr<StudyPlan> plan = PlanStudy(request.spec(), options_.models, true, options_.job_limits);
+        !plan.ok()) {
+      return plan.status();
+    }
   } else if (absl::StatusOr<ResolvedJob> resolved =
-                 ResolveJobSpec(request.spec(), /*allow_model_paths=*/false, options_.models);
+                 ResolveJobSpec(request.spec(), /*allow_model_paths=*/false, options_.models, options_.job_limits);
              !resolved.ok()) {
     return resolved.status();
   }
@@ -241,7 +244,8 @@ void JobManager::RunOne(const std::string& id) {
   spdlog::info("running");
   const bool study = IsStudySpec(spec);
   absl::StatusOr<ResolvedJob> resolved =
-      study ? absl::StatusOr<ResolvedJob>(ResolvedJob()) : ResolveJobSpec(spec, false, options_.models);
+      study ? absl::StatusOr<ResolvedJob>(ResolvedJob())
+            : ResolveJobSpec(spec, false, options_.models, options_.job_limits);
   absl::StatusOr<JobOutput> out = absl::UnknownError("not run");
   if (study) {
     out = RunStudy(id, a);  // server/study_runner.cc

@@ -77,6 +77,9 @@ struct JobManagerOptions {
   Executor* executor = nullptr;
   // The owned LocalExecutor's in-memory space budget (0: DefaultSpaceMemoryBytes()).
   size_t memory_cache_bytes = 0;
+  // Per job: a spec whose estimate exceeds them is refused at submit
+  // (RESOURCE_EXHAUSTED naming the field), and fails so at run time.
+  JobLimits job_limits;
 };
 
 class JobManager {

@@ -291,6 +291,9 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
     (k == 0 ? r.mutable_organize() : qr->mutable_fore_organize())->set_cache_key(organize_key[k]);
     AddStage(&r, organize_stage[k], t, cached);
   }
+  const ConstrainedCounts counts{static_cast<double>(organized[0].ConstrainedCount()),
+                                 static_cast<double>(organized[1].ConstrainedCount())};
+  if (absl::Status s = CheckOrganizedJobLimits(job, counts); !s.ok()) return s;
   // Explore Trunk Space.
   TrunkSpace trunk;
   const std::string trunk_key = Sha256Hex(CanonicalTrunkInputs(*model.trunk, space[0]->hip_height_cm,
@@ -513,6 +516,8 @@ absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& optio
   FillOrganize(space, cs, t_organize, r.mutable_organize());
   r.mutable_organize()->set_cache_key(organize_key);
   AddStage(&r, "organize", t_organize, organize_cached);
+  const ConstrainedCounts organized{static_cast<double>(cs.ConstrainedCount()), 0};
+  if (absl::Status s = CheckOrganizedJobLimits(job, organized); !s.ok()) return s;
 
   absl::StatusOr<PathResult> path = RunFindPathStage(space, cs, job.biped.find_path, stage_control("find_path"));
   if (!path.ok()) return path.status();

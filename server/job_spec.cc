@@ -3,8 +3,11 @@
 #include <cmath>
 #include <regex>
 
+#include <unistd.h>
+
 #include "absl/strings/cord.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "google/protobuf/util/json_util.h"
 #include "server/job_options.h"
@@ -196,7 +199,7 @@ void ResolveQuad(const v1::JobSpec& spec, ResolvedJob* job, std::vector<v1::Fiel
 }
 
 absl::StatusOr<ResolvedJob> ResolveJobSpec(const v1::JobSpec& spec, bool allow_model_paths,
-                                           const ModelRegistry* models) {
+                                           const ModelRegistry* models, const JobLimits& limits) {
   std::vector<v1::FieldViolation> violations;
   ResolvedJob job;
   if (spec.limb().empty() || spec.limb() == "hind") {
@@ -257,7 +260,74 @@ absl::StatusOr<ResolvedJob> ResolveJobSpec(const v1::JobSpec& spec, bool allow_m
   // resolves through here: run, the job manager, studies and Slurm tasks).
   ApplyJobOptions(spec, &job, &violations);
   if (!violations.empty()) return InvalidArgumentWithViolations(violations);
+  job.limits = limits;
+  if (absl::Status s = CheckJobLimits(job, limits); !s.ok()) return s;
   return job;
+}
+
+uint64_t DefaultMaxJobMemoryBytes() {
+  const long pages = sysconf(_SC_PHYS_PAGES), page = sysconf(_SC_PAGE_SIZE);
+  if (pages <= 0 || page <= 0) return uint64_t{4} << 30;
+  return static_cast<uint64_t>(pages) * static_cast<uint64_t>(page) / 2;
+}
+
+uint64_t JobLimits::MaxJobMemoryBytes() const {
+  return max_job_memory_bytes > 0 ? max_job_memory_bytes : DefaultMaxJobMemoryBytes();
+}
+
+JobEstimate EstimateResolvedJob(const ResolvedJob& job, const ConstrainedCounts* organized) {
+  if (job.is_quad) return EstimateQuadJob(job.model, job.quad, organized);
+  absl::StatusOr<const Limb*> limb = job.model.GetLimb(job.limb);
+  if (!limb.ok()) return {};
+  return EstimateBipedJob(**limb, job.biped, job.explore_only, job.refine ? &*job.refine : nullptr, organized);
+}
+
+namespace {
+
+// "about 4.1e+09", or "over 4.6e+18" for a saturated count.
+std::string FormatCount(double count) {
+  if (count >= static_cast<double>(kSampleCountCap)) return absl::StrFormat("over %.2g", count);
+  return count < 1e6 ? absl::StrFormat("about %.0f", count) : absl::StrFormat("about %.2g", count);
+}
+
+std::string FormatBytes(double bytes) {
+  if (bytes >= double(1 << 30)) return absl::StrFormat("%.1f GiB", bytes / double(1 << 30));
+  return absl::StrFormat("%.0f MiB", std::ceil(bytes / double(1 << 20)));
+}
+
+absl::Status LimitError(const std::string& field, const std::string& description) {
+  absl::Status s = InvalidArgumentWithViolations({Violation(field, description)});
+  absl::Status out = absl::ResourceExhaustedError(s.message());
+  if (auto payload = s.GetPayload(kFieldViolationsUrl)) out.SetPayload(kFieldViolationsUrl, *payload);
+  return out;
+}
+
+absl::Status CheckEstimate(const JobEstimate& estimate, const JobLimits& limits) {
+  for (const StageEstimate& st : estimate.stages) {
+    if (st.count_what == "samples" && st.count > static_cast<double>(kMaxLimbSamples)) {
+      return LimitError(st.field, absl::StrCat(FormatCount(st.count), " samples at stage ", st.stage,
+                                               ", more than the ", kMaxLimbSamples,
+                                               " one exploration may have; use a coarser resolution"));
+    }
+  }
+  const StageEstimate* peak = estimate.Peak();
+  const uint64_t limit = limits.MaxJobMemoryBytes();
+  if (!peak || !(peak->bytes > static_cast<double>(limit))) return absl::OkStatus();
+  return LimitError(peak->field,
+                    absl::StrCat(FormatCount(peak->count), " ", peak->count_what, " need ",
+                                 FormatBytes(peak->bytes), " at stage ", peak->stage, "; the limit is ",
+                                 FormatBytes(static_cast<double>(limit)), " (--max-job-memory-mb ", limit >> 20,
+                                 ")"));
+}
+
+}  // namespace
+
+absl::Status CheckJobLimits(const ResolvedJob& job, const JobLimits& limits) {
+  return CheckEstimate(EstimateResolvedJob(job), limits);
+}
+
+absl::Status CheckOrganizedJobLimits(const ResolvedJob& job, const ConstrainedCounts& organized) {
+  return CheckEstimate(EstimateResolvedJob(job, &organized), job.limits);
 }
 
 }  // namespace gaga

@@ -70,7 +70,8 @@ int PrintStatus(const absl::Status& s, int code) {
   return code;
 }
 
-int Run(const std::string& spec_path, const std::string& out_dir, int threads, bool summary, const std::string& db) {
+int Run(const std::string& spec_path, const std::string& out_dir, int threads, bool summary, const std::string& db,
+        const gaga::JobLimits& limits) {
   std::stringstream ss;
   if (spec_path == "-") {
     ss << std::cin.rdbuf();
@@ -101,7 +102,7 @@ int Run(const std::string& spec_path, const std::string& out_dir, int threads, b
               << " is a study spec (it has \"base\"); studies run on a server: gaga study run " << spec_path << "\n";
     return kExitUsage;
   }
-  absl::StatusOr<gaga::ResolvedJob> job = gaga::ResolveJobSpec(*spec, /*allow_model_paths=*/true, &registry);
+  absl::StatusOr<gaga::ResolvedJob> job = gaga::ResolveJobSpec(*spec, /*allow_model_paths=*/true, &registry, limits);
   if (!job.ok()) return PrintStatus(job.status(), kExitUsage);
   absl::StatusOr<gaga::JobOutput> output = gaga::RunJob(*job, {threads, {}, cache.get()});
   if (!output.ok()) return PrintStatus(output.status(), kExitFailed);
@@ -260,6 +261,7 @@ struct ServeFlags {
   int max_queue = 256;
   int64_t cache_max_mb = 8192;
   int64_t memory_cache_mb = 0;
+  int64_t max_job_memory_mb = 0;
   int http_threads = 2;
   int64_t max_body_kb = 1024;
   std::string tls_cert;
@@ -391,6 +393,7 @@ int Serve(const ServeFlags& f) {
   jm.max_queue = f.max_queue;
   jm.models = &models;
   jm.memory_cache_bytes = static_cast<size_t>(f.memory_cache_mb) << 20;
+  jm.job_limits.max_job_memory_bytes = static_cast<uint64_t>(f.max_job_memory_mb) << 20;
   auto jobs = gaga::JobManager::Create(store->get(), cache->get(), jm);
   if (!jobs.ok()) return PrintStatus(jobs.status(), kExitFailed);
 
@@ -461,6 +464,11 @@ int main(int argc, char** argv) {
   run->add_option("--threads", threads, "Worker threads (0 = all cores)")->check(CLI::Range(0, 1024));
   run->add_flag("--summary", summary, "Print a short summary instead of the result JSON");
   run->add_option("--db", db_path, "SQLite file for the stage cache (explored and constrained spaces)");
+  int64_t run_max_job_memory_mb = 0;
+  constexpr const char* kMaxJobMemoryHelp =
+      "Largest memory one job may need by its estimate, MiB; larger jobs are refused (0 = half of RAM)";
+  run->add_option("--max-job-memory-mb", run_max_job_memory_mb, kMaxJobMemoryHelp)
+      ->check(CLI::Range(int64_t{0}, int64_t{1} << 40));
   CLI::App* stand = app.add_subcommand("stand-model", "Derive world_from_root so each limb stands (§3)");
   stand->add_option("file", model_file, "Model file")->required();
   stand->add_option("--lateral", axis, "Root-frame lateral axis (x, y or z)")->required();
@@ -523,6 +531,9 @@ int main(int argc, char** argv) {
   task->add_option("--threads", task_flags.threads, "Worker threads (0 = all cores)")
       ->envname("SLURM_CPUS_PER_TASK")
       ->check(CLI::Range(0, 1024));
+  serve->add_option("--max-job-memory-mb", serve_flags.max_job_memory_mb, kMaxJobMemoryHelp)
+      ->check(CLI::Range(int64_t{0}, int64_t{1} << 40))
+      ->capture_default_str();
   serve->add_option("--http-threads", serve_flags.http_threads, "Threads serving REST and static files")
       ->check(CLI::Range(1, 256))
       ->capture_default_str();
@@ -585,7 +596,10 @@ int main(int argc, char** argv) {
   spdlog::set_default_logger(spdlog::stderr_color_mt("gaga"));
   gaga::InstallJobLogPattern();
   spdlog::set_level(spdlog::level::warn);
-  if (*run) return Run(spec_path, out_dir, threads, summary, db_path);
+  if (*run) {
+    return Run(spec_path, out_dir, threads, summary, db_path,
+               {static_cast<uint64_t>(run_max_job_memory_mb) << 20});
+  }
   if (*stand) return StandModel(model_file, axis, sprawl);
   if (*backup) return Backup(backup_db, backup_to, backup_pages);
   if (*task) return Task(task_flags);

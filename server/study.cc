@@ -106,7 +106,8 @@ std::string UnitForFdof(const Fdof& f) { return ComputeExcursion(f).translationa
 
 std::string StudyChildId(const std::string& study_id, int index) { return absl::StrFormat("%s-%05d", study_id, index); }
 
-absl::StatusOr<StudyPlan> PlanStudy(const v1::JobSpec& spec, const ModelRegistry* models, bool validate_children) {
+absl::StatusOr<StudyPlan> PlanStudy(const v1::JobSpec& spec, const ModelRegistry* models, bool validate_children,
+                                    const JobLimits& limits) {
   std::vector<v1::FieldViolation> v;
   StudyPlan plan;
   for (const std::string& f : JobFieldsSet(spec)) {
@@ -207,7 +208,7 @@ absl::StatusOr<StudyPlan> PlanStudy(const v1::JobSpec& spec, const ModelRegistry
     } else {
       model_names.insert(child->model());
       if (validate_children) {
-        absl::StatusOr<ResolvedJob> r = ResolveJobSpec(*child, /*allow_model_paths=*/false, models);
+        absl::StatusOr<ResolvedJob> r = ResolveJobSpec(*child, /*allow_model_paths=*/false, models, limits);
         if (!r.ok()) {
           std::vector<v1::FieldViolation> cvs = ViolationsFromStatus(r.status());
           if (cvs.empty()) cvs.push_back(Violation("model", std::string(r.status().message())));

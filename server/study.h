@@ -40,6 +40,7 @@
 #include "absl/status/statusor.h"
 #include "gaga/v1/job.pb.h"
 #include "google/protobuf/struct.pb.h"
+#include "server/job_spec.h"
 #include "server/model_registry.h"
 
 namespace gaga {
@@ -83,8 +84,9 @@ struct StudyPlan {
 // problems at once, as INVALID_ARGUMENT with field violations.
 // `validate_children` false skips the per-point validation (a restart re-plans
 // a study that was validated at submit).
+// Each child is resolved with `limits` (a point over them is refused).
 absl::StatusOr<StudyPlan> PlanStudy(const v1::JobSpec& spec, const ModelRegistry* models,
-                                    bool validate_children = true);
+                                    bool validate_children = true, const JobLimits& limits = {});
 
 std::string StudyChildId(const std::string& study_id, int index);
 

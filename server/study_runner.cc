@@ -200,7 +200,7 @@ absl::Status JobManager::RunChildrenAsBatch(const std::string& id, const std::sh
   std::deque<ResolvedJob> resolved;  // stable addresses for the requests
   std::vector<TaskRequest> requests;
   for (auto& [cid, spec] : specs) {
-    absl::StatusOr<ResolvedJob> r = ResolveJobSpec(spec, false, options_.models);
+    absl::StatusOr<ResolvedJob> r = ResolveJobSpec(spec, false, options_.models, options_.job_limits);
     if (!r.ok()) {
       end(cid, r.status(), "");
       continue;

@@ -69,9 +69,9 @@ TEST(EstimateLimbSpace, BytesMatchTheExploredContainers) {
   }
 }
 
-// Organize: the constrained space's containers fit the organize bound, and
-// the fraction kept is within the estimate's assumption for later stages.
-TEST(EstimateBipedJob, OrganizeBoundAndConstrainedFractionHold) {
+// Organize: the constrained space's containers fit the organize bound; once
+// the constrained count is known, the later stages count it.
+TEST(EstimateBipedJob, OrganizeBoundHoldsAndLaterStagesCountTheConstrainedSpace) {
   const Limb limb = SyntheticHindlimb();
   for (double r : {10.0, 6.0}) {
     BipedSpec spec;
@@ -83,10 +83,14 @@ TEST(EstimateBipedJob, OrganizeBoundAndConstrainedFractionHold) {
     ConstrainedSpace cs;
     ASSERT_TRUE(RunExploreStage(limb, spec.sampling, 2, {}, &space).ok());
     ASSERT_TRUE(RunOrganizeStage(limb, space, spec.organize, 2, {}, &cs).ok());
-    EXPECT_LE(MeasuredBytes(space) + MeasuredBytes(cs), e.stages[1].bytes);
-    const double fraction = static_cast<double>(cs.ConstrainedCount()) / static_cast<double>(space.size());
-    EXPECT_LE(fraction, kConstrainedFraction) << r;
-    EXPECT_GT(fraction, 0);
+    const double measured = MeasuredBytes(space) + MeasuredBytes(cs);
+    EXPECT_LE(measured, e.stages[1].bytes);
+    EXPECT_LE(e.stages[1].bytes, 4 * measured);  // the bound assumes every sample constrained
+    const ConstrainedCounts counts{static_cast<double>(cs.ConstrainedCount()), 0};
+    const JobEstimate after = EstimateBipedJob(limb, spec, false, nullptr, &counts);
+    ASSERT_EQ(after.stages[2].stage, "find_path");
+    EXPECT_GE(after.stages[2].bytes, measured);  // the space and the constrained space stay live
+    EXPECT_GT(after.stages[2].bytes, e.stages[2].bytes);
   }
 }
 

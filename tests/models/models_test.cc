@@ -11,7 +11,9 @@
 
 #include <gtest/gtest.h>
 
+#include "core/estimate.h"
 #include "core/explore.h"
+#include "core/pipeline.h"
 #include "core/kinematics.h"
 #include "google/protobuf/text_format.h"
 #include "server/model_io.h"
@@ -234,6 +236,55 @@ TEST(Models, SampleCountsAreOfTheOrderChapterIIIReports) {
       EXPECT_EQ(d->total, r.dissertation) << r.model;
     } else {
       EXPECT_LE(std::fabs(std::log10(ratio)), 1.0) << r.model;
+    }
+  }
+}
+
+}  // namespace
+}  // namespace gaga
+
+namespace gaga {
+namespace {
+
+// The job estimate's Organize bound (core/estimate.h) holds for every
+// shipped limb at a few coarse resolutions: the explored and constrained
+// spaces' containers fit it. The fore pair organized as a quadrupedal job
+// sets its step length. The constrained fractions are printed.
+TEST(Models, TheOrganizeEstimateBoundsEveryShippedLimb) {
+  for (const char* name : kModels) {
+    absl::StatusOr<Model> m = LoadModel(name);
+    ASSERT_TRUE(m.ok()) << m.status();
+    for (double r : {15.0, 10.0, 7.0}) {
+      QuadSpec spec;
+      spec.sampling = {r, 5.0};
+      absl::StatusOr<OrganizeParams> hind = ResolveOrganizeParams(m->hind, spec.sampling, spec.hind_organize);
+      ASSERT_TRUE(hind.ok()) << hind.status();
+      for (const auto& [kind, limb] : Limbs(*m)) {
+        const OrganizeSpec organize = kind == LimbKind::kHind ? spec.hind_organize : ResolveForeOrganizeSpec(spec, *hind);
+        LimbSpace space;
+        ConstrainedSpace cs;
+        ASSERT_TRUE(RunExploreStage(*limb, spec.sampling, 2, {}, &space).ok());
+        const absl::Status s = RunOrganizeStage(*limb, space, organize, 2, {}, &cs);
+        if (!s.ok()) {  // too coarse for this limb to organize: nothing downstream
+          std::printf("%s %s at %g deg: %s\n", name, std::string(LimbKindName(kind)).c_str(), r,
+                      std::string(s.message()).c_str());
+          continue;
+        }
+        const double fraction = static_cast<double>(cs.ConstrainedCount()) / static_cast<double>(space.size());
+        std::printf("%s %s at %g deg: %lld explored, %lld constrained (%.4f)\n", name,
+                    std::string(LimbKindName(kind)).c_str(), r, static_cast<long long>(space.size()),
+                    static_cast<long long>(cs.ConstrainedCount()), fraction);
+        BipedSpec biped;
+        biped.sampling = spec.sampling;
+        biped.organize = organize;
+        const JobEstimate e = EstimateBipedJob(*limb, biped, false, nullptr);
+        ASSERT_EQ(e.stages[1].stage, "organize");
+        const double measured =
+            4.0 * static_cast<double>(space.positions_cm.capacity() + space.angles_rad.capacity() +
+                                      cs.samples.capacity() + cs.siblings.capacity() + cs.sibling_rms_rad.capacity() +
+                                      cs.back.capacity() + cs.slice_items.capacity());
+        EXPECT_LE(measured, e.stages[1].bytes) << name << " " << LimbKindName(kind) << " at " << r;
+      }
     }
   }
 }

@@ -64,3 +64,6 @@ target_compile_definitions(study_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gag
                            GAGA_CLIENT_BIN="$<TARGET_FILE:gaga>" GAGA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(study_test gaga-server gaga)
 gtest_discover_tests(study_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)
+# --max-job-memory-mb on submit (a real server), studies and `gaga-server run`.
+gaga_server_test(job_limits_test)
+add_dependencies(job_limits_test gaga-server)

@@ -138,5 +138,47 @@ TEST_F(ModelRegistryTest, AnInvalidUploadReportsEveryProblemWithItsLine) {
   EXPECT_EQ(registry.Resolve("two_bad").status().code(), absl::StatusCode::kNotFound);
 }
 
+// The dog with one value replaced (the first occurrence of `from`).
+std::string PoisonedDog(const std::string& from, const std::string& to, const std::string& name) {
+  std::string text = ReadSource("models/dog.textproto");
+  const size_t at = text.find(from);
+  EXPECT_NE(at, std::string::npos) << from;
+  text.replace(at, from.size(), to);
+  const size_t n = text.find("name: \"dog\"");
+  text.replace(n, 11, "name: \"" + name + "\"");
+  return text;
+}
+
+// Poison models are refused at upload with the field and its line, and one
+// stored by an older, laxer server fails the jobs that use it cleanly.
+TEST_F(ModelRegistryTest, PoisonModelsAreRefusedAndAStoredOneFailsCleanly) {
+  const ModelRegistry registry(store_.get());
+  struct Case {
+    std::string from, to, field;
+  };
+  const Case cases[] = {
+      {"vertebra_count: 19", "vertebra_count: 2000000000", "trunk.vertebra_count"},
+      {"length_cm: 80", "length_cm: 1e308", "trunk.length_cm"},
+      {"default_step_length_hip_heights: ", "default_step_length_hip_heights: inf #", "hind.default_step_length_hip_heights"},
+  };
+  for (const Case& c : cases) {
+    const absl::Status s = registry.Upload(Upload(PoisonedDog(c.from, c.to, "poison"))).status();
+    ASSERT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << c.to;
+    const std::vector<v1::FieldViolation> v = ViolationsFromStatus(s);
+    ASSERT_EQ(v.size(), 1u) << s;
+    EXPECT_EQ(v[0].field(), c.field) << s;
+    EXPECT_GT(v[0].line(), 0) << s;
+  }
+  // Stored as it was before the bounds: a job on it is refused, not run.
+  const std::string stored = PoisonedDog("vertebra_count: 19", "vertebra_count: 2000000000", "old_poison");
+  ASSERT_TRUE(store_->Insert({Sha256Hex(stored), "old_poison", "textproto", stored, 1}).ok());
+  EXPECT_EQ(registry.Resolve("old_poison").status().code(), absl::StatusCode::kFailedPrecondition);
+  absl::StatusOr<v1::JobSpec> spec = ParseJobSpecJson(R"({"model": "old_poison", "quad": {}})");
+  ASSERT_TRUE(spec.ok());
+  const absl::Status job = ResolveJobSpec(*spec, false, &registry).status();
+  EXPECT_EQ(job.code(), absl::StatusCode::kInvalidArgument) << job;
+  EXPECT_NE(job.message().find("trunk.vertebra_count"), std::string::npos) << job;
+}
+
 }  // namespace
 }  // namespace gaga
