@@ -292,6 +292,9 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
     (k == 0 ? r.mutable_organize() : qr->mutable_fore_organize())->set_cache_key(organize_key[k]);
     AddStage(&r, organize_stage[k], t, cached);
   }
+  const ConstrainedCounts counts{static_cast<double>(organized[0].ConstrainedCount()),
+                                 static_cast<double>(organized[1].ConstrainedCount())};
+  if (absl::Status s = CheckOrganizedJobLimits(job, counts); !s.ok()) return s;
   // Explore Trunk Space.
   TrunkSpace trunk;
   const std::string trunk_key = Sha256Hex(CanonicalTrunkInputs(*model.trunk, space[0]->hip_height_cm,
@@ -301,7 +304,10 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
     if (options.on_stage) options.on_stage("explore_trunk", 0.0);
     absl::Status s = CachedStage(
         options, "trunk", trunk_key, "", [&](std::string_view b) { return DecodeTrunkSpace(b, &trunk); },
-        [&] { return RunExploreTrunkStage(model, *space[0], *space[1], spec.trunk_sampling, &trunk); },
+        [&] {
+          return RunExploreTrunkStage(model, *space[0], *space[1], spec.trunk_sampling, &trunk,
+                                      stage_control("explore_trunk"));
+        },
         [&] { return EncodeTrunkSpace(trunk); }, &cached);
     if (!s.ok()) return s;
     AddStage(&r, "explore_trunk", clock.Lap(), cached);
@@ -361,7 +367,7 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
   if (options.on_stage) options.on_stage("animate", 0.0);
   if (options.control.IsCancelled()) return absl::CancelledError("animate: cancelled");
   absl::StatusOr<QuadAnimationResult> anim =
-      RunAnimateQuadStage(model, *space[0], pruned[0], *space[1], pruned[1], trunk, *path, spec);
+      RunAnimateQuadStage(model, *space[0], pruned[0], *space[1], pruned[1], trunk, *path, spec, options.control);
   if (!anim.ok()) return anim.status();
   const QuadAnimation& qa = anim->animation;
   const Trackway pes = ComputeTrackway(qa.hind);
@@ -515,6 +521,8 @@ absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& optio
   FillOrganize(space, cs, t_organize, r.mutable_organize());
   r.mutable_organize()->set_cache_key(organize_key);
   AddStage(&r, "organize", t_organize, organize_cached);
+  const ConstrainedCounts organized{static_cast<double>(cs.ConstrainedCount()), 0};
+  if (absl::Status s = CheckOrganizedJobLimits(job, organized); !s.ok()) return s;
 
   absl::StatusOr<PathResult> path = RunFindPathStage(space, cs, job.biped.find_path, stage_control("find_path"));
   if (!path.ok()) return path.status();
@@ -531,7 +539,7 @@ absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& optio
 
   if (options.on_stage) options.on_stage("animate", 0.0);
   if (options.control.IsCancelled()) return absl::CancelledError("animate: cancelled");
-  absl::StatusOr<AnimationResult> anim = RunAnimateStage(limb, space, cs, *path, job.biped.animate);
+  absl::StatusOr<AnimationResult> anim = RunAnimateStage(limb, space, cs, *path, job.biped.animate, options.control);
   if (!anim.ok()) return anim.status();
   const Trackway tw = ComputeTrackway(anim->animation);
   const double t_anim = clock.Lap();
