@@ -13,11 +13,10 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "google/protobuf/struct.pb.h"
-#include "google/protobuf/text_format.h"
 #include "google/protobuf/util/json_util.h"
 #include "server/job_log.h"
 #include "gaga/v1/service.pb.h"
-#include "server/model_io.h"
+#include "server/model_registry.h"
 #include "spdlog/spdlog.h"
 #include "storage/stage_cache.h"
 
@@ -307,32 +306,6 @@ void SlurmExecutor::Bump(const std::string& owner) {
   changed_.notify_all();
 }
 
-absl::StatusOr<v1::JobSpec> SlurmExecutor::SpecForSpool(const v1::JobSpec& spec, const ResolvedJob& job) {
-  if (!models_) return spec;
-  const std::vector<std::string> builtins = BuiltinModelNames();
-  if (std::find(builtins.begin(), builtins.end(), spec.model()) != builtins.end()) return spec;
-  absl::StatusOr<std::optional<StoredModel>> m = models_->FindByName(spec.model());
-  if (m.ok() && !m->has_value()) m = models_->FindBySha256(spec.model());
-  if (!m.ok()) return m.status();
-  if (!m->has_value()) return spec;  // a built-in by hash: the task resolves it as the server did
-  // The node loads the model from a file the spec names by path. Its `name`
-  // is set to the name the server resolved (the upload name), so the task's
-  // result and exports name the model as a local run's do.
-  ParsedModel parsed = ParseModel((*m)->content, (*m)->name, (*m)->format == "json" ? ModelFormat::kJson
-                                                                                    : ModelFormat::kTextProto);
-  if (!parsed.errors.empty()) return DiagnosticsToStatus(parsed.errors);
-  parsed.proto.set_name(job.model.name);
-  std::string text;
-  if (!google::protobuf::TextFormat::PrintToString(parsed.proto, &text)) {
-    return absl::InternalError(absl::StrCat("slurm: cannot write model '", job.model.name, "' for the spool"));
-  }
-  absl::StatusOr<fs::path> path = spool_->WriteModel(Sha256Hex(text), "textproto", text);
-  if (!path.ok()) return path.status();
-  v1::JobSpec out = spec;
-  out.set_model(path->string());
-  return out;
-}
-
 absl::Status SlurmExecutor::SubmitTasks(const std::string& owner, const std::vector<TaskRequest>& requests) {
   std::lock_guard submit(submit_mu_);
   std::vector<const TaskRequest*> fresh;
@@ -367,16 +340,13 @@ absl::Status SlurmExecutor::SubmitTasks(const std::string& owner, const std::vec
     std::vector<std::string> missing;  // stage keys in neither the cache nor the spool
   };
   std::vector<Prep> preps(fresh.size());
+  const ModelRegistry registry(models_);  // the server's: the job manager resolved the specs with it
   for (size_t i = 0; i < fresh.size(); ++i) {
     const TaskRequest& r = *fresh[i];
-    absl::StatusOr<v1::JobSpec> spec = SpecForSpool(r.spec, *r.job);
-    if (!spec.ok()) return spec.status();
-    if (absl::Status s = spool_->WriteTaskSpec(r.task_id, *spec); !s.ok()) {
-      return absl::UnavailableError(absl::StrCat("slurm-spool: ", s.message()));
-    }
-    if (cache_) {
-      absl::StatusOr<int> placed = PlaceStageBlobs(*cache_, *r.job, *spool_);
-      if (!placed.ok()) spdlog::warn("slurm: task {}: placing cached spaces: {}", r.task_id, placed.status().ToString());
+    absl::StatusOr<v1::JobSpec> written = WriteSpoolTask(*spool_, r.task_id, r.spec, *r.job, registry, cache_);
+    if (!written.ok()) {
+      if (written.status().code() != absl::StatusCode::kUnavailable) return written.status();
+      return absl::UnavailableError(absl::StrCat("slurm-spool: ", written.status().message()));
     }
     absl::StatusOr<JobStageKeys> keys = StageKeysForJob(*r.job);
     if (!keys.ok()) return keys.status();

@@ -5,9 +5,9 @@
 // server keeps the API, the job records and the stage cache.
 //
 // A task's life:
-//   1. The server writes tasks/<id>/spec.json (an uploaded model goes along as
-//      models/<sha256>.textproto, named as the server resolved it), places the cached stage outputs the task
-//      needs into blobs/ (PlaceStageBlobs), records the task (SlurmTaskStore,
+//   1. The server writes the task into the spool (WriteSpoolTask: spec.json,
+//      an uploaded model as models/<sha256>.textproto, the cached stage outputs
+//      the task needs into blobs/), records the task (SlurmTaskStore,
 //      before sbatch) and submits it: one `sbatch` for one job; one
 //      `sbatch --array=<indices>%<array-limit>` over a task list
 //      (arrays/<batch>.tasks) for many.
@@ -168,7 +168,6 @@ class SlurmExecutor : public Executor, public BatchExecutor {
   // One sbatch for `group` (tasks of one batch); sets their Slurm ids. Needs submit_mu_.
   absl::Status SubmitGroup(const std::vector<std::shared_ptr<TaskRec>>& group, const std::string& batch,
                            const std::vector<std::string>& depends_on, bool retry);
-  absl::StatusOr<v1::JobSpec> SpecForSpool(const v1::JobSpec& spec, const ResolvedJob& job);
   absl::Status Persist(const TaskRec& t);  // needs mu_
   void Bump(const std::string& owner);     // needs mu_
   void Reap(std::vector<std::shared_ptr<TaskRec>> lost);

@@ -15,8 +15,10 @@
 #include "core/pipeline.h"
 #include "core/stage_keys.h"
 #include "google/protobuf/struct.pb.h"
+#include "google/protobuf/text_format.h"
 #include "google/protobuf/util/json_util.h"
 #include "server/job_runner.h"
+#include "server/model_io.h"
 #include "spdlog/spdlog.h"
 #include "storage/stage_cache.h"
 
@@ -28,6 +30,8 @@ using google::protobuf::Struct;
 using google::protobuf::Value;
 
 constexpr char kBlobMagic[] = "GAGA-SPOOL-BLOB 1";
+constexpr char kSpooledModelDir[] = "models/";
+constexpr char kSpooledModelSuffix[] = ".textproto";
 constexpr size_t kMaxHeaderBytes = 4096;
 
 std::string HostName() {
@@ -111,6 +115,34 @@ absl::StatusOr<std::optional<std::string>> ReadFile(const fs::path& path) {
   }
   ::close(fd);
   return data;
+}
+
+// A spooled model reference ("models/<sha256>.textproto", relative to the
+// spool) becomes the file's path, once the file matches the SHA-256 in its
+// name; any other model reference is left as it is.
+absl::StatusOr<v1::JobSpec> WithSpooledModel(const Spool& spool, v1::JobSpec spec) {
+  const std::string& ref = spec.model();
+  if (!ref.starts_with(kSpooledModelDir)) return spec;
+  const size_t prefix = sizeof kSpooledModelDir - 1, suffix = sizeof kSpooledModelSuffix - 1;
+  const std::string hash = ref.size() > prefix + suffix ? ref.substr(prefix, ref.size() - prefix - suffix) : "";
+  if (!ref.ends_with(kSpooledModelSuffix) || !ValidateCacheKey(hash, "model").ok()) {
+    v1::FieldViolation v;
+    v.set_field("model");
+    v.set_description(absl::StrCat("'", ref, "' is not a spooled model (models/<sha256>.textproto)"));
+    return InvalidArgumentWithViolations({v});
+  }
+  const fs::path path = spool.root() / ref;
+  absl::StatusOr<std::optional<std::string>> text = ReadFile(path);
+  if (!text.ok()) return text.status();
+  if (!text->has_value()) {
+    return absl::NotFoundError(absl::StrCat("model: the spooled model file '", path.string(), "' does not exist"));
+  }
+  if (Sha256Hex(**text) != hash) {
+    return absl::DataLossError(
+        absl::StrCat("model: the spooled model file '", path.string(), "' fails its SHA-256 checksum"));
+  }
+  spec.set_model(path.string());
+  return spec;
 }
 
 std::string ToJson(const google::protobuf::Message& m) {
@@ -319,16 +351,18 @@ absl::StatusOr<fs::path> Spool::WriteTaskList(const std::string& name, const std
   return path;
 }
 
-absl::StatusOr<fs::path> Spool::WriteModel(const std::string& sha256, const std::string& format,
-                                           const std::string& content) const {
-  if (absl::Status s = ValidateCacheKey(sha256, "model sha256"); !s.ok()) return s;
+absl::StatusOr<std::string> Spool::WriteModel(std::string_view textproto) const {
+  const std::string ref = absl::StrCat(kSpooledModelDir, Sha256Hex(textproto), kSpooledModelSuffix);
   std::error_code ec;
-  fs::create_directories(root_ / "models", ec);
-  if (ec) return IoError("cannot create", root_ / "models");
-  const fs::path path = root_ / "models" / (sha256 + (format == "json" ? ".json" : ".textproto"));
-  if (fs::exists(path, ec)) return path;
-  if (absl::Status s = AtomicWrite(path, {content}); !s.ok()) return s;
-  return path;
+  fs::create_directories(root_ / kSpooledModelDir, ec);
+  if (ec) return IoError("cannot create", root_ / kSpooledModelDir);
+  const fs::path path = root_ / ref;
+  // Content-addressed: a file already there with these bytes is kept; a
+  // damaged one is replaced.
+  absl::StatusOr<std::optional<std::string>> existing = ReadFile(path);
+  if (existing.ok() && existing->has_value() && **existing == textproto) return ref;
+  if (absl::Status s = AtomicWrite(path, {textproto}); !s.ok()) return s;
+  return ref;
 }
 
 absl::Status Spool::WriteBlob(const std::string& stage, const std::string& key, const std::string& parent,
@@ -503,6 +537,30 @@ absl::StatusOr<int> IngestTaskBlobs(const Spool& spool, const TaskOutcome& outco
   return ingested;
 }
 
+absl::StatusOr<v1::JobSpec> WriteSpoolTask(const Spool& spool, const std::string& task_id, const v1::JobSpec& spec,
+                                           const ResolvedJob& job, const ModelRegistry& models, StageStore* cache) {
+  v1::JobSpec out = spec;
+  // Built-ins (by name or hash) resolve the same on every node; anything
+  // else is resolved here, by the server's registry, and goes along.
+  if (!ModelRegistry::BuiltinOnly().Resolve(spec.model()).ok()) {
+    absl::StatusOr<Model> model = models.Resolve(spec.model());
+    if (!model.ok()) return model.status();
+    std::string text;
+    if (!google::protobuf::TextFormat::PrintToString(ModelToProto(*model), &text)) {
+      return absl::InternalError(absl::StrCat("spool: cannot write model '", model->name, "' as text"));
+    }
+    absl::StatusOr<std::string> ref = spool.WriteModel(text);
+    if (!ref.ok()) return ref.status();
+    out.set_model(*ref);
+  }
+  if (absl::Status s = spool.WriteTaskSpec(task_id, out); !s.ok()) return s;
+  if (cache) {
+    absl::StatusOr<int> placed = PlaceStageBlobs(*cache, job, spool);
+    if (!placed.ok()) spdlog::warn("spool: task {}: placing cached spaces: {}", task_id, placed.status().ToString());
+  }
+  return out;
+}
+
 absl::StatusOr<TaskOutcome> RunSpoolTask(const Spool& spool, const std::string& task_id,
                                          const TaskRunOptions& options) {
   if (absl::Status s = ValidateTaskId(task_id, "--task"); !s.ok()) return s;
@@ -537,6 +595,9 @@ absl::StatusOr<TaskOutcome> RunSpoolTask(const Spool& spool, const std::string& 
 
   // The same steps as `gaga-server run`.
   absl::StatusOr<v1::JobSpec> spec = ParseJobSpecJson(**spec_json);
+  if (!spec.ok()) return finish(spec.status());
+  spec = WithSpooledModel(spool, *std::move(spec));
+  if (!spec.ok() && spec.status().code() == absl::StatusCode::kUnavailable) return spec.status();  // spool I/O
   if (!spec.ok()) return finish(spec.status());
   absl::StatusOr<ResolvedJob> job = ResolveJobSpec(*spec, /*allow_model_paths=*/true);
   if (!job.ok()) return finish(job.status());

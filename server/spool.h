@@ -10,7 +10,7 @@
 //   <spool>/tasks/<task-id>/outcome.json    the commit record, written last (see TaskOutcome)
 //   <spool>/blobs/<cache-key>               stage outputs, content-addressed by their cache keys
 //   <spool>/arrays/<name>.tasks             task ids of one `sbatch --array`, line i for index i
-//   <spool>/models/<sha256>.<format>        an uploaded model a spec names by this path
+//   <spool>/models/<sha256>.textproto       an uploaded model, as the server resolved it (see WriteSpoolTask)
 //
 // Every file is written to a temporary name in the same directory, fsynced,
 // renamed into place and its directory fsynced, so a reader (the server, or
@@ -18,6 +18,14 @@
 // outcome.json exists has finished; one without it did not (killed, node
 // lost, cancelled) and may be run again: running a finished task again is a
 // no-op that returns its outcome.
+//
+// A task spec names an uploaded model by its spool-relative path
+// "models/<sha256>.textproto": the canonical text (protobuf text format of
+// the resolved model, named with the name jobs use) of the model the server's
+// registry resolved, content-addressed like the blobs; the task checks the
+// file against the SHA-256 in its name and loads it, so it runs on the same
+// Model as a local job. Built-in models stay named as submitted (every
+// gaga-server embeds them).
 //
 // A blob file is a text header, a blank line, then the payload:
 //   GAGA-SPOOL-BLOB 1
@@ -51,6 +59,7 @@
 #include "absl/status/statusor.h"
 #include "gaga/v1/job.pb.h"
 #include "server/job_spec.h"
+#include "server/model_registry.h"
 #include "storage/stage_store.h"
 
 namespace gaga {
@@ -98,11 +107,10 @@ class Spool {
   absl::StatusOr<std::filesystem::path> WriteTaskList(const std::string& name,
                                                       const std::vector<std::string>& task_ids) const;
 
-  // Server side: writes models/<sha256>.textproto (or .json for format
-  // "json") unless it is there, and returns its path: a spec that names this
-  // path resolves on any node without the server's database.
-  absl::StatusOr<std::filesystem::path> WriteModel(const std::string& sha256, const std::string& format,
-                                                   const std::string& content) const;
+  // Server side: writes models/<sha256 of textproto>.textproto unless it is
+  // there with this content, and returns the spool-relative reference
+  // "models/<sha256>.textproto" a task spec names it by.
+  absl::StatusOr<std::string> WriteModel(std::string_view textproto) const;
 
   // Writes a blob file atomically (the header is computed from `info` and `data`).
   absl::Status WriteBlob(const std::string& stage, const std::string& key, const std::string& parent,
@@ -173,13 +181,29 @@ absl::StatusOr<int> PlaceStageBlobs(StageStore& cache, const ResolvedJob& job, c
 // not stored), is skipped with a warning (the cache only loses a reuse).
 absl::StatusOr<int> IngestTaskBlobs(const Spool& spool, const TaskOutcome& outcome, StageStore& cache);
 
+// Server side: writes task `task_id` for `spec` (as submitted; `job` is it
+// resolved by `models`, as the job manager resolves it), as the Slurm executor
+// submits every task:
+//   - when `models` resolves spec.model to an uploaded model: its canonical
+//     text as models/<sha256>.textproto (Spool::WriteModel), and spec.model
+//     set to that reference;
+//   - tasks/<id>/spec.json;
+//   - with `cache` (may be null), the stage outputs `job` needs that the
+//     cache holds (PlaceStageBlobs; a failure there is only logged).
+// Returns the spec as written. Errors: the registry's (NOT_FOUND for a model
+// deleted since), INVALID_ARGUMENT for a bad task id, the spool I/O error.
+absl::StatusOr<v1::JobSpec> WriteSpoolTask(const Spool& spool, const std::string& task_id, const v1::JobSpec& spec,
+                                           const ResolvedJob& job, const ModelRegistry& models, StageStore* cache);
+
 struct TaskRunOptions {
   int threads = 0;                               // 0 = hardware concurrency
   const std::atomic<bool>* cancelled = nullptr;  // e.g. set by SIGTERM from scancel
 };
 
-// Runs task `task_id`: reads its spec.json, resolves it as `gaga-server run`
-// does (model paths allowed: the spec was written by the server), runs RunJob
+// Runs task `task_id`: reads its spec.json, resolves it with ResolveJobSpec
+// (model paths allowed: the spec was written by the server; a spooled model
+// "models/<sha256>.textproto" is read from the spool and must match its
+// SHA-256, else the task fails with NOT_FOUND or DATA_LOSS), runs RunJob
 // with the spool's blobs as its stage store, and writes the exports, result.pb
 // and outcome.json. Returns the outcome (also when the job failed: then
 // succeeded is false and the outcome is written). A task that already has an

@@ -111,14 +111,21 @@ TEST_F(SlurmExecutorTest, AJobMatchesTheLocalExecutorBitForBitAndItsSpacesAreIng
   const v1::Job seen = WaitUntil(slurm.port(), id, 60, [](const v1::Job& j) {
     return Ended(j.state()) || j.progress().detail().find("Slurm job") != std::string::npos;
   });
+  // Seen while in Slurm (the outcome is read a poll interval after the task
+  // ends, so the detail shows for at least that long).
+  ASSERT_FALSE(Ended(seen.state())) << "ended before its detail named a Slurm job: " << seen.ShortDebugString();
+  const std::string seen_slurm_id = SlurmIdIn(seen.progress().detail());
+  ASSERT_FALSE(seen_slurm_id.empty()) << seen.progress().detail();
   const v1::Job job = WaitEnded(slurm.port(), id);
   ASSERT_EQ(job.state(), v1::SUCCEEDED) << job.error().message() << "\n" << slurm.stderr_text();
-  EXPECT_NE(slurm.stderr_text().find("slurm: submitted task " + id + " as Slurm job"), std::string::npos)
+  EXPECT_NE(slurm.stderr_text().find("slurm: submitted task " + id + " as Slurm job " + seen_slurm_id),
+            std::string::npos)
       << slurm.stderr_text();
+  // The Slurm job the detail named ran the task to its end.
+  EXPECT_EQ(SlurmState(seen_slurm_id), "COMPLETED");
   EXPECT_EQ(job.progress().fraction(), 1.0);
   EXPECT_EQ(job.progress().stage(), GetJob(local.port(), local_id).progress().stage());
   EXPECT_TRUE(job.progress().detail().empty()) << job.progress().detail();
-  (void)seen;
 
   // Bit for bit: the same bytes once wall times are cleared (same threads).
   const v1::JobResult slurm_result = Result(slurm.port(), id);

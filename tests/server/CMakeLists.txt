@@ -64,3 +64,10 @@ target_compile_definitions(study_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gag
                            GAGA_CLIENT_BIN="$<TARGET_FILE:gaga>" GAGA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(study_test gaga-server gaga)
 gtest_discover_tests(study_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)
+# One job, three ways (gaga-server run, the job manager, gaga-server task on a
+# spool written as the Slurm executor writes it): the same result and exports.
+add_executable(execution_paths_test execution_paths_test.cc)
+target_link_libraries(execution_paths_test PRIVATE gaga_spool gaga_service GTest::gtest_main gaga_warnings)
+target_compile_definitions(execution_paths_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>")
+add_dependencies(execution_paths_test gaga-server)
+gtest_discover_tests(execution_paths_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)

@@ -1,7 +1,8 @@
 // The Slurm spool and `gaga-server task` (server/spool.h) on a real spool
 // directory, with the real gaga-server binary: a task on a spool with prepared
 // stage blobs reuses them, a corrupt blob is detected by its checksum and
-// recomputed, the result is bit-identical to `gaga-server run` on the same spec
+// recomputed, an uploaded model travels as its canonical text under its
+// SHA-256 (a damaged or missing file fails the task, naming it), the result is bit-identical to `gaga-server run` on the same spec
 // and seed, task lists for arrays, a finished task is not run twice, SIGTERM
 // leaves no outcome, and bad input is named.
 #include "server/spool.h"
@@ -19,6 +20,9 @@
 #include "google/protobuf/util/message_differencer.h"
 #include "server/job_runner.h"
 #include "server/job_spec.h"
+#include "server/model_io.h"
+#include "server/model_registry.h"
+#include "storage/model_store.h"
 #include "storage/stage_cache.h"
 #include "tests/server/process_util.h"
 
@@ -330,6 +334,58 @@ TEST_F(SpoolTest, BadInputIsNamed) {
             absl::StatusCode::kFailedPrecondition);
   EXPECT_NE(Spool::Open((dir_ / "missing").string(), "slurm.spool_dir").status().message().find("slurm.spool_dir"),
             std::string::npos);
+}
+
+TEST_F(SpoolTest, AnUploadedModelTravelsByItsContentHashAndTheTaskChecksIt) {
+  // The server's registry: the Tyrannosaurus file, renamed, uploaded as rex_up.
+  auto models = *ModelStore::Open((dir_ / "server.db").string());
+  const ModelRegistry registry(models.get());
+  std::string rex(*BuiltinModelText("tyrannosaurus"));
+  const std::string from = "name: \"tyrannosaurus\"";
+  ASSERT_NE(rex.find(from), std::string::npos);
+  rex.replace(rex.find(from), from.size(), "name: \"rex_file\"");
+  v1::UploadModelRequest up;
+  up.set_name("rex_up");
+  up.set_content(rex);
+  ASSERT_TRUE(registry.Upload(up).ok());
+  auto write = [&](const std::string& id, const std::string& model) {
+    const v1::JobSpec spec = Spec(R"({"model": ")" + model + R"(", "explore": {"angular_resolution_deg": 10},
+                                      "explore_only": true})");
+    absl::StatusOr<ResolvedJob> job = ResolveJobSpec(spec, false, &registry);
+    EXPECT_TRUE(job.ok()) << job.status();
+    absl::StatusOr<v1::JobSpec> written = WriteSpoolTask(*spool_, id, spec, *job, registry, nullptr);
+    EXPECT_TRUE(written.ok()) << written.status();
+    return written.ok() ? written->model() : "";
+  };
+  // By name and by hash: one file, the canonical text of the resolved model.
+  const std::string ref = write("by_name", "rex_up");
+  EXPECT_EQ(write("by_hash", Sha256Hex(rex)), ref);
+  const fs::path file = spool_->root() / ref;
+  ASSERT_TRUE(ref.starts_with("models/") && ref.ends_with(".textproto")) << ref;
+  EXPECT_EQ(ref, "models/" + Sha256Hex(ReadText(file.string())) + ".textproto");
+  absl::StatusOr<Model> spooled = LoadModel(file.string());
+  ASSERT_TRUE(spooled.ok()) << spooled.status();
+  EXPECT_EQ(spooled->name, "rex_up");
+  EXPECT_EQ(ModelToProto(*spooled).SerializeAsString(), ModelToProto(*registry.Resolve("rex_up")).SerializeAsString());
+  // A built-in stays a name; nothing else is spooled.
+  EXPECT_EQ(write("builtin", "tyrannosaurus"), "tyrannosaurus");
+  EXPECT_EQ(std::distance(fs::directory_iterator(spool_->root() / "models"), fs::directory_iterator()), 1);
+
+  ASSERT_EQ(Task("by_hash"), 0) << TaskErr("by_hash");
+  EXPECT_EQ(spool_->ReadResult("by_hash")->model(), "rex_up");
+  // A damaged file fails the task on its checksum; a missing one is named.
+  std::ofstream(file, std::ios::app) << "# edited\n";
+  EXPECT_EQ(write("damaged", "rex_up"), ref);  // rewritten: the server repairs it
+  std::ofstream(file, std::ios::app) << "# edited\n";
+  EXPECT_EQ(Task("damaged"), 1) << TaskErr("damaged");
+  EXPECT_EQ(Outcome("damaged").code, absl::StatusCode::kDataLoss);
+  EXPECT_NE(Outcome("damaged").message.find("SHA-256"), std::string::npos) << Outcome("damaged").message;
+  EXPECT_EQ(write("repaired", "rex_up"), ref);
+  ASSERT_EQ(Task("repaired"), 0) << TaskErr("repaired");
+  fs::remove(file);
+  EXPECT_EQ(Task("by_name"), 1) << TaskErr("by_name");
+  EXPECT_EQ(Outcome("by_name").code, absl::StatusCode::kNotFound);
+  EXPECT_NE(Outcome("by_name").message.find(file.string()), std::string::npos) << Outcome("by_name").message;
 }
 
 TEST_F(SpoolTest, SigtermStopsATaskWithoutAnOutcome) {
