@@ -90,9 +90,13 @@ bool ReadProgress(const fs::path& path, std::string* stage, double* fraction) {
   return true;
 }
 
-// Stage names with static storage (the job manager keeps the pointer's text).
+// Stage names with static storage (the job manager keeps the pointer's text):
+// every stage RunJob reports through on_stage, bipedal (refine included) and
+// quadrupedal, so a Slurm task's progress moves through the same stages as a
+// local job's.
 const char* StageLiteral(const std::string& s) {
-  for (const char* k : {"explore", "organize", "find_path", "animate"})
+  for (const char* k : {"explore", "explore_fore", "organize", "organize_fore", "explore_trunk", "trunk_constraint",
+                        "find_path", "refine", "animate"})
     if (s == k) return k;
   return nullptr;
 }
