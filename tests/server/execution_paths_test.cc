@@ -142,6 +142,9 @@ const Case kCases[] = {
         "scale": [{"joint": "ankle", "factor": 1.05}]})"},
 };
 
+// gtest prints a case by its name (also in ctest's test names).
+void PrintTo(const Case& c, std::ostream* os) { *os << c.name; }
+
 v1::JobSpec CaseSpec(const Case& c) {
   std::string json = c.spec;
   const std::string mark = "@UPLOAD_SHA256@";
