@@ -17,9 +17,12 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <memory>
+#include <ostream>
 #include <set>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -27,7 +30,6 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
-#include "google/protobuf/text_format.h"
 #include "google/protobuf/util/json_util.h"
 #include "google/protobuf/util/message_differencer.h"
 #include "server/job_manager.h"
@@ -39,7 +41,6 @@
 #include "storage/job_store.h"
 #include "storage/model_store.h"
 #include "storage/stage_cache.h"
-#include "storage/stage_store.h"
 #include "tests/server/process_util.h"
 
 namespace gaga {
@@ -54,8 +55,9 @@ using gaga::testing::RunProgram;
 constexpr int kThreads = 2;
 
 // What legitimately differs between two runs of one spec: wall-clock times.
-// Everything else must be bit-identical. Paths into JobResult ("stages.seconds":
-// that field of every element).
+// Everything else must be bit-identical: every path runs with kThreads and
+// starts on empty stage stores, so ExploreResult.threads and StageTiming.cached
+// agree too. Paths into JobResult ("stages.seconds": that field of every element).
 constexpr const char* kWallClockFields[] = {
     "explore.seconds",
     "organize.seconds",
