@@ -3,7 +3,8 @@
 //   gaga submit SPEC.json [--wait] [--request-id ID] [--priority N]
 //   gaga get ID | list [--state S] [--model M] [--page-size N] [--page-token T]
 //   gaga cancel ID | delete ID | watch ID
-//   gaga result ID [--summary] [--export NAME] [-o FILE] [--out DIR]
+//   gaga result ID [--summary | --methods] [--export NAME] [-o FILE] [--out DIR]
+//   gaga reproduce ID [--force] [--wait] [--priority N]
 //   gaga models list | models show NAME | models validate FILE
 //   gaga models upload FILE [--name N] | models delete NAME
 //   gaga cache stats
@@ -14,7 +15,7 @@
 // --json (machine-readable output).
 // Exit codes: 0 success, 2 usage error (also an invalid model file), 3 server
 // or transport error (also a server that is not SERVING), 4 the job failed or
-// was cancelled.
+// was cancelled, 5 a reproduction (reproduce --wait) differs from the original.
 #include <unistd.h>
 
 #include <cstdio>
@@ -32,7 +33,7 @@
 
 namespace {
 
-constexpr int kExitUsage = 2, kExitServer = 3, kExitJobFailed = 4;
+constexpr int kExitUsage = 2, kExitServer = 3, kExitJobFailed = 4, kExitDiffers = 5;
 
 // The bearer token from --token or GAGA_TOKEN, sent with every call.
 std::string g_token;
@@ -138,6 +139,67 @@ bool WriteFile(const std::filesystem::path& path, const std::string& data) {
   return static_cast<bool>(out);
 }
 
+// `gaga reproduce ID [--force] [--wait]`: submits the job's recorded resolved
+// spec (JobService.ReproduceJob); with --wait, follows it and prints whether
+// the new result is bit-identical (exit 5 when it differs).
+int Reproduce(gaga::v1::JobService::Stub& stub, const std::string& id, bool force, bool wait, int priority, bool json) {
+  gaga::v1::ReproduceJobRequest req;
+  req.set_id(id);
+  req.set_force(force);
+  req.set_priority(priority);
+  gaga::v1::Job job;
+  {
+    grpc::ClientContext ctx;
+    AddToken(&ctx);
+    if (auto s = stub.ReproduceJob(&ctx, req, &job); !s.ok()) return Fail(s);
+  }
+  if (!wait) {
+    PrintJob(job, json);
+    return 0;
+  }
+  if (int rc = Watch(stub, job.id(), json, /*final_json=*/true); rc != 0) return rc;
+  grpc::ClientContext ctx;
+  AddToken(&ctx);
+  gaga::v1::GetJobResultRequest r;
+  r.set_id(job.id());
+  gaga::v1::JobResult res;
+  if (auto s = stub.GetJobResult(&ctx, r, &res); !s.ok()) return Fail(s);
+  const gaga::v1::Reproduction& rep = res.provenance().reproduction();
+  if (json) {
+    std::cout << Json(rep);
+  } else if (!rep.error().empty()) {
+    std::printf("%s: not compared with job %s: %s\n", job.id().c_str(), id.c_str(), rep.error().c_str());
+  } else if (rep.identical()) {
+    std::printf("%s: bit-identical to job %s (%d run-varying fields cleared)\n", job.id().c_str(), id.c_str(),
+                rep.cleared_size());
+  } else {
+    std::printf("%s: differs from job %s first at %s: %s -> %s\n", job.id().c_str(), id.c_str(),
+                rep.first_difference().c_str(), rep.original_value().c_str(), rep.new_value().c_str());
+  }
+  if (!json) {
+    for (const auto& d : rep.provenance_differences()) std::printf("  made differently: %s\n", d.c_str());
+  }
+  return rep.identical() ? 0 : kExitDiffers;
+}
+
+// `gaga result ID --methods`: the methods paragraph and BibTeX (GetJobMethods).
+int Methods(gaga::v1::JobService::Stub& stub, const std::string& id, bool json, const std::string& out_file) {
+  grpc::ClientContext ctx;
+  AddToken(&ctx);
+  gaga::v1::GetJobMethodsRequest req;
+  req.set_id(id);
+  gaga::v1::JobMethods m;
+  if (auto s = stub.GetJobMethods(&ctx, req, &m); !s.ok()) return Fail(s);
+  const std::string text = json ? Json(m) : m.text() + "\n\n" + m.bibtex();
+  if (out_file.empty()) {
+    std::cout << text;
+  } else if (!WriteFile(out_file, text)) {
+    std::cerr << "error: cannot write '" << out_file << "'\n";
+    return kExitUsage;
+  }
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -182,6 +244,13 @@ int main(int argc, char** argv) {
   result->add_option("--export", export_name, "One export, e.g. animation.bvh");
   result->add_option("-o,--output", out_file, "Write to this file instead of stdout");
   result->add_option("--out", out_dir, "Write result.json and every export into this directory");
+  bool methods = false, force = false;
+  result->add_flag("--methods", methods, "Print the methods paragraph and BibTeX generated from the provenance");
+  auto* reproduce = app.add_subcommand("reproduce", "Run a finished job's recorded resolved spec again and compare");
+  reproduce->add_option("id", id)->required();
+  reproduce->add_flag("--force", force, "Go ahead when the engine version or the model's SHA-256 differs");
+  reproduce->add_flag("--wait", wait, "Follow it and print whether the result is bit-identical (exit 5 if not)");
+  reproduce->add_option("--priority", priority, "Higher runs first")->check(CLI::Range(-10, 10));
   auto* models = app.add_subcommand("models", "Models: list, show, validate, upload, delete");
   models->require_subcommand(1);
   auto* models_list = models->add_subcommand("list", "List the built-in and uploaded models");
@@ -447,6 +516,8 @@ int main(int argc, char** argv) {
     }
     return 0;
   }
+  if (*reproduce) return Reproduce(*stub, id, force, wait, priority, json);
+  if (*result && methods) return Methods(*stub, id, json, out_file);
   if (*result) {
     auto fetch_export = [&](const std::string& name, std::string* data) {
       grpc::ClientContext ctx;

@@ -50,6 +50,41 @@ void SystemSummary(const v1::ExploreResult& e, const v1::OrganizeResult* o, cons
           tw.pace_cm(), tw.gauge_cm(), tw.pace_angle_deg());
 }
 
+// The provenance lines (server/provenance.h); none without provenance.
+void ProvenanceSummary(const v1::Provenance& p, std::string* s) {
+  if (p.resolved_spec_sha256().empty()) return;
+  const v1::BuildInfo& b = p.build();
+  *s += "provenance\n";
+  *s += "  made      " + p.started_at() + " to " + p.ended_at() + ", " + p.executor() +
+        (p.executor_job_id().empty() ? "" : " job " + p.executor_job_id()) + " on " + p.host() + ", " +
+        std::to_string(p.threads()) + " threads\n";
+  *s += "  software  GAGA " + b.project_version() + (b.git_commit().empty() ? "" : " git " + b.git_commit().substr(0, 12)) +
+        (b.git_dirty() ? " (modified)" : "") + ", " + b.compiler() + " " + b.fp_flags() + "; engine " +
+        p.engine_version() + "\n";
+  *s += "  model     " + p.model().name() + " (" + p.model().source() + ") sha256 " + p.model().sha256().substr(0, 16);
+  for (const auto& op : p.model().operations()) *s += "; " + op;
+  *s += "\n  spec      sha256 " + p.resolved_spec_sha256().substr(0, 16) + "; seeds";
+  for (const auto seed : p.seeds()) *s += " " + std::to_string(seed);
+  *s += "\n";
+  for (const auto& st : p.stages()) {
+    Appendf(s, "  stage     %-16s %s %s\n", st.stage().c_str(), st.cache_key().substr(0, 16).c_str(),
+            st.reused() ? "reused" : "computed");
+  }
+  if (p.has_reproduction()) {
+    const v1::Reproduction& r = p.reproduction();
+    const std::string of = r.original_job_id().empty() ? "the original" : "job " + r.original_job_id();
+    if (!r.error().empty()) {
+      *s += "  reproduce not compared with " + of + ": " + r.error() + "\n";
+    } else if (r.identical()) {
+      *s += "  reproduce bit-identical to " + of + "\n";
+    } else {
+      *s += "  reproduce differs from " + of + " first at " + r.first_difference() + ": " + r.original_value() + " -> " +
+            r.new_value() + "\n";
+    }
+    for (const auto& d : r.provenance_differences()) *s += "            made differently: " + d + "\n";
+  }
+}
+
 }  // namespace
 
 std::string ResultSummary(const v1::JobResult& r) {
@@ -91,6 +126,7 @@ std::string ResultSummary(const v1::JobResult& r) {
   double total = 0;
   for (const auto& st : r.stages()) total += st.seconds();
   Appendf(&s, "  total     %.3f s\n", total);
+  ProvenanceSummary(r.provenance(), &s);
   return s;
 }
 

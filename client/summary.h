@@ -13,7 +13,9 @@ namespace gaga {
 
 // Several lines, each ending in '\n': model and limbs, explore, organize, gait
 // (fitness, error terms, body motion, FDOF excursions, trackway) and total
-// time; "(cached)" marks stages served from the stage cache.
+// time; "(cached)" marks stages served from the stage cache; then the
+// provenance (when, where, software, model and spec hashes, seeds, stage keys,
+// and a reproduce job's verdict).
 std::string ResultSummary(const v1::JobResult& result);
 
 }  // namespace gaga

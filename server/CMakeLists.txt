@@ -17,6 +17,28 @@ add_custom_command(
   COMMENT "Embedding built-in models"
   VERBATIM)
 
+# Build facts for result provenance (server/provenance.h), fixed at configure
+# time: the git commit when configured from a checkout (none without .git or
+# git), whether tracked files had local changes, the compiler and the flags.
+set(GAGA_GIT_COMMIT "")
+set(GAGA_GIT_DIRTY 0)
+find_package(Git QUIET)
+if(GIT_FOUND)
+  execute_process(COMMAND ${GIT_EXECUTABLE} rev-parse HEAD WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
+                  RESULT_VARIABLE git_rc OUTPUT_VARIABLE git_head OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+  if(git_rc EQUAL 0)
+    set(GAGA_GIT_COMMIT "${git_head}")
+    execute_process(COMMAND ${GIT_EXECUTABLE} status --porcelain --untracked-files=no
+                    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} OUTPUT_VARIABLE git_status ERROR_QUIET)
+    if(NOT git_status STREQUAL "")
+      set(GAGA_GIT_DIRTY 1)
+    endif()
+  endif()
+endif()
+string(TOUPPER "${CMAKE_BUILD_TYPE}" gaga_build_type_upper)
+string(STRIP "${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_${gaga_build_type_upper}}" GAGA_CXX_FLAGS)
+configure_file(build_info.h.in ${CMAKE_CURRENT_BINARY_DIR}/gaga_build_info.h @ONLY)
+
 # Proto <-> core translation: model files, job specs, results.
 add_library(gaga_translate
   model_io.cc
@@ -26,14 +48,17 @@ add_library(gaga_translate
   single_flight.cc
   job_options.cc
   study.cc
+  provenance.cc
+  reproduce.cc
+  methods.cc
   ${EMBEDDED})
-target_include_directories(gaga_translate PUBLIC ${PROJECT_SOURCE_DIR})
+target_include_directories(gaga_translate PUBLIC ${PROJECT_SOURCE_DIR} PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
 target_link_libraries(gaga_translate
-  PUBLIC gaga_core gaga_proto gaga_storage absl::status absl::statusor
+  PUBLIC gaga_core gaga_proto gaga_storage absl::status absl::statusor absl::time
   PRIVATE spdlog::spdlog gaga_warnings)
 
 # Jobs and the gRPC service.
-add_library(gaga_service job_manager.cc executor.cc study_runner.cc job_log.cc grpc_service.cc http_service.cc catalog.cc job_space.cc)
+add_library(gaga_service job_manager.cc executor.cc provenance_service.cc study_runner.cc job_log.cc grpc_service.cc http_service.cc catalog.cc job_space.cc)
 target_include_directories(gaga_service PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(gaga_service
   PUBLIC gaga_translate gaga_storage gaga_proto gRPC::grpc++

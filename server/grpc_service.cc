@@ -3,6 +3,7 @@
 #include "server/catalog.h"
 #include "server/job_space.h"
 #include "server/job_spec.h"
+#include "server/provenance_service.h"
 
 namespace gaga {
 
@@ -61,6 +62,16 @@ grpc::Status JobServiceImpl::GetExport(grpc::ServerContext*, const v1::GetExport
 
 grpc::Status JobServiceImpl::GetJobSpace(grpc::ServerContext*, const v1::GetJobSpaceRequest* req, v1::JobSpace* resp) {
   return Reply(gaga::GetJobSpace(*jobs_, jobs_->cache(), req->id(), req->limit()), resp);
+}
+
+grpc::Status JobServiceImpl::ReproduceJob(grpc::ServerContext* ctx, const v1::ReproduceJobRequest* req,
+                                          v1::Job* resp) {
+  if (absl::Status s = CheckBearerToken(ctx, token_); !s.ok()) return ToGrpcStatus(s);
+  return Reply(gaga::ReproduceJob(*jobs_, *req), resp);
+}
+grpc::Status JobServiceImpl::GetJobMethods(grpc::ServerContext*, const v1::GetJobMethodsRequest* req,
+                                           v1::JobMethods* resp) {
+  return Reply(gaga::GetJobMethods(*jobs_, req->id()), resp);
 }
 
 grpc::Status JobServiceImpl::WatchJob(grpc::ServerContext* ctx, const v1::WatchJobRequest* req,

@@ -21,7 +21,7 @@ absl::Status CheckBearerToken(const grpc::ServerContext* ctx, const std::string&
 
 class JobServiceImpl final : public v1::JobService::Service {
  public:
-  // With a non-empty token, SubmitJob, CancelJob and DeleteJob require it.
+  // With a non-empty token, SubmitJob, CancelJob, DeleteJob and ReproduceJob require it.
   explicit JobServiceImpl(JobManager* jobs, std::string token = "") : jobs_(jobs), token_(std::move(token)) {}
 
   grpc::Status SubmitJob(grpc::ServerContext*, const v1::SubmitJobRequest* req, v1::Job* resp) override;
@@ -33,6 +33,8 @@ class JobServiceImpl final : public v1::JobService::Service {
   grpc::Status GetJobResult(grpc::ServerContext*, const v1::GetJobResultRequest* req, v1::JobResult* resp) override;
   grpc::Status GetExport(grpc::ServerContext*, const v1::GetExportRequest* req, v1::Export* resp) override;
   grpc::Status GetJobSpace(grpc::ServerContext*, const v1::GetJobSpaceRequest* req, v1::JobSpace* resp) override;
+  grpc::Status ReproduceJob(grpc::ServerContext*, const v1::ReproduceJobRequest* req, v1::Job* resp) override;
+  grpc::Status GetJobMethods(grpc::ServerContext*, const v1::GetJobMethodsRequest* req, v1::JobMethods* resp) override;
 
  private:
   JobManager* jobs_;

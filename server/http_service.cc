@@ -17,6 +17,7 @@
 #include "server/catalog.h"
 #include "server/job_space.h"
 #include "server/job_spec.h"
+#include "server/provenance_service.h"
 #include "spdlog/spdlog.h"
 
 namespace gaga {
@@ -222,6 +223,12 @@ HttpResponse HandleHttp(JobManager& jobs, const HttpOptions& opts, const HttpReq
     if (rest.size() > 7 && rest.ends_with(":cancel") && req.method == "POST") {
       return Json(jobs.Cancel(rest.substr(0, rest.size() - 7)));
     }
+    if (rest.size() > 10 && rest.ends_with(":reproduce") && req.method == "POST") {  // server/provenance_service.h
+      v1::ReproduceJobRequest r;
+      r.set_id(rest.substr(0, rest.size() - 10));
+      r.set_force(q("force") == "true" || q("force") == "1");
+      return Json(ReproduceJob(jobs, r));
+    }
     const size_t slash = rest.find('/');
     const std::string id = rest.substr(0, slash);
     if (slash == std::string::npos) {
@@ -232,6 +239,8 @@ HttpResponse HandleHttp(JobManager& jobs, const HttpOptions& opts, const HttpReq
       }
     } else if (rest.substr(slash) == "/result" && req.method == "GET") {
       return Json(jobs.Result(id));
+    } else if (rest.substr(slash) == "/methods" && req.method == "GET") {
+      return Json(GetJobMethods(jobs, id));
     } else if (rest.substr(slash) == "/space" && req.method == "GET") {
       // ?limit=N, N in [1, 200000] (default 20000): see server/job_space.h.
       int64_t limit = 0;

@@ -9,6 +9,7 @@
 #include "server/job_options.h"
 #include "server/job_runner.h"
 #include "server/job_spec.h"
+#include "server/provenance_service.h"
 #include "server/study.h"
 #include "spdlog/spdlog.h"
 
@@ -175,6 +176,7 @@ absl::StatusOr<v1::Job> JobManager::Submit(const v1::SubmitJobRequest& request) 
   *job.mutable_spec() = request.spec();
   job.set_request_id(request.request_id());
   job.set_priority(request.priority());
+  job.set_reproduce_of(request.reproduce_of());
   job.set_model(request.spec().model());
   if (IsStudySpec(request.spec())) {
     job.set_model(request.spec().models_size() ? request.spec().models(0) : request.spec().base().model());
@@ -264,6 +266,7 @@ void JobManager::RunOne(const std::string& id) {
       SetStageLocked(a.get(), stage, f);
     };
     out = executor_->Run(opts);
+    if (out.ok()) RecordReproduction(*this, id, &*out);  // a reproduce job's comparison (server/provenance_service.h)
   }
   if (RecordOutcome(id, a, std::move(out), study)) executor_->Release(id, /*cancel=*/false);
 }

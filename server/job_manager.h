@@ -109,6 +109,8 @@ class JobManager {
                                                              int timeout_ms);
   // The stage cache jobs run through (not owned; may be null).
   StageCache* cache() const { return cache_; }
+  // The model registry jobs resolve through (not owned; nullptr: the built-ins).
+  const ModelRegistry* models() const { return options_.models; }
 
  private:
   struct Active {

@@ -10,6 +10,7 @@
 #include "core/pipeline.h"
 #include "core/stage_keys.h"
 #include "server/job_options.h"
+#include "server/provenance.h"
 #include "server/single_flight.h"
 #include "spdlog/spdlog.h"
 #include "storage/space_codec.h"
@@ -412,9 +413,7 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
   return out;
 }
 
-}  // namespace
-
-absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& options) {
+absl::StatusOr<JobOutput> RunStages(const ResolvedJob& job, const RunOptions& options) {
   if (job.is_quad) {
     return RunQuadJob(job, options,
                       options.threads > 0 ? options.threads : static_cast<int>(std::thread::hardware_concurrency()));
@@ -550,6 +549,16 @@ absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& optio
   };
   for (const auto& [name, text] : out.exports) r.add_exports(name);
   AddStage(&r, "export", clock.Lap(), false);
+  return out;
+}
+
+}  // namespace
+
+absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& options) {
+  const absl::Time started = absl::Now();
+  absl::StatusOr<JobOutput> out = RunStages(job, options);
+  const int threads = options.threads > 0 ? options.threads : static_cast<int>(std::thread::hardware_concurrency());
+  if (out.ok()) AttachProvenance(job, {threads, options.executor, started, absl::Now()}, &*out);
   return out;
 }
 

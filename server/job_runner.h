@@ -46,6 +46,8 @@ struct RunOptions {
   // Optional (not owned): decoded explored spaces kept in memory between the
   // jobs of this process (server/memory_cache.h), looked up before `cache`.
   MemoryCache* memory = nullptr;
+  // Where the job runs, for its provenance (server/provenance.h): "local" or "slurm".
+  std::string executor = "local";
 };
 
 struct JobOutput {
@@ -55,6 +57,7 @@ struct JobOutput {
   std::vector<std::pair<std::string, std::string>> exports;
 };
 
+// Runs the stages and attaches the result's provenance (server/provenance.h).
 absl::StatusOr<JobOutput> RunJob(const ResolvedJob& job, const RunOptions& options);
 
 }  // namespace gaga

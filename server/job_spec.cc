@@ -253,6 +253,8 @@ absl::StatusOr<ResolvedJob> ResolveJobSpec(const v1::JobSpec& spec, bool allow_m
       }
     }
   }
+  job.source_spec = spec;
+  job.source_model = job.model;
   // The §12 model operations and refinement, on the loaded model (every path
   // resolves through here: run, the job manager, studies and Slurm tasks).
   ApplyJobOptions(spec, &job, &violations);

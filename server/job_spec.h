@@ -46,6 +46,10 @@ struct ResolvedJob {
   // JobSpec.refine (server/job_options.h); the §12 model operations are
   // already applied to `model`.
   std::optional<RefineSpec> refine;
+  // What it was resolved from, for its provenance (server/provenance.h): the
+  // spec as given and the model as loaded, before the §12 operations.
+  v1::JobSpec source_spec;
+  Model source_model;
 };
 
 class ModelRegistry;

@@ -4,6 +4,8 @@
 //                                           the gRPC + REST service (README: The service)
 //   gaga-server run SPEC.json [--out DIR] [--summary] [--db FILE]
 //                                           run one job in-process, print the result JSON
+//   gaga-server run --reproduce RESULT.json [--force] [--out DIR] [--summary] [--db FILE]
+//                                           run a result's recorded spec again and compare
 //   gaga-server stand-model FILE --lateral AXIS [--sprawl DEG]
 //                                           derive a limb's world_from_root (§3)
 //   gaga-server backup --db FILE --to FILE  online backup of the SQLite file (storage/backup.h)
@@ -11,7 +13,8 @@
 //                                           run one Slurm task from the spool (server/spool.h)
 //
 // Exit codes: 0 success, 1 the job failed, 2 usage or invalid input (also a
-// bad config file); task also 3 (spool I/O error, no outcome written: retry)
+// bad config file); run --reproduce 3 (the result differs from the original);
+// task also 3 (spool I/O error, no outcome written: retry)
 // and 143 (SIGTERM, e.g. scancel: no outcome written).
 #include <atomic>
 #include <filesystem>
@@ -41,6 +44,7 @@
 #include "server/job_runner.h"
 #include "server/job_spec.h"
 #include "server/model_io.h"
+#include "server/reproduce.h"
 #include "server/slurm_executor.h"
 #include "server/spool.h"
 #include "server/study.h"
@@ -70,9 +74,65 @@ int PrintStatus(const absl::Status& s, int code) {
   return code;
 }
 
-int Run(const std::string& spec_path, const std::string& out_dir, int threads, bool summary, const std::string& db) {
+// Prints the result (summary or JSON) and writes --out; 0, or kExitFailed.
+int EmitResult(const gaga::JobOutput& output, const std::string& out_dir, bool summary) {
+  const std::string json = ToJson(output.result);
+  if (summary) {
+    std::cout << gaga::ResultSummary(output.result);
+    if (!out_dir.empty()) {
+      std::printf("  exports   %s/ (result.json and %d files)\n", out_dir.c_str(), output.result.exports_size());
+    }
+  } else {
+    std::cout << json;
+  }
+  if (!out_dir.empty()) {
+    std::error_code ec;
+    std::filesystem::create_directories(out_dir, ec);
+    const std::filesystem::path dir(out_dir);
+    std::ofstream(dir / "result.json") << json;
+    for (const auto& [name, text] : output.exports) std::ofstream(dir / name) << text;
+    if (!std::filesystem::exists(dir / "result.json")) {
+      std::cerr << "error: could not write into --out directory '" << out_dir << "'\n";
+      return kExitFailed;
+    }
+  }
+  return 0;
+}
+
+// `run --reproduce RESULT.json`: the recorded resolved spec, run in-process
+// and compared with the recorded result (server/reproduce.h). Exit 0 when
+// bit-identical, 3 when it differs, 2 when refused (engine version, model).
+int RunReproduce(const std::string& result_path, const std::string& out_dir, int threads, bool summary, bool force,
+                 gaga::StageCache* cache, const gaga::ModelRegistry& registry) {
+  std::ifstream in(result_path);
   std::stringstream ss;
-  if (spec_path == "-") {
+  ss << in.rdbuf();
+  gaga::v1::JobResult original;
+  google::protobuf::util::JsonParseOptions parse;
+  parse.ignore_unknown_fields = false;
+  if (!in || !google::protobuf::util::JsonStringToMessage(ss.str(), &original, parse).ok()) {
+    std::cerr << "error: --reproduce: cannot read a job result (result.json) from '" << result_path << "'\n";
+    return kExitUsage;
+  }
+  absl::StatusOr<gaga::ReproductionPlan> plan = gaga::PlanReproduction(original, force, true, &registry);
+  if (!plan.ok()) return PrintStatus(plan.status(), kExitUsage);
+  absl::StatusOr<gaga::JobOutput> output = gaga::RunJob(plan->job, {threads, {}, cache});
+  if (!output.ok()) return PrintStatus(output.status(), kExitFailed);
+  *output->result.mutable_provenance()->mutable_reproduction() = gaga::CompareReproduction(original, output->result);
+  if (int rc = EmitResult(*output, out_dir, summary); rc != 0) return rc;
+  std::cerr << gaga::ReproductionText(output->result.provenance().reproduction());
+  return output->result.provenance().reproduction().identical() ? 0 : 3;
+}
+
+int Run(const std::string& spec_path, const std::string& out_dir, int threads, bool summary, const std::string& db,
+        const std::string& reproduce, bool force) {
+  std::stringstream ss;
+  if (!reproduce.empty()) {
+    ss << "{}";
+  } else if (spec_path.empty()) {
+    std::cerr << "error: run needs a spec file (or --reproduce RESULT.json)\n";
+    return kExitUsage;
+  } else if (spec_path == "-") {
     ss << std::cin.rdbuf();
   } else {
     std::ifstream in(spec_path);
@@ -96,6 +156,7 @@ int Run(const std::string& spec_path, const std::string& out_dir, int threads, b
     model_store = *std::move(models);
   }
   const gaga::ModelRegistry registry(model_store.get());
+  if (!reproduce.empty()) return RunReproduce(reproduce, out_dir, threads, summary, force, cache.get(), registry);
   if (gaga::IsStudySpec(*spec)) {
     std::cerr << "error: " << spec_path
               << " is a study spec (it has \"base\"); studies run on a server: gaga study run " << spec_path << "\n";
@@ -105,27 +166,7 @@ int Run(const std::string& spec_path, const std::string& out_dir, int threads, b
   if (!job.ok()) return PrintStatus(job.status(), kExitUsage);
   absl::StatusOr<gaga::JobOutput> output = gaga::RunJob(*job, {threads, {}, cache.get()});
   if (!output.ok()) return PrintStatus(output.status(), kExitFailed);
-  const std::string json = ToJson(output->result);
-  if (summary) {
-    std::cout << gaga::ResultSummary(output->result);
-    if (!out_dir.empty()) {
-      std::printf("  exports   %s/ (result.json and %d files)\n", out_dir.c_str(), output->result.exports_size());
-    }
-  } else {
-    std::cout << json;
-  }
-  if (!out_dir.empty()) {
-    std::error_code ec;
-    std::filesystem::create_directories(out_dir, ec);
-    const std::filesystem::path dir(out_dir);
-    std::ofstream(dir / "result.json") << json;
-    for (const auto& [name, text] : output->exports) std::ofstream(dir / name) << text;
-    if (!std::filesystem::exists(dir / "result.json")) {
-      std::cerr << "error: could not write into --out directory '" << out_dir << "'\n";
-      return kExitFailed;
-    }
-  }
-  return 0;
+  return EmitResult(*output, out_dir, summary);
 }
 
 int StandModel(const std::string& file, const std::string& axis, double sprawl_deg) {
@@ -456,7 +497,13 @@ int main(int argc, char** argv) {
   bool summary = false;
   std::string db_path;
   CLI::App* run = app.add_subcommand("run", "Run one job in-process and print its result as JSON");
-  run->add_option("spec", spec_path, "Job spec JSON file ('-' for stdin)")->required();
+  std::string reproduce_path;
+  bool force = false;
+  run->add_option("spec", spec_path, "Job spec JSON file ('-' for stdin)");
+  run->add_option("--reproduce", reproduce_path,
+                  "Run the recorded resolved spec of this result.json again and compare (exit 0 bit-identical, "
+                  "3 different)");
+  run->add_flag("--force", force, "With --reproduce: go ahead when the engine version or the model differs");
   run->add_option("--out", out_dir, "Write result.json and the exports into this directory");
   run->add_option("--threads", threads, "Worker threads (0 = all cores)")->check(CLI::Range(0, 1024));
   run->add_flag("--summary", summary, "Print a short summary instead of the result JSON");
@@ -585,7 +632,7 @@ int main(int argc, char** argv) {
   spdlog::set_default_logger(spdlog::stderr_color_mt("gaga"));
   gaga::InstallJobLogPattern();
   spdlog::set_level(spdlog::level::warn);
-  if (*run) return Run(spec_path, out_dir, threads, summary, db_path);
+  if (*run) return Run(spec_path, out_dir, threads, summary, db_path, reproduce_path, force);
   if (*stand) return StandModel(model_file, axis, sprawl);
   if (*backup) return Backup(backup_db, backup_to, backup_pages);
   if (*task) return Task(task_flags);

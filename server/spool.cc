@@ -547,6 +547,7 @@ absl::StatusOr<TaskOutcome> RunSpoolTask(const Spool& spool, const std::string& 
   auto last_write = std::chrono::steady_clock::now() - std::chrono::hours(1);
   RunOptions run;
   run.threads = options.threads;
+  run.executor = "slurm";  // provenance: the Slurm job id from the environment (server/provenance.h)
   run.control.cancelled = options.cancelled;
   run.cache = &store;
   run.on_stage = [&](const char* stage, double fraction) {

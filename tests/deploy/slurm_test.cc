@@ -35,6 +35,7 @@ void StripTimings(v1::JobResult* r) {
   r->mutable_gait()->clear_find_path_seconds();
   r->mutable_gait()->clear_animate_seconds();
   for (auto& s : *r->mutable_stages()) s.clear_seconds(), s.clear_cached();
+  r->clear_provenance();  // when and where it ran (server/provenance.h)
 }
 
 class SlurmTest : public ::testing::Test {

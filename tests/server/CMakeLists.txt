@@ -64,3 +64,19 @@ target_compile_definitions(study_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gag
                            GAGA_CLIENT_BIN="$<TARGET_FILE:gaga>" GAGA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(study_test gaga-server gaga)
 gtest_discover_tests(study_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)
+# Provenance, reproduction and the methods paragraph: in-process runs, model
+# files in a temp directory, `gaga-server run --reproduce` and `task` on a spool.
+add_executable(provenance_test provenance_test.cc)
+target_link_libraries(provenance_test PRIVATE gaga_spool gaga_translate GTest::gtest_main gaga_warnings)
+target_compile_definitions(provenance_test PRIVATE GAGA_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                           GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>")
+add_dependencies(provenance_test gaga-server)
+gtest_discover_tests(provenance_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)
+# Reproduce and methods on a real server process: REST and the CLI over gRPC.
+add_executable(provenance_service_test provenance_service_test.cc)
+target_link_libraries(provenance_service_test PRIVATE gaga_proto GTest::gtest_main Threads::Threads gaga_warnings)
+target_include_directories(provenance_service_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(provenance_service_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>"
+                           GAGA_CLIENT_BIN="$<TARGET_FILE:gaga>")
+add_dependencies(provenance_service_test gaga-server gaga)
+gtest_discover_tests(provenance_service_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)

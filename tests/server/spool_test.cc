@@ -47,6 +47,7 @@ void StripTimings(v1::JobResult* r, bool cached_too) {
     s.clear_seconds();
     if (cached_too) s.clear_cached();
   }
+  r->clear_provenance();  // when and where it ran (server/provenance.h)
 }
 
 void ExpectSameResult(v1::JobResult a, v1::JobResult b, bool ignore_cached) {

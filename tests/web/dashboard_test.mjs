@@ -359,6 +359,36 @@ describe('dashboard', { concurrency: false }, () => {
     await shot('downloads');
   });
 
+  it('shows the provenance, the methods paragraph with a copy button, and reproduces a job bit for bit', async () => {
+    await go(`#/jobs/${smallJobId}/summary`);
+    await page.waitForSelector('#provenance', { state: 'attached' });
+    assert.equal(await page.$eval('#provenance', (d) => d.open), false, 'collapsed by default');
+    await page.click('#provenance summary');
+    const p = (await api('GET', `/v1/jobs/${smallJobId}/result`)).provenance;
+    const text = await page.textContent('#provenance');
+    for (const v of [p.resolved_spec_sha256, p.model.sha256, p.engine_version, p.started_at]) assert.ok(text.includes(v), v);
+    assert.equal(await page.locator('#provenance-stages tbody tr').count(), p.stages.length);
+    assert.deepEqual(JSON.parse(await page.textContent('#resolved-spec')), JSON.parse(p.resolved_spec_json));
+    await page.click('#show-methods');
+    await page.waitForSelector('#methods-text');
+    const methods = await api('GET', `/v1/jobs/${smallJobId}/methods`);
+    assert.equal(await page.textContent('#methods-text'), methods.text);
+    assert.equal(await page.textContent('#methods-bibtex'), methods.bibtex);
+    await context.grantPermissions(['clipboard-read', 'clipboard-write'], { origin: base });
+    await page.click('#copy-methods');
+    await page.waitForFunction(() => /Cop/.test(document.querySelector('#methods-copied').textContent));
+    assert.equal(await page.evaluate(() => navigator.clipboard.readText()), `${methods.text}\n\n${methods.bibtex}`);
+    await shot('provenance');
+    // Reproduce (the token is in the session since the form journey): the new job's page has the verdict.
+    await page.click('#reproduce-job');
+    await page.waitForURL((u) => /#\/jobs\/[0-9a-f]{16}$/.test(u.toString()) && !u.toString().endsWith(smallJobId));
+    const again = page.url().split('/').pop();
+    await waitJob(again, ['SUCCEEDED']);
+    await page.waitForSelector('#reproduction', { state: 'attached' });
+    assert.match(await page.textContent('#reproduction'), new RegExp(`Bit-identical to job ${smallJobId}`));
+    await shot('reproduction');
+  });
+
   it('plots a study table (M with SD error bars, one panel per metric) and downloads it as CSV', async () => {
     const fixture = path.join(here, 'fixtures', 'study_table.json');
     const table = JSON.parse(fs.readFileSync(fixture, 'utf8'));

@@ -1,8 +1,11 @@
 // One job: live state and progress, the spec, per-stage timings with cache
 // hits, the error with its field violations, cancel and delete, and (once it
 // has SUCCEEDED) the gait viewer, the space viewer, the plots and the
-// downloads as tabs (#/jobs/ID/summary|gait|space|plots|downloads).
-import { ApiError, jobsApi } from './api.js';
+// downloads as tabs (#/jobs/ID/summary|gait|space|plots|downloads). The
+// summary ends with the result's provenance (a collapsible section: how it
+// was made, a reproduce job's verdict, the methods paragraph with a copy
+// button, and a Reproduce button).
+import { ApiError, get, jobsApi, send } from './api.js';
 import { FINISHED, clear, h, jobKind, num, pageParam, seconds, stateBadge, time } from './dom.js';
 import { progressCell, updateProgress } from './jobs.js';
 
@@ -210,7 +213,83 @@ export async function renderJob(id, initialTab) {
         h('dt', {}, 'Mid-swing IK shortfall'), h('dd', {}, `${num(g.mid_swing_ik_error_cm)} cm`))));
     }
     panel.append(h('h2', {}, 'Spec'), h('pre', { id: 'job-spec' }, JSON.stringify(spec, null, 2)));
+    if (result && result.provenance) panel.append(provenanceSection(result.provenance));
     return null;
+  }
+
+  // How the result was made (server/provenance.h), collapsed by default.
+  function provenanceSection(p) {
+    const b = p.build || {}, m = p.model || {};
+    const methodsOut = h('div', { id: 'methods', 'aria-live': 'polite' });
+    const rows = [
+      ['Ran', `${p.started_at || ''} \u2192 ${p.ended_at || ''}`],
+      ['Executor', `${p.executor || ''}${p.executor_job_id ? ` (Slurm job ${p.executor_job_id})` : ''} on ${p.host || '?'}, ${p.threads || 0} threads`],
+      ['Software', `GAGA ${b.project_version || ''}${b.git_commit ? ` git ${b.git_commit.slice(0, 12)}` : ''}${b.git_dirty ? ' (modified)' : ''}, ${b.compiler || ''} ${b.fp_flags || ''}`],
+      ['Engine', p.engine_version || ''],
+      ['Model', `${m.name || ''} (${m.source || ''}) sha256 ${m.sha256 || ''}`],
+      ['Model operations', (m.operations || []).join('; ') || 'none'],
+      ['Seeds', (p.seeds || []).join(', ')],
+      ['Resolved spec sha256', p.resolved_spec_sha256 || ''],
+    ];
+    const rep = p.reproduction;
+    const verdict = !rep ? null : h('p', { id: 'reproduction', class: rep.identical ? 'cached' : 'error-box' },
+      rep.error ? `Not compared with job ${rep.original_job_id}: ${rep.error}`
+        : rep.identical ? `Bit-identical to job ${rep.original_job_id} (after clearing ${(rep.cleared || []).length} run-varying fields).`
+          : `Differs from job ${rep.original_job_id} first at ${rep.first_difference}: ${rep.original_value} \u2192 ${rep.new_value}`,
+      (rep.provenance_differences || []).map((d) => [h('br'), `Made differently: ${d}`]));
+    let spec = p.resolved_spec_json || '';
+    try { spec = JSON.stringify(JSON.parse(spec), null, 2); } catch { /* keep the text */ }
+    return h('details', { id: 'provenance', class: 'card' },
+      h('summary', {}, h('strong', {}, 'Provenance')),
+      verdict,
+      h('dl', { class: 'kv' }, rows.map(([k, v]) => [h('dt', {}, k), h('dd', {}, v)])),
+      h('div', { class: 'table-wrap' }, h('table', { id: 'provenance-stages' },
+        h('thead', {}, h('tr', {}, h('th', { scope: 'col' }, 'Stage'), h('th', { scope: 'col' }, 'Cache key'),
+          h('th', { scope: 'col' }, 'This run'))),
+        h('tbody', {}, (p.stages || []).map((st) => h('tr', {}, h('td', {}, st.stage),
+          h('td', {}, h('code', {}, st.cache_key)), h('td', {}, st.reused ? 'reused' : 'computed')))))),
+      h('h3', {}, 'Resolved spec'), h('pre', { id: 'resolved-spec' }, spec),
+      h('div', { class: 'buttons' },
+        h('button', { id: 'show-methods', class: 'secondary', onclick: () => showMethods(methodsOut) }, 'Methods paragraph'),
+        h('button', { id: 'reproduce-job', class: 'secondary', onclick: () => reproduce(false) }, 'Reproduce')),
+      methodsOut);
+  }
+
+  async function showMethods(out) {
+    clear(out).append(h('p', { class: 'muted' }, 'Writing the methods paragraph\u2026'));
+    try {
+      const m = await get(`/v1/jobs/${encodeURIComponent(id)}/methods`);
+      const text = `${m.text}\n\n${m.bibtex}`;
+      const copied = h('span', { class: 'muted', id: 'methods-copied' });
+      clear(out).append(h('pre', { id: 'methods-text' }, m.text), h('pre', { id: 'methods-bibtex' }, m.bibtex),
+        h('button', {
+          id: 'copy-methods',
+          onclick: async () => {
+            try {
+              await navigator.clipboard.writeText(text);
+              copied.textContent = ' Copied.';
+            } catch {
+              copied.textContent = ' Copy failed: select the text above.';
+            }
+          },
+        }, 'Copy'), copied);
+    } catch (e) {
+      clear(out).append(errorBox(e, 'No methods paragraph'));
+    }
+  }
+
+  // A refusal (another engine version, a changed model) offers to go ahead.
+  async function reproduce(force = false) {
+    message.textContent = 'Submitting the reproduction\u2026';
+    try {
+      const again = await send('POST', `/v1/jobs/${encodeURIComponent(id)}:reproduce${force === true ? '?force=true' : ''}`);
+      location.hash = `#/jobs/${again.id}`;
+    } catch (e) {
+      clear(message).append(errorBox(e, 'Reproduce refused'));
+      if (e.httpStatus === 409 && force !== true) {
+        message.append(h('button', { id: 'reproduce-force', class: 'danger', onclick: () => reproduce(true) }, 'Reproduce anyway'));
+      }
+    }
   }
 
   function downloads(panel) {
