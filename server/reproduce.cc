@@ -53,38 +53,27 @@ std::string PathText(const Path& path) {
   return out;
 }
 
-// The value at `path` in `root` (the first or the second message), as text.
-std::string ValueAt(const Message& root, const Path& path, bool second) {
-  const Message* m = &root;
-  for (size_t i = 0; i < path.size(); ++i) {
-    const auto& f = path[i];
-    if (!f.field) return "(unknown field)";
-    const bool last = i + 1 == path.size();
-    const auto* r = m->GetReflection();
-    std::string out;
-    if (f.field->is_map()) {
-      const Message* entry = second ? f.map_entry2 : f.map_entry1;
-      if (!entry) return "(absent)";
-      if (last) return entry->ShortDebugString();
-      m = entry;
-    } else if (f.field->is_repeated()) {
-      const int index = second ? f.new_index : f.index;
-      if (index < 0 || index >= r->FieldSize(*m, f.field)) return "(absent)";
-      if (last) {
-        google::protobuf::TextFormat::PrintFieldValueToString(*m, f.field, index, &out);
-        return out;
-      }
-      m = &r->GetRepeatedMessage(*m, f.field, index);
-    } else {
-      if (last) {
-        if (f.field->has_presence() && !r->HasField(*m, f.field)) return "(absent)";
-        google::protobuf::TextFormat::PrintFieldValueToString(*m, f.field, -1, &out);
-        return out;
-      }
-      m = &r->GetMessage(*m, f.field);
-    }
+// The value of the last field of `path` in `parent` (the differencer reports
+// the message holding it), as text.
+std::string ValueAt(const Message& parent, const Path& path, bool second) {
+  if (path.empty() || !path.back().field) return "(unknown field)";
+  const auto& f = path.back();
+  const auto* r = parent.GetReflection();
+  if (parent.GetDescriptor() != f.field->containing_type()) return "(?)";
+  std::string out;
+  if (f.field->is_map()) {
+    const Message* entry = second ? f.map_entry2 : f.map_entry1;
+    return entry ? entry->ShortDebugString() : "(absent)";
   }
-  return "";
+  if (f.field->is_repeated()) {
+    const int index = second ? f.new_index : f.index;
+    if (index < 0 || index >= r->FieldSize(parent, f.field)) return "(absent)";
+    google::protobuf::TextFormat::PrintFieldValueToString(parent, f.field, index, &out);
+    return out;
+  }
+  if (f.field->has_presence() && !r->HasField(parent, f.field)) return "(absent)";
+  google::protobuf::TextFormat::PrintFieldValueToString(parent, f.field, -1, &out);
+  return out;
 }
 
 // Keeps the first reported difference.

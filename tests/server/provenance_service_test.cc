@@ -10,7 +10,6 @@
 
 #include "gaga/v1/service.pb.h"
 #include "tests/server/http_client.h"
-#include "tests/server/process_util.h"
 #include "tests/server/rest_json.h"
 #include "tests/server/server_process.h"
 #include "tests/storage/temp_db.h"
@@ -19,9 +18,9 @@ namespace gaga {
 namespace {
 
 using testing::GetJob;
+using testing::HttpCall;
 using testing::Parse;
-using testing::ReadText;
-using testing::RunProgram;
+using testing::RunCommand;
 using testing::ServerProcess;
 using testing::Submit;
 
@@ -91,16 +90,14 @@ TEST(ProvenanceService, AJobReproducedOnTheServerIsBitIdenticalAndHasAMethodsPar
 
   // The CLI over gRPC: reproduce --wait prints the verdict, result --methods
   // the paragraph, result --summary the provenance.
-  const std::string log = db.path() + ".cli";
-  const std::string address = server.grpc_address();
-  ASSERT_EQ(RunProgram({GAGA_CLIENT_BIN, "--server", address, "reproduce", id, "--wait"}, log), 0)
-      << ReadText(log + ".err");
-  EXPECT_NE(ReadText(log).find("bit-identical to job " + id), std::string::npos) << ReadText(log);
-  ASSERT_EQ(RunProgram({GAGA_CLIENT_BIN, "--server", address, "result", id, "--methods"}, log), 0)
-      << ReadText(log + ".err");
-  EXPECT_EQ(ReadText(log), methods.text() + "\n\n" + methods.bibtex());
-  ASSERT_EQ(RunProgram({GAGA_CLIENT_BIN, "--server", address, "result", again.id(), "--summary"}, log), 0);
-  const std::string summary = ReadText(log);
+  const std::string cli = std::string(GAGA_CLIENT_BIN) + " --server " + server.grpc_address();
+  std::string out;
+  ASSERT_EQ(RunCommand(cli + " reproduce " + id + " --wait", &out), 0) << out;
+  EXPECT_NE(out.find("bit-identical to job " + id), std::string::npos) << out;
+  ASSERT_EQ(RunCommand(cli + " result " + id + " --methods", &out), 0) << out;
+  EXPECT_EQ(out, methods.text() + "\n\n" + methods.bibtex());
+  ASSERT_EQ(RunCommand(cli + " result " + again.id() + " --summary", &out), 0) << out;
+  const std::string& summary = out;
   EXPECT_NE(summary.find("provenance\n"), std::string::npos) << summary;
   EXPECT_NE(summary.find(reproduced.provenance().resolved_spec_sha256().substr(0, 16)), std::string::npos) << summary;
   EXPECT_NE(summary.find("reproduce bit-identical to job " + id), std::string::npos) << summary;

@@ -14,6 +14,7 @@
 
 #include "absl/strings/str_replace.h"
 #include "absl/time/clock.h"
+#include "core/model_ops.h"
 #include "core/stage_keys.h"
 #include "google/protobuf/struct.pb.h"
 #include "google/protobuf/util/json_util.h"
@@ -48,7 +49,7 @@ ResolvedJob Resolve(const v1::JobSpec& spec, bool paths = false) {
   return j.ok() ? *std::move(j) : ResolvedJob();
 }
 
-JobOutput Run(const ResolvedJob& job) {
+JobOutput RunSmall(const ResolvedJob& job) {
   RunOptions options;
   options.threads = 2;
   absl::StatusOr<JobOutput> out = RunJob(job, options);
@@ -225,7 +226,7 @@ class ProvenanceRun : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     job_ = new ResolvedJob(Resolve(Spec(kSmall)));
-    out_ = new JobOutput(Run(*job_));
+    out_ = new JobOutput(RunSmall(*job_));
   }
   static void TearDownTestSuite() {
     delete job_;
@@ -284,7 +285,7 @@ TEST_F(ProvenanceRun, WritesTheReproducibleProvenanceIntoEveryTextExport) {
   const std::string& csv = Export("animation.csv");
   ASSERT_TRUE(csv.starts_with("# made by GAGA ")) << csv.substr(0, 200);
   EXPECT_NE(csv.find("# resolved spec {"), std::string::npos);
-  const size_t table = csv.find("\n", csv.rfind("\n# ")) + 1;
+  const size_t table = csv.find("\n", csv.rfind("\n# ") + 1) + 1;
   EXPECT_NE(csv[table], '#');
   // SVG: a <metadata> element right inside <svg>.
   for (const char* name : {"key_poses.svg", "trackway.svg", "convergence.svg", "space.svg"}) {
@@ -313,7 +314,7 @@ TEST_F(ProvenanceRun, AReproductionInProcessIsBitIdenticalAndAChangedValueIsName
   absl::StatusOr<ReproductionPlan> plan = PlanReproduction(out_->result, false, false);
   ASSERT_TRUE(plan.ok()) << plan.status();
   EXPECT_TRUE(plan->forced.empty());
-  const JobOutput again = Run(plan->job);
+  const JobOutput again = RunSmall(plan->job);
   const v1::Reproduction r = CompareReproduction(out_->result, again.result);
   EXPECT_TRUE(r.identical()) << r.first_difference() << ": " << r.original_value() << " -> " << r.new_value();
   EXPECT_TRUE(r.provenance_differences().empty()) << r.provenance_differences(0);
