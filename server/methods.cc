@@ -197,7 +197,8 @@ absl::StatusOr<MethodsText> StudyMethodsText(const v1::JobResult& study, const s
   }
   MethodsText out;
   out.paragraph = absl::StrCat(Software(p), Design(study.study(), lo, hi),
-                               " Unless swept, every point used the following settings.", ModelSentence(p, *spec),
+                               " Every point used the following settings, stated for the first point (where each swept field"
+                               " takes its first value).", ModelSentence(p, *spec),
                                Sampling(*spec), Constraints(*spec),
                                Ga(*spec, absl::StrCat("seeds as above")), Animate(*spec));
   out.bibtex = Bibtex(p);
