@@ -63,6 +63,10 @@ struct ResolvedJob {
   // The limits it was resolved under, checked again once Organize has
   // found the constrained counts (CheckOrganizedJobLimits).
   JobLimits limits;
+  // What it was resolved from, for its provenance (server/provenance.h): the
+  // spec as given and the model as loaded, before the §12 operations.
+  v1::JobSpec source_spec;
+  Model source_model;
 };
 
 class ModelRegistry;
