@@ -22,16 +22,15 @@ StoredModel ReadModel(Stmt& st) {
   return m;
 }
 
-absl::Status SqlError(sqlite3* db, const char* what) {
-  return absl::InternalError(absl::StrCat("models: ", what, ": ", sqlite3_errmsg(db)));
-}
+absl::Status SqlError(sqlite3* db, const char* what) { return sqlite::LastError(db, absl::StrCat("models: ", what)); }
 
 }  // namespace
 
-absl::StatusOr<std::unique_ptr<ModelStore>> ModelStore::Open(const std::string& path) {
-  absl::StatusOr<sqlite3*> db = sqlite::Open(path, "models", sqlite::kStoreBusyTimeoutMs);
+absl::StatusOr<std::unique_ptr<ModelStore>> ModelStore::Open(const std::string& path, bool read_only) {
+  absl::StatusOr<sqlite3*> db = sqlite::Open(path, "models", sqlite::kStoreBusyTimeoutMs, read_only);
   if (!db.ok()) return db.status();
   std::unique_ptr<ModelStore> store(new ModelStore(*db));
+  if (read_only || sqlite::ReadOnly(*db)) return store;  // nothing to create; writes fail UNAVAILABLE
   if (absl::Status s = sqlite::Exec(
           *db,
           "PRAGMA page_size=16384; PRAGMA journal_mode=WAL; PRAGMA synchronous=NORMAL;"
@@ -82,7 +81,11 @@ absl::Status ModelStore::Insert(const StoredModel& m) {
     (void)sqlite::Exec(db_, "ROLLBACK", "models");
     return err;
   }
-  return sqlite::Exec(db_, "COMMIT", "models");
+  if (absl::Status s = sqlite::Exec(db_, "COMMIT", "models: insert: commit"); !s.ok()) {
+    if (!sqlite3_get_autocommit(db_)) (void)sqlite::Exec(db_, "ROLLBACK", "models");
+    return s;
+  }
+  return absl::OkStatus();
 }
 
 absl::StatusOr<std::optional<StoredModel>> ModelStore::FindByName(const std::string& name) {

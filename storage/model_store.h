@@ -32,8 +32,11 @@ struct StoredModel {
 
 class ModelStore {
  public:
-  // Opens (creating if needed) the `models` table in the SQLite file at `path`.
-  static absl::StatusOr<std::unique_ptr<ModelStore>> Open(const std::string& path);
+  // Opens (creating if needed) the `models` table in the SQLite file at `path`;
+  // with `read_only`, an existing file without writing to it. A write that
+  // fails because of the disk (full, read-only, I/O error) is
+  // RESOURCE_EXHAUSTED or UNAVAILABLE saying so (storage/sqlite_util.h).
+  static absl::StatusOr<std::unique_ptr<ModelStore>> Open(const std::string& path, bool read_only = false);
   ~ModelStore();
   ModelStore(const ModelStore&) = delete;
   ModelStore& operator=(const ModelStore&) = delete;

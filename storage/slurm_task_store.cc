@@ -56,7 +56,7 @@ absl::Status SlurmTaskStore::PutLocked(const SlurmTaskRow& row) {
   st.Int(8, row.state);
   st.Text(9, row.reason);
   st.Int(10, NowMs());
-  if (st.Step() != SQLITE_DONE) return absl::InternalError(absl::StrCat("slurm_tasks: put: ", sqlite3_errmsg(db_)));
+  if (st.Step() != SQLITE_DONE) return sqlite::LastError(db_, "slurm_tasks: put");
   return absl::OkStatus();
 }
 
@@ -98,7 +98,7 @@ absl::StatusOr<std::vector<SlurmTaskRow>> SlurmTaskStore::All() {
     r.updated_ms = st.ColInt(9);
     out.push_back(std::move(r));
   }
-  if (rc != SQLITE_DONE) return absl::InternalError(absl::StrCat("slurm_tasks: list: ", sqlite3_errmsg(db_)));
+  if (rc != SQLITE_DONE) return sqlite::LastError(db_, "slurm_tasks: list");
   return out;
 }
 
@@ -106,7 +106,7 @@ absl::StatusOr<bool> SlurmTaskStore::Delete(const std::string& task_id) {
   std::lock_guard lock(mu_);
   Stmt st(db_, "DELETE FROM slurm_tasks WHERE task_id = ?1");
   st.Text(1, task_id);
-  if (st.Step() != SQLITE_DONE) return absl::InternalError(absl::StrCat("slurm_tasks: delete: ", sqlite3_errmsg(db_)));
+  if (st.Step() != SQLITE_DONE) return sqlite::LastError(db_, "slurm_tasks: delete");
   return sqlite3_changes(db_) > 0;
 }
 

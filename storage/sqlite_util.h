@@ -14,8 +14,39 @@
 
 namespace gaga::sqlite {
 
-// Opens (creating) a database file; `what` prefixes error messages.
-absl::StatusOr<sqlite3*> Open(const std::string& path, const char* what, int busy_timeout_ms);
+// Opens (creating) a database file; `what` prefixes error messages. With
+// `read_only`, opens an existing file for reading only (SQLITE_OPEN_READONLY;
+// every write then fails with SQLITE_READONLY). SQLite itself falls back to
+// a read-only connection when the file cannot be opened for writing (its mode
+// or its file system): ReadOnly() tells.
+absl::StatusOr<sqlite3*> Open(const std::string& path, const char* what, int busy_timeout_ms,
+                              bool read_only = false);
+
+// True when the connection's main database cannot be written.
+bool ReadOnly(sqlite3* db);
+
+// The canonical status of a failed SQLite call `rc` on `db` (read
+// sqlite3_extended_errcode and sqlite3_system_errno before anything else runs
+// on the connection), its message "<what>: <SQLite's message>" plus, for a
+// fault of the disk, what it means:
+//   - SQLITE_FULL, or an I/O error while the disk has under 1 MiB free, or
+//     the file (or its WAL) is at the process's file size limit (ulimit -f),
+//     or errno says ENOSPC, EDQUOT or EFBIG: RESOURCE_EXHAUSTED, "the disk
+//     holding FILE is full (N KiB free)" or "the database FILE has reached
+//     the file size limit (ulimit -f, N bytes)";
+//   - SQLITE_READONLY: UNAVAILABLE, "the database FILE is read-only";
+//   - any other SQLITE_IOERR, SQLITE_CANTOPEN: UNAVAILABLE, "I/O error on FILE";
+//   - SQLITE_BUSY, SQLITE_LOCKED: UNAVAILABLE (retry);
+//   - SQLITE_CORRUPT, SQLITE_NOTADB: DATA_LOSS;
+//   - SQLITE_NOMEM: RESOURCE_EXHAUSTED;
+//   - anything else: INTERNAL.
+absl::Status Error(sqlite3* db, int rc, const std::string& what);
+// The same for the last failed call on `db`.
+absl::Status LastError(sqlite3* db, const std::string& what);
+
+// True for the results Error() reports as a fault of the disk or the file
+// (full, read-only, I/O error): writes fail until it is fixed.
+bool IsDiskFault(sqlite3* db, int rc);
 
 // How long a connection of the job, model and Slurm task stores waits for
 // another writer of the same file (ms). The stage cache commits a large
@@ -23,7 +54,7 @@ absl::StatusOr<sqlite3*> Open(const std::string& path, const char* what, int bus
 // seconds; a job's outcome must not be lost to it.
 inline constexpr int kStoreBusyTimeoutMs = 120000;
 
-// Runs one or more statements without results.
+// Runs one or more statements without results; errors as Error().
 absl::Status Exec(sqlite3* db, const char* sql, const char* what);
 
 // A prepared statement, finalized on scope exit. Bound text and blobs are

@@ -30,16 +30,20 @@ namespace {
 
 using sqlite::Stmt;
 
-absl::Status SqlError(sqlite3* db, const char* what) {
-  return absl::InternalError(absl::StrCat("cache: ", what, ": ", sqlite3_errmsg(db)));
-}
+absl::Status SqlError(sqlite3* db, const char* what) { return sqlite::LastError(db, absl::StrCat("cache: ", what)); }
 
 }  // namespace
 
 absl::StatusOr<std::unique_ptr<StageCache>> StageCache::Open(const std::string& path, const CacheOptions& options) {
-  absl::StatusOr<sqlite3*> db = sqlite::Open(path, "cache", options.busy_timeout_ms);
+  absl::StatusOr<sqlite3*> db = sqlite::Open(path, "cache", options.busy_timeout_ms, options.read_only);
   if (!db.ok()) return db.status();
   std::unique_ptr<StageCache> cache(new StageCache(*db, options));
+  if (options.read_only || sqlite::ReadOnly(*db)) {
+    // Reads only: no schema to create (a file without the cache tables has no entries).
+    const std::string pragmas = absl::StrCat("PRAGMA mmap_size=", options.mmap_bytes, "; PRAGMA foreign_keys=ON;");
+    if (absl::Status s = cache->Exec(pragmas.c_str()); !s.ok()) return s;
+    return cache;
+  }
   // page_size takes effect only before the first table is created.
   const std::string pragmas = absl::StrCat(
       "PRAGMA page_size=16384; PRAGMA journal_mode=WAL; PRAGMA synchronous=NORMAL; PRAGMA mmap_size=",
@@ -154,7 +158,11 @@ absl::StatusOr<std::optional<std::string>> StageCache::Get(const std::string& st
     touch.Text(1, key);
     touch.Step();
   }
-  if (absl::Status s = CountLocked(stage, blob.has_value()); !s.ok()) return s;
+  // The use clock and the counters are best effort: a read is served on a
+  // disk that takes no writes (full or read-only).
+  if (absl::Status s = CountLocked(stage, blob.has_value()); !s.ok()) {
+    spdlog::debug("cache: {} counter not updated: {}", stage, s.ToString());
+  }
   return blob;
 }
 
@@ -217,7 +225,10 @@ absl::Status StageCache::Put(const std::string& stage, const std::string& key, c
     (void)Exec("ROLLBACK");
     return s;
   }
-  if (absl::Status s = Exec("COMMIT"); !s.ok()) return s;
+  if (absl::Status s = Exec("COMMIT"); !s.ok()) {
+    if (!sqlite3_get_autocommit(db_)) (void)Exec("ROLLBACK");
+    return s;
+  }
   // Move a large blob out of the WAL into the main file now, so that reads do
   // not walk the WAL index page by page (best effort; readers may hold it).
   if (blob.size() > (size_t{8} << 20)) (void)Exec("PRAGMA wal_checkpoint(PASSIVE)");

@@ -10,6 +10,8 @@
 //     evicting or dropping a parent removes its dependents (foreign key
 //     ON DELETE CASCADE), so a dependent is never served without its parent.
 //   - LRU eviction under a byte cap, by a logical use clock.
+//   - Errors name a fault of the disk (full, read-only, I/O) with its
+//     canonical code (storage/sqlite_util.h).
 //   - SQLite set up for large blobs: page_size 16384 before the first table,
 //     WAL, synchronous=NORMAL, mmap_size, busy_timeout, secure_delete off,
 //     BEGIN IMMEDIATE for writes.
@@ -46,6 +48,9 @@ struct CacheOptions {
   // limit (SQLITE_MAX_LENGTH, 1e9 bytes in Debian's build), which a larger
   // value is clamped to.
   int64_t part_bytes = int64_t{256} << 20;
+  // Open an existing file for reading only (SQLITE_OPEN_READONLY): Get serves
+  // what is stored, Put fails UNAVAILABLE (a job then goes on uncached).
+  bool read_only = false;
 };
 
 struct StageCounters {
@@ -63,7 +68,8 @@ class StageCache : public StageStore {
   StageCache& operator=(const StageCache&) = delete;
 
   // The blob stored under `key`, or nullopt on a miss (absent, or dropped for
-  // a bad checksum). Counts a hit or a miss for `stage`.
+  // a bad checksum). Counts a hit or a miss for `stage` and marks the entry
+  // used, best effort: on a disk that takes no writes the blob is still served.
   absl::StatusOr<std::optional<std::string>> Get(const std::string& stage, const std::string& key) override;
   // Stores a blob (replacing any under the same key), then evicts least
   // recently used entries until the cap holds (never the new entry itself).

@@ -15,3 +15,7 @@ gtest_discover_tests(slurm_task_store_test DISCOVERY_TIMEOUT 60 PROPERTIES LABEL
 add_executable(job_store_test job_store_test.cc)
 target_link_libraries(job_store_test PRIVATE gaga_storage SQLite::SQLite3 GTest::gtest_main gaga_warnings)
 gtest_discover_tests(job_store_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS storage)
+# The stores on a disk that takes no writes (file size limit, page cap, read-only file).
+add_executable(disk_fault_test disk_fault_test.cc)
+target_link_libraries(disk_fault_test PRIVATE gaga_storage SQLite::SQLite3 GTest::gtest_main gaga_warnings)
+gtest_discover_tests(disk_fault_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS storage)

@@ -57,5 +57,53 @@ TEST(JobStore, AWriteWaitsForAnotherConnectionsLongTransaction) {
   store->reset();
 }
 
+// A file made before the attempt count gains it (0 for its jobs); starts add
+// one, a run handed back takes one off, never below 0; it survives reopening.
+TEST(JobStore, AnOlderFileGainsTheAttemptCountThatStartsAndReturnsKeep) {
+  const TempDbFile db("gaga_job_store_attempts");
+  {
+    sqlite3* old = nullptr;
+    ASSERT_EQ(sqlite3_open(db.path().c_str(), &old), SQLITE_OK);
+    ASSERT_EQ(sqlite3_exec(old,
+                           "CREATE TABLE jobs (id TEXT PRIMARY KEY, seq INTEGER NOT NULL UNIQUE, request_id TEXT UNIQUE,"
+                           " state INTEGER NOT NULL, model TEXT NOT NULL, priority INTEGER NOT NULL, job BLOB NOT NULL,"
+                           " result BLOB);"
+                           "INSERT INTO jobs VALUES('old', 1, NULL, 2, 'dog', 0, 'bytes', NULL);",
+                           nullptr, nullptr, nullptr),
+              SQLITE_OK);
+    sqlite3_close(old);
+  }
+  {
+    auto store = JobStore::Open(db.path());
+    ASSERT_TRUE(store.ok()) << store.status();
+    auto old = (*store)->Get("old");
+    ASSERT_TRUE(old.ok() && old->has_value()) << old.status();
+    EXPECT_EQ((*old)->attempts, 0);
+    EXPECT_EQ((*old)->job, "bytes");
+    ASSERT_TRUE((*store)->Update("old", 2, "b1", JobStore::Attempt::kStarted).ok());
+    ASSERT_TRUE((*store)->Update("old", 2, "b2", JobStore::Attempt::kStarted).ok());
+    ASSERT_TRUE((*store)->Update("old", 2, "b3").ok());
+    EXPECT_EQ((**(*store)->Get("old")).attempts, 2);
+    ASSERT_TRUE((*store)->Update("old", 1, "b4", JobStore::Attempt::kReturned).ok());
+    EXPECT_EQ((**(*store)->Get("old")).attempts, 1);
+    JobRow fresh;
+    fresh.id = "new";
+    fresh.model = "dog";
+    fresh.job = "n";
+    fresh.state = 1;
+    ASSERT_TRUE((*store)->Insert(&fresh).ok());
+    EXPECT_EQ((**(*store)->Get("new")).attempts, 0);
+  }
+  auto store = JobStore::Open(db.path());  // migrated once; reopening keeps the counts
+  ASSERT_TRUE(store.ok()) << store.status();
+  auto rows = (*store)->WithStates({1, 2});
+  ASSERT_TRUE(rows.ok()) << rows.status();
+  ASSERT_EQ(rows->size(), 2u);
+  EXPECT_EQ((*rows)[0].attempts, 1);
+  ASSERT_TRUE((*store)->Update("old", 1, "b5", JobStore::Attempt::kReturned).ok());
+  ASSERT_TRUE((*store)->Update("old", 1, "b6", JobStore::Attempt::kReturned).ok());
+  EXPECT_EQ((**(*store)->Get("old")).attempts, 0);
+}
+
 }  // namespace
 }  // namespace gaga
