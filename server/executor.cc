@@ -5,6 +5,7 @@
 #include <algorithm>
 
 #include "absl/strings/str_cat.h"
+#include "server/exception_status.h"
 #include "storage/stage_store.h"
 
 namespace gaga {
@@ -45,7 +46,13 @@ absl::StatusOr<JobOutput> LocalExecutor::Run(const ExecutionRequest& request) {
                                : absl::StrCat("waiting for job ", holder, " computing the same ", stage, " output"));
     };
   }
-  return RunJob(*request.job, opts);
+  // An exception from a stage (an allocation that failed, say) ends this job
+  // with its status; it never reaches the worker thread.
+  try {
+    return RunJob(*request.job, opts);
+  } catch (...) {
+    return StatusFromCurrentException("job runner");
+  }
 }
 
 }  // namespace gaga

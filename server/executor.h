@@ -62,7 +62,9 @@ class Executor {
   // Runs the job to its end (blocking) and returns its result and exports,
   // or the job's error. CANCELLED when `cancelled` was set: the job's work
   // has been stopped (also remote work), or, after Detach, left running
-  // for the next server start to reattach to.
+  // for the next server start to reattach to. Should not throw; the manager
+  // turns an exception that escapes into the job's failure anyway
+  // (server/exception_status.h).
   virtual absl::StatusOr<JobOutput> Run(const ExecutionRequest& request) = 0;
 
   // The manager has recorded the end of `job_id` (after Run returned, or a
@@ -78,6 +80,12 @@ class Executor {
   // The batch interface, when this executor takes many jobs as one
   // submission (see above); nullptr: one Run call per job. Not owned.
   virtual BatchExecutor* batch() { return nullptr; }
+
+  // True when Run computes the job's stages in this process, so a job that
+  // crashes the process is counted against it: the manager persists an
+  // attempt before each Run and fails a job the server stopped twice while
+  // running (server/job_manager.h). False (remote work) counts nothing.
+  virtual bool runs_in_process() const { return false; }
 };
 
 // --- Batches: many tasks of one owner (a study parent's children). ---
@@ -159,7 +167,10 @@ class LocalExecutor : public Executor {
   explicit LocalExecutor(StageStore* cache, size_t memory_bytes = 0)
       : cache_(cache), memory_(memory_bytes > 0 ? memory_bytes : DefaultSpaceMemoryBytes()) {}
   const char* name() const override { return "local"; }
+  // An exception from the stages fails the job: RESOURCE_EXHAUSTED for an
+  // allocation failure, INTERNAL otherwise (server/exception_status.h).
   absl::StatusOr<JobOutput> Run(const ExecutionRequest& request) override;
+  bool runs_in_process() const override { return true; }
 
  private:
   StageStore* cache_;

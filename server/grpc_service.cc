@@ -3,6 +3,7 @@
 #include "server/catalog.h"
 #include "server/job_space.h"
 #include "server/job_spec.h"
+#include "spdlog/spdlog.h"
 
 namespace gaga {
 
@@ -108,6 +109,37 @@ grpc::Status CacheServiceImpl::EvictCache(grpc::ServerContext* ctx, const v1::Ev
                                           v1::EvictCacheResponse*) {
   if (absl::Status s = CheckBearerToken(ctx, token_); !s.ok()) return ToGrpcStatus(s);
   return ToGrpcStatus(gaga::EvictCache(cache_));
+}
+
+AcceptingWorkHealth::AcceptingWorkHealth(JobManager* jobs, grpc::HealthCheckServiceInterface* health, int interval_ms)
+    : jobs_(jobs), health_(health), interval_ms_(interval_ms) {
+  health_->SetServingStatus(kAcceptingWorkHealthName, jobs_->Health().accepting_work);
+  thread_ = std::thread([this] { Loop(); });
+}
+
+void AcceptingWorkHealth::Stop() {
+  {
+    std::lock_guard lock(mu_);
+    stop_ = true;
+  }
+  cv_.notify_all();
+  if (thread_.joinable()) thread_.join();
+}
+
+void AcceptingWorkHealth::Loop() {
+  bool last = jobs_->Health().accepting_work;
+  std::unique_lock lock(mu_);
+  while (!cv_.wait_for(lock, std::chrono::milliseconds(interval_ms_), [&] { return stop_; })) {
+    const JobManagerHealth h = jobs_->Health();
+    if (h.accepting_work == last) continue;
+    last = h.accepting_work;
+    health_->SetServingStatus(kAcceptingWorkHealthName, last);
+    if (last) {
+      spdlog::info("health: accepting work again");
+    } else {
+      spdlog::warn("health: not accepting work: {}", h.reason.ToString());
+    }
+  }
 }
 
 }  // namespace gaga

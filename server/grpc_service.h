@@ -6,7 +6,12 @@
 #ifndef GAGA_SERVER_GRPC_SERVICE_H_
 #define GAGA_SERVER_GRPC_SERVICE_H_
 
+#include <condition_variable>
+#include <mutex>
+#include <thread>
+
 #include "gaga/v1/service.grpc.pb.h"
+#include "grpcpp/health_check_service_interface.h"
 #include "server/job_manager.h"
 #include "server/model_registry.h"
 
@@ -66,6 +71,37 @@ class CacheServiceImpl final : public v1::CacheService::Service {
  private:
   StageCache* cache_;
   std::string token_;
+};
+
+// The standard health service's names and what they mean:
+//   - "" (the server) and each API service ("gaga.v1.JobService", ...):
+//     SERVING while the server answers calls (reads work even on a disk that
+//     takes no writes), NOT_SERVING while it drains on SIGTERM. A liveness
+//     check: restarting a server that is NOT accepting work would not help.
+//   - kAcceptingWorkHealthName: SERVING while a submitted job or an uploaded
+//     model can be stored (JobManager::Health().accepting_work), NOT_SERVING
+//     while the database takes no writes (full disk, read-only file) or the
+//     server drains. A readiness check for routing new work.
+inline constexpr char kAcceptingWorkHealthName[] = "gaga.v1.AcceptingWork";
+
+// Keeps kAcceptingWorkHealthName in step with the manager's Health(),
+// checked every `interval_ms`, until Stop() (or destruction). Logs each
+// change with its reason. Thread-safe; `jobs` and `health` must outlive it.
+class AcceptingWorkHealth {
+ public:
+  AcceptingWorkHealth(JobManager* jobs, grpc::HealthCheckServiceInterface* health, int interval_ms = 250);
+  ~AcceptingWorkHealth() { Stop(); }
+  void Stop();
+
+ private:
+  void Loop();
+  JobManager* jobs_;
+  grpc::HealthCheckServiceInterface* health_;
+  int interval_ms_;
+  std::mutex mu_;
+  std::condition_variable cv_;
+  bool stop_ = false;
+  std::thread thread_;
 };
 
 }  // namespace gaga

@@ -146,8 +146,22 @@ HttpResponse HandleHttp(JobManager& jobs, const HttpOptions& opts, const HttpReq
     return ErrorResponse(absl::UnauthenticatedError("this call changes state and needs 'Authorization: Bearer <token>'"));
   }
   if (path == "/healthz") {
-    if (opts.draining) return {503, "application/json", "{\"status\": \"NOT_SERVING\"}"};
-    return {200, "application/json", "{\"status\": \"SERVING\"}"};
+    // "status": whether it answers (NOT_SERVING, 503, while draining);
+    // "accepting_work": whether new jobs and uploads can be stored, with the
+    // reason when not. ?accepting_work=true makes that false a 503 too (a
+    // load balancer's readiness check).
+    const JobManagerHealth h = jobs.Health();
+    const bool accepting = h.accepting_work && !opts.draining;
+    std::string body = absl::StrCat("{\"status\": \"", opts.draining ? "NOT_SERVING" : "SERVING",
+                                    "\", \"accepting_work\": ", accepting ? "true" : "false");
+    if (!accepting) {
+      const absl::Status why = h.reason.ok() ? absl::UnavailableError("the server is shutting down") : h.reason;
+      absl::StrAppend(&body, ", \"code\": \"", absl::StatusCodeToString(why.code()), "\", \"reason\": \"",
+                      JsonEscape(std::string(why.message())), "\"");
+    }
+    absl::StrAppend(&body, ", \"unrecorded_outcomes\": ", h.unrecorded_outcomes, "}");
+    const bool ready_check = q("accepting_work") == "true";
+    return {opts.draining || (ready_check && !accepting) ? 503 : 200, "application/json", body};
   }
   const ModelRegistry& models = opts.models ? *opts.models : ModelRegistry::BuiltinOnly();
   if (path == "/v1/models" && req.method == "GET") return Json(models.List());

@@ -13,7 +13,31 @@
 //     Slurm tasks (server/slurm_executor.h).
 //   - Cancel sets the job's flag; every stage polls it (explore per block,
 //     organize per chunk, the GA every iteration), so it lands within ~200 ms.
-//   - On start, jobs left PENDING or RUNNING by a crash are queued again.
+//   - On start, jobs left PENDING or RUNNING by a crash are queued again,
+//     except a job the server stopped twice while running it: before each
+//     in-process run (Executor::runs_in_process) its attempt count is stored
+//     (storage/job_store.h), a shutdown hands the attempt back, and a job
+//     found RUNNING with kMaxInterruptedRuns attempts is marked FAILED
+//     ("the server stopped twice while running this job; not run again ..."),
+//     so a job that kills the server cannot do so at every start. Study
+//     parents (their children are counted) and remote jobs are not counted.
+//   - No exception leaves a worker: a job whose stages (or resolution, or a
+//     study's table) throw fails with RESOURCE_EXHAUSTED for an allocation
+//     failure, INTERNAL otherwise (server/exception_status.h); a study that
+//     fails so cancels its children.
+//   - Faults of the disk (full, read-only, I/O errors; storage/job_store.h):
+//     while the database takes no writes, Submit is refused with the store's
+//     status (RESOURCE_EXHAUSTED "the disk holding FILE is full ..." or
+//     UNAVAILABLE "the database FILE is read-only ...") and no queued job is
+//     started (its start could not be recorded). A job's outcome is written
+//     with kOutcomeRetries retries and then, if it still fails, kept in
+//     memory: readers see the job ended (its result and exports too, with a
+//     progress.detail saying it is not stored yet), Health() counts it, and a
+//     background writer retries it (and, with none pending, probes the
+//     database) with backoff from 0.5 s to kMaxRetrySeconds until a write
+//     succeeds; then work resumes. Nothing is lost while the process lives;
+//     an outcome still unstored at shutdown leaves the job RUNNING in the
+//     file, so the next start runs it again.
 //   - Drain stops admission and the start of queued jobs and gives running
 //     jobs a grace period to finish; Shutdown then interrupts what still runs
 //     and leaves it PENDING in the store, so the next start runs it.
@@ -45,6 +69,7 @@
 
 #include <atomic>
 #include <condition_variable>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -65,6 +90,14 @@
 
 namespace gaga {
 
+// Whether the manager can take work now (Health()).
+struct JobManagerHealth {
+  bool accepting_work = true;  // Submit would be admitted (queue room aside)
+  // Why not: the store's write fault, or the drain; OK while accepting.
+  absl::Status reason;
+  int unrecorded_outcomes = 0;  // ended jobs whose outcome is held in memory
+};
+
 struct JobManagerOptions {
   int workers = 0;           // concurrent jobs; 0 = hardware concurrency
   int threads_per_job = 1;   // worker threads inside one job's stages
@@ -77,7 +110,16 @@ struct JobManagerOptions {
   Executor* executor = nullptr;
   // The owned LocalExecutor's in-memory space budget (0: DefaultSpaceMemoryBytes()).
   size_t memory_cache_bytes = 0;
+  // Outcome writes after the first failed one, before the outcome is held in
+  // memory for the background writer, and their delays (doubling).
+  int outcome_retries = 3;
+  double outcome_retry_seconds = 0.1;
+  // The background writer's longest wait between tries (seconds).
+  double max_retry_seconds = 5.0;
 };
+
+// Runs a job may start without ending before the server stops it for good.
+inline constexpr int kMaxInterruptedRuns = 2;
 
 class JobManager {
  public:
@@ -109,15 +151,30 @@ class JobManager {
                                                              int timeout_ms);
   // The stage cache jobs run through (not owned; may be null).
   StageCache* cache() const { return cache_; }
+  // Whether Submit would admit work now and why not (see above).
+  JobManagerHealth Health();
 
  private:
   struct Active {
-    explicit Active(const v1::Job& j) : job(j), log(j.id()) {}
+    Active(const v1::Job& j, int64_t s) : job(j), seq(s), log(j.id()) {}
     v1::Job job;
+    int64_t seq;  // the store's insertion order (the queue key with the priority)
     std::atomic<bool> cancel{false};
+    bool counted = false;  // this run's start added an attempt
     uint64_t version = 1;
     double started = 0;  // steady seconds
     JobLogContext log;
+  };
+  // An ended job's outcome as it is to be stored (now, or by the background
+  // writer), and what to do once it is.
+  struct Outcome {
+    v1::Job job;
+    bool succeeded = false;  // Finish with the result and exports
+    std::string result;      // serialized JobResult
+    std::vector<std::pair<std::string, std::string>> exports;
+    JobStore::Attempt attempt = JobStore::Attempt::kKeep;
+    std::function<void()> on_stored;  // e.g. the executor's Release; may be empty
+    absl::Status why;                 // the last failed write (for readers)
   };
   JobManager(JobStore* store, StageCache* cache, JobManagerOptions options)
       : store_(store), cache_(cache), options_(options) {
@@ -125,18 +182,38 @@ class JobManager {
     executor_ = options_.executor ? options_.executor : own_executor_.get();
   }
   void WorkerLoop();
+  // RunOne, and an exception that escapes it fails the job (logged).
+  void RunOneGuarded(const std::string& id);
   void RunOne(const std::string& id);
   // Writes a job's end (or, when interrupted by shutdown, its return to
   // PENDING) as RunOne does after the executor: the record, the result and
   // exports of a SUCCEEDED one in one transaction, and drops it from active_.
-  // True when an end was recorded (the executor may release the job).
-  bool RecordOutcome(const std::string& id, const std::shared_ptr<Active>& a, absl::StatusOr<JobOutput> out,
-                     bool study);
+  // A write that fails (after retries) leaves the outcome in unrecorded_ for
+  // the background writer. `on_stored` runs once the end is stored (not for
+  // a requeue), e.g. to let the executor release the job.
+  void RecordOutcome(const std::string& id, const std::shared_ptr<Active>& a, absl::StatusOr<JobOutput> out,
+                     bool study, std::function<void()> on_stored);
+  absl::Status WriteOutcome(const std::string& id, const Outcome& o);
+  // `o.job` as readers see it while it is not stored.
+  static v1::Job Unstored(const Outcome& o);
+  // The background writer: retries unrecorded_ (or probes the store) while
+  // the store has a write fault or outcomes wait; one pass on exit.
+  void WriterLoop();
+  // One pass: true when a write succeeded.
+  bool RetryWrites();
+  // After a write of the store: updates writable_ from store_->write_fault(),
+  // wakes the workers when writes work again and the writer when they do not
+  // or outcomes wait. NoteWriteLocked requires mu_.
+  void NoteWrite(const absl::Status& s);
+  void NoteWriteLocked(const absl::Status& s);
+  // Why writes are refused (requires mu_, !writable_).
+  absl::Status WriteFaultLocked() const;
   // Progress of `stage` (static storage, e.g. from StageName) at fraction `f`
   // of it, placed in the job's overall fraction; logs a new stage. Requires mu_.
   void SetStageLocked(Active* a, const char* stage, double f);
   // The stage name with static storage equal to `stage`, or nullptr.
   static const char* StageName(std::string_view stage);
+  // Writes the job's record (requires mu_; notes the outcome of the write).
   absl::Status Persist(const v1::Job& job);
   void Touch(Active* a);  // requires mu_
   // Studies (server/study_runner.cc).
@@ -158,6 +235,9 @@ class JobManager {
   };
   StudyCounts StudyProgressLocked(Active* a, const std::vector<std::string>& ids, StudyCounts* last);
   void CancelChildrenLocked(const std::string& parent_id);  // requires mu_
+  // A study that failed by an exception: its children are cancelled (on the
+  // workers), or its batch is cancelled and its open children end with `why`.
+  void AbandonStudyChildren(const std::string& id, const absl::Status& why);
   absl::Status DeleteStudyChildren(const std::string& id);
 
   JobStore* store_;
@@ -174,6 +254,13 @@ class JobManager {
   std::map<std::pair<int, int64_t>, std::string> queue_;
   std::map<std::string, std::shared_ptr<Active>> active_;  // pending and running jobs
   std::vector<std::thread> workers_;
+  // Disk faults: whether the store takes writes (from its last write), and
+  // the ended jobs whose outcome it has not taken yet.
+  bool writable_ = true;
+  std::map<std::string, std::shared_ptr<Outcome>> unrecorded_;
+  std::condition_variable writer_cv_;
+  bool writer_kick_ = false, writer_stop_ = false;
+  std::thread writer_;
 };
 
 }  // namespace gaga

@@ -28,6 +28,7 @@
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
+#include "server/exception_status.h"
 #include "server/grpc_service.h"
 #include "server/http_service.h"
 #include "server/job_log.h"
@@ -228,7 +229,14 @@ int Task(const TaskFlags& f) {
   gaga::TaskRunOptions options;
   options.threads = f.threads;
   options.cancelled = &g_task_cancelled;
-  absl::StatusOr<gaga::TaskOutcome> o = gaga::RunSpoolTask(*spool, task_id, options);
+  // The job's own exceptions become its FAILED outcome inside RunSpoolTask;
+  // one from the spool around it is an error of this run (no outcome: retry).
+  absl::StatusOr<gaga::TaskOutcome> o = absl::UnknownError("not run");
+  try {
+    o = gaga::RunSpoolTask(*spool, task_id, options);
+  } catch (...) {
+    o = gaga::StatusFromCurrentException(absl::StrCat("task ", task_id));
+  }
   if (!o.ok()) {
     const absl::StatusCode c = o.status().code();
     const int code = c == absl::StatusCode::kCancelled               ? kExitSignal
@@ -329,6 +337,31 @@ absl::StatusOr<std::string> ReadFile(const std::string& path, const char* settin
   return ss.str();
 }
 
+// The serve command's stores over one SQLite file.
+struct Database {
+  std::unique_ptr<gaga::StageCache> cache;
+  std::unique_ptr<gaga::JobStore> jobs;
+  std::unique_ptr<gaga::ModelStore> models;
+};
+
+// `read_only_cause` non-OK: open for reading only, because of it.
+absl::StatusOr<Database> OpenDatabase(const std::string& path, gaga::CacheOptions cache_options,
+                                      const absl::Status& read_only_cause) {
+  const bool read_only = !read_only_cause.ok();
+  cache_options.read_only = read_only;
+  Database db;
+  auto cache = gaga::StageCache::Open(path, cache_options);
+  if (!cache.ok()) return cache.status();
+  db.cache = *std::move(cache);
+  auto jobs = gaga::JobStore::Open(path, read_only, read_only_cause);
+  if (!jobs.ok()) return jobs.status();
+  db.jobs = *std::move(jobs);
+  auto models = gaga::ModelStore::Open(path, read_only);
+  if (!models.ok()) return models.status();
+  db.models = *std::move(models);
+  return db;
+}
+
 // gaga-server serve: the gRPC and REST service over one SQLite file (jobs,
 // stage cache, uploaded models) until SIGTERM or SIGINT, then a graceful
 // shutdown: health NOT_SERVING, no new jobs, running jobs get drain-seconds to
@@ -356,15 +389,22 @@ int Serve(const ServeFlags& f) {
     credentials = grpc::SslServerCredentials(ssl);
   }
 
+  // A file size limit (ulimit -f) fails the write (EFBIG, reported as a full
+  // disk) instead of killing the server.
+  std::signal(SIGXFSZ, SIG_IGN);
   gaga::CacheOptions cache_options;
   cache_options.max_bytes = f.cache_max_mb << 20;
-  auto cache = gaga::StageCache::Open(f.db, cache_options);
-  if (!cache.ok()) return PrintStatus(cache.status(), kExitFailed);
-  auto store = gaga::JobStore::Open(f.db);
-  if (!store.ok()) return PrintStatus(store.status(), kExitFailed);
-  auto model_store = gaga::ModelStore::Open(f.db);
-  if (!model_store.ok()) return PrintStatus(model_store.status(), kExitFailed);
-  const gaga::ModelRegistry models(model_store->get());
+  absl::StatusOr<Database> db = OpenDatabase(f.db, cache_options, absl::OkStatus());
+  if (!db.ok() && (db.status().code() == absl::StatusCode::kResourceExhausted ||
+                   db.status().code() == absl::StatusCode::kUnavailable)) {
+    // A disk that takes no writes (full, read-only): serve what is stored.
+    spdlog::error("gaga-server: cannot open {} for writing ({}); starting read-only: reads and health are served, "
+                  "jobs and uploads are refused until a restart with the disk writable",
+                  f.db, db.status().ToString());
+    db = OpenDatabase(f.db, cache_options, db.status());
+  }
+  if (!db.ok()) return PrintStatus(db.status(), kExitFailed);
+  const gaga::ModelRegistry models(db->models.get());
   // The Slurm executor is made (and its settings checked) before the job
   // manager, which recovers jobs through it, and destroyed after it.
   std::unique_ptr<gaga::SlurmExecutor> slurm;
@@ -374,7 +414,7 @@ int Serve(const ServeFlags& f) {
       std::error_code ec;
       settings.worker = std::filesystem::canonical("/proc/self/exe", ec).string();
     }
-    auto created = gaga::SlurmExecutor::Create(settings, f.db, cache->get(), store->get(), model_store->get());
+    auto created = gaga::SlurmExecutor::Create(settings, f.db, db->cache.get(), db->jobs.get(), db->models.get());
     if (!created.ok()) {
       return PrintStatus(created.status(),
                          created.status().code() == absl::StatusCode::kUnavailable ? kExitFailed : kExitUsage);
@@ -391,14 +431,14 @@ int Serve(const ServeFlags& f) {
   jm.max_queue = f.max_queue;
   jm.models = &models;
   jm.memory_cache_bytes = static_cast<size_t>(f.memory_cache_mb) << 20;
-  auto jobs = gaga::JobManager::Create(store->get(), cache->get(), jm);
+  auto jobs = gaga::JobManager::Create(db->jobs.get(), db->cache.get(), jm);
   if (!jobs.ok()) return PrintStatus(jobs.status(), kExitFailed);
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   gaga::JobServiceImpl service(jobs->get(), f.token);
   gaga::ModelServiceImpl model_service(&models, f.token);
-  gaga::CacheServiceImpl cache_service(cache->get(), f.token);
+  gaga::CacheServiceImpl cache_service(db->cache.get(), f.token);
   grpc::ServerBuilder builder;
   int port = 0;
   builder.AddListeningPort(f.grpc_listen, credentials, &port);
@@ -415,7 +455,7 @@ int Serve(const ServeFlags& f) {
   }
   gaga::HttpOptions http_options;
   http_options.web_dir = f.web_dir;
-  http_options.cache = cache->get();
+  http_options.cache = db->cache.get();
   http_options.models = &models;
   http_options.token = f.token;
   http_options.max_body_bytes = static_cast<size_t>(f.max_body_kb) << 10;
@@ -426,6 +466,8 @@ int Serve(const ServeFlags& f) {
   for (const char* name : {"gaga.v1.JobService", "gaga.v1.ModelService", "gaga.v1.CacheService"}) {
     health->SetServingStatus(name, true);
   }
+  // Whether new work can be stored (a full or read-only disk says no).
+  gaga::AcceptingWorkHealth accepting_work(jobs->get(), health);
   (*jobs)->Start();
   spdlog::info("gaga-server: gRPC on {} (port {}, {}), HTTP on {} (port {}), database {}, executor {}", f.grpc_listen,
                port, f.tls_cert.empty() ? "plaintext" : "TLS", f.http_listen, http.port(), f.db, f.executor);
@@ -434,6 +476,7 @@ int Serve(const ServeFlags& f) {
   int sig = 0;
   sigwait(&signals, &sig);
   spdlog::info("gaga-server: signal {}; draining (up to {} s for running jobs)", sig, f.drain_seconds);
+  accepting_work.Stop();
   health->SetServingStatus(false);  // every service, "" included
   http.SetDraining(true);
   const int still_running = (*jobs)->Drain(f.drain_seconds);

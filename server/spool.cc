@@ -16,6 +16,7 @@
 #include "core/stage_keys.h"
 #include "google/protobuf/struct.pb.h"
 #include "google/protobuf/util/json_util.h"
+#include "server/exception_status.h"
 #include "server/job_runner.h"
 #include "spdlog/spdlog.h"
 #include "storage/stage_cache.h"
@@ -561,7 +562,12 @@ absl::StatusOr<TaskOutcome> RunSpoolTask(const Spool& spool, const std::string& 
     (*p.mutable_fields())["fraction"] = Num(fraction);
     (void)AtomicWrite(dir / "progress.json", {ToJson(p)});
   };
-  absl::StatusOr<JobOutput> out = RunJob(*job, run);
+  absl::StatusOr<JobOutput> out = absl::UnknownError("not run");
+  try {  // the stages' exceptions are the job's failure (its outcome), as on the server
+    out = RunJob(*job, run);
+  } catch (...) {
+    out = StatusFromCurrentException("job runner");
+  }
   if (options.cancelled && options.cancelled->load()) {
     return absl::CancelledError(absl::StrCat("task ", task_id, ": cancelled (signal); no outcome written"));
   }

@@ -9,6 +9,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "server/exception_status.h"
 #include "server/job_manager.h"
 #include "server/job_options.h"
 #include "server/study.h"
@@ -56,6 +57,22 @@ void JobManager::CancelChildrenLocked(const std::string& parent_id) {
   }
 }
 
+void JobManager::AbandonStudyChildren(const std::string& id, const absl::Status& why) {
+  BatchExecutor* batch = executor_->batch();
+  std::vector<std::pair<std::string, std::shared_ptr<Active>>> open;
+  {
+    std::lock_guard lock(mu_);
+    CancelChildrenLocked(id);  // on the workers: they end CANCELLED by themselves
+    if (!batch) return;
+    for (const auto& [cid, c] : active_)
+      if (c->job.parent_id() == id) open.emplace_back(cid, c);
+  }
+  // A batch's children are followed only by their parent: end them here.
+  (void)batch->Cancel(id, {});
+  const absl::Status ended = absl::AbortedError(absl::StrCat("its study failed: ", why.message()));
+  for (const auto& [cid, c] : open) RecordOutcome(cid, c, ended, false, [batch, cid] { batch->ReleaseTask(cid); });
+}
+
 absl::Status JobManager::DeleteStudyChildren(const std::string& id) {
   absl::StatusOr<std::optional<JobRow>> row = store_->Get(id);
   if (!row.ok()) return row.status();
@@ -90,7 +107,11 @@ JobManager::StudyCounts JobManager::StudyProgressLocked(Active* a, const std::ve
   for (const std::string& cid : ids) {
     auto it = active_.find(cid);
     if (it == active_.end()) {
-      ++now.done;
+      if (unrecorded_.contains(cid)) {
+        sum += 1;  // ended; its outcome waits for the database
+      } else {
+        ++now.done;
+      }
       continue;
     }
     const v1::Job& cj = it->second->job;
@@ -138,7 +159,7 @@ absl::Status JobManager::RunChildrenOnWorkers(const std::string& id, const std::
         // The drain starts no new job: the study stops here (PENDING) and resumes on the next start.
         return absl::UnavailableError("study: interrupted by the drain");
       }
-      if (!draining_ && !stopping_) {
+      if (!draining_ && !stopping_ && writable_) {
         for (auto q = queue_.begin(); q != queue_.end(); ++q) {
           auto c = active_.find(q->second);
           if (c != active_.end() && c->second->job.parent_id() == id) {
@@ -150,7 +171,7 @@ absl::Status JobManager::RunChildrenOnWorkers(const std::string& id, const std::
       }
       if (next.empty()) change_cv_.wait_for(lock, std::chrono::milliseconds(250));
     }
-    if (!next.empty()) RunOne(next);  // one of this study's children, on this worker
+    if (!next.empty()) RunOneGuarded(next);  // one of this study's children, on this worker
   }
 }
 
@@ -192,7 +213,8 @@ absl::Status JobManager::RunChildrenAsBatch(const std::string& id, const std::sh
       std::lock_guard lock(mu_);
       start(c, detail);  // it ended between two polls
     }
-    if (RecordOutcome(cid, c, std::move(out), /*study=*/false)) batch.ReleaseTask(cid);
+    BatchExecutor* b = &batch;
+    RecordOutcome(cid, c, std::move(out), /*study=*/false, [b, cid] { b->ReleaseTask(cid); });
   };
 
   // Their specs resolved as RunOne resolves a job's; one that no longer
@@ -200,7 +222,12 @@ absl::Status JobManager::RunChildrenAsBatch(const std::string& id, const std::sh
   std::deque<ResolvedJob> resolved;  // stable addresses for the requests
   std::vector<TaskRequest> requests;
   for (auto& [cid, spec] : specs) {
-    absl::StatusOr<ResolvedJob> r = ResolveJobSpec(spec, false, options_.models);
+    absl::StatusOr<ResolvedJob> r = absl::UnknownError("not resolved");
+    try {
+      r = ResolveJobSpec(spec, false, options_.models);
+    } catch (...) {
+      r = StatusFromCurrentException("resolving the child's spec");
+    }
     if (!r.ok()) {
       end(cid, r.status(), "");
       continue;
@@ -300,7 +327,12 @@ absl::Status JobManager::RunChildrenAsBatch(const std::string& id, const std::sh
             break;
           }
           case TaskState::kSucceeded: {
-            absl::StatusOr<JobOutput> out = batch.Collect(t.task_id);
+            absl::StatusOr<JobOutput> out = absl::UnknownError("not collected");
+            try {
+              out = batch.Collect(t.task_id);
+            } catch (...) {
+              out = StatusFromCurrentException("collecting the task's result");
+            }
             if (out.ok()) {  // the last stage, done (as a local run ends)
               std::lock_guard lock(mu_);
               start(c, t.detail);
@@ -375,11 +407,13 @@ absl::StatusOr<JobOutput> JobManager::RunStudy(const std::string& id, const std:
     child.set_create_time_ms(NowMs());
     child.set_parent_id(id);
     JobRow r{child.id(), 0, "", child.state(), child.model(), child.priority(), child.SerializeAsString()};
-    if (absl::Status s = store_->Insert(&r); !s.ok()) return s;
+    const absl::Status inserted = store_->Insert(&r);
+    NoteWrite(inserted);
+    if (!inserted.ok()) return inserted;
     ++created;
     std::lock_guard lock(mu_);
     if (stopping_) continue;  // the record is PENDING: the next start runs it
-    auto c = std::make_shared<Active>(child);
+    auto c = std::make_shared<Active>(child, r.seq);
     active_[child.id()] = c;
     if (batch) continue;  // submitted with its siblings below, not queued on the workers
     queue_[{-priority, r.seq}] = child.id();

@@ -64,3 +64,14 @@ target_compile_definitions(study_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gag
                            GAGA_CLIENT_BIN="$<TARGET_FILE:gaga>" GAGA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(study_test gaga-server gaga)
 gtest_discover_tests(study_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)
+# The job manager under faults: stages that throw, a disk that stops taking writes, jobs found RUNNING at start.
+add_executable(job_faults_test job_faults_test.cc)
+target_link_libraries(job_faults_test PRIVATE gaga_service GTest::gtest_main gaga_warnings)
+gtest_discover_tests(job_faults_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service)
+# gaga-server serve as a process under faults: SIGKILL twice while a job runs, a disk that fills up, a read-only file.
+add_executable(server_faults_test server_faults_test.cc)
+target_link_libraries(server_faults_test PRIVATE gaga_proto gRPC::grpc++ GTest::gtest_main Threads::Threads gaga_warnings)
+target_include_directories(server_faults_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(server_faults_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>")
+add_dependencies(server_faults_test gaga-server)
+gtest_discover_tests(server_faults_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)

@@ -7,6 +7,7 @@
 #define GAGA_TESTS_SERVER_SERVER_PROCESS_H_
 
 #include <signal.h>
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -29,6 +30,9 @@ class ServerProcess {
   explicit ServerProcess(std::string db, std::string token = "", std::vector<std::string> args = {})
       : db_(std::move(db)), token_(std::move(token)), args_(std::move(args)) {}
   ~ServerProcess() { Kill(SIGTERM); }
+  // The next Start() runs the server with RLIMIT_FSIZE at `bytes`: a write
+  // past that offset of any file fails (EFBIG), as on a full disk.
+  void SetFileSizeLimit(rlim_t bytes) { fsize_limit_ = bytes; }
 
   // Starts the process and waits (up to 10 s) for its listening line.
   void Start() {
@@ -47,6 +51,10 @@ class ServerProcess {
       std::freopen(log_.c_str(), "w", stdout);
       std::freopen((log_ + ".err").c_str(), "w", stderr);
       if (!token_.empty()) setenv("GAGA_TOKEN", token_.c_str(), 1);
+      if (fsize_limit_ != RLIM_INFINITY) {
+        const rlimit limit{fsize_limit_, fsize_limit_};
+        setrlimit(RLIMIT_FSIZE, &limit);
+      }
       std::vector<char*> c;
       for (std::string& a : argv) c.push_back(a.data());
       c.push_back(nullptr);
@@ -84,6 +92,7 @@ class ServerProcess {
   }
   int port() const { return http_port_; }
   int grpc_port() const { return grpc_port_; }
+  pid_t pid() const { return pid_; }
   std::string grpc_address() const { return "127.0.0.1:" + std::to_string(grpc_port_); }
   // The server's log lines so far.
   std::string Stderr() const {
@@ -98,6 +107,7 @@ class ServerProcess {
   std::vector<std::string> args_;
   pid_t pid_ = -1;
   int http_port_ = 0, grpc_port_ = 0;
+  rlim_t fsize_limit_ = RLIM_INFINITY;
 };
 
 // Runs a shell command; its exit code, with stdout+stderr in *output.
