@@ -24,7 +24,8 @@ std::string FileOf(sqlite3* db) {
 // is looked at directly.
 std::string NoRoom(const std::string& file, int sys_errno) {
   std::error_code ec;
-  const std::filesystem::path path(file);
+  std::filesystem::path path = std::filesystem::weakly_canonical(file, ec);  // where it is (symlinks followed)
+  if (ec) path = file;
   struct statvfs fs {};
   const std::string dir = path.has_parent_path() ? path.parent_path().string() : ".";
   if (statvfs(dir.c_str(), &fs) == 0) {
@@ -64,6 +65,31 @@ absl::StatusOr<sqlite3*> Open(const std::string& path, const char* what, int bus
     return s;
   }
   sqlite3_busy_timeout(db, busy_timeout_ms);
+  if (read_only && sqlite3_exec(db, "SELECT count(*) FROM sqlite_master", nullptr, nullptr, nullptr) != SQLITE_OK) {
+    // A WAL file needs its -shm index, which a full disk may not give room
+    // for. With no WAL content to miss, the file alone is the database:
+    // read it as immutable (no locks, no -shm).
+    std::error_code ec;
+    const std::uintmax_t wal = std::filesystem::file_size(path + "-wal", ec);
+    if (ec || wal == 0) {
+      std::string uri = "file:";
+      for (const char c : path) {
+        if (c == '%' || c == '?' || c == '#') {
+          absl::StrAppend(&uri, "%", absl::Hex(static_cast<unsigned char>(c), absl::kZeroPad2));
+        } else {
+          uri += c;
+        }
+      }
+      uri += "?immutable=1";
+      sqlite3* immutable = nullptr;
+      if (sqlite3_open_v2(uri.c_str(), &immutable, SQLITE_OPEN_READONLY | SQLITE_OPEN_URI | SQLITE_OPEN_FULLMUTEX,
+                          nullptr) == SQLITE_OK) {
+        sqlite3_close(db);
+        return immutable;
+      }
+      sqlite3_close(immutable);
+    }
+  }
   return db;
 }
 
@@ -85,7 +111,8 @@ absl::Status Error(sqlite3* db, int rc, const std::string& what) {
   const std::string detail = absl::StrCat(what, ": ", db ? sqlite3_errmsg(db) : sqlite3_errstr(rc));
   const int primary = rc & 0xff;
   const int sys = db ? sqlite3_system_errno(db) : 0;
-  if (primary == SQLITE_FULL || primary == SQLITE_IOERR || primary == SQLITE_CANTOPEN) {
+  // (A WAL database whose index cannot grow reports SQLITE_READONLY_* too.)
+  if (primary == SQLITE_FULL || primary == SQLITE_IOERR || primary == SQLITE_CANTOPEN || primary == SQLITE_READONLY) {
     std::string no_room = NoRoom(FileOf(db), sys);
     if (primary == SQLITE_FULL && no_room.empty()) no_room = absl::StrCat("the disk holding ", FileOf(db), " is full");
     if (!no_room.empty()) return absl::ResourceExhaustedError(absl::StrCat(no_room, " (", detail, ")"));

@@ -18,7 +18,9 @@ namespace gaga::sqlite {
 // `read_only`, opens an existing file for reading only (SQLITE_OPEN_READONLY;
 // every write then fails with SQLITE_READONLY). SQLite itself falls back to
 // a read-only connection when the file cannot be opened for writing (its mode
-// or its file system): ReadOnly() tells.
+// or its file system): ReadOnly() tells. A read-only open that cannot read
+// (a full disk gives no room for the WAL index) of a file with no WAL content
+// reads the file as immutable (no locking: only while nothing writes it).
 absl::StatusOr<sqlite3*> Open(const std::string& path, const char* what, int busy_timeout_ms,
                               bool read_only = false);
 
@@ -29,7 +31,8 @@ bool ReadOnly(sqlite3* db);
 // sqlite3_extended_errcode and sqlite3_system_errno before anything else runs
 // on the connection), its message "<what>: <SQLite's message>" plus, for a
 // fault of the disk, what it means:
-//   - SQLITE_FULL, or an I/O error while the disk has under 1 MiB free, or
+//   - SQLITE_FULL, or an I/O or read-only error while the disk has under
+//     1 MiB free, or
 //     the file (or its WAL) is at the process's file size limit (ulimit -f),
 //     or errno says ENOSPC, EDQUOT or EFBIG: RESOURCE_EXHAUSTED, "the disk
 //     holding FILE is full (N KiB free)" or "the database FILE has reached

@@ -72,6 +72,7 @@ gtest_discover_tests(job_faults_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS serv
 add_executable(server_faults_test server_faults_test.cc)
 target_link_libraries(server_faults_test PRIVATE gaga_proto gRPC::grpc++ GTest::gtest_main Threads::Threads gaga_warnings)
 target_include_directories(server_faults_test PRIVATE ${PROJECT_SOURCE_DIR})
-target_compile_definitions(server_faults_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>")
+target_compile_definitions(server_faults_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>"
+                           GAGA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(server_faults_test gaga-server)
 gtest_discover_tests(server_faults_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)

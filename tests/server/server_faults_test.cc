@@ -13,6 +13,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <thread>
 
 #include <gtest/gtest.h>
@@ -39,7 +40,18 @@ constexpr char kSmallJob[] = R"({"model": "tyrannosaurus", "explore": {"angular_
 // Runs for minutes: killed or stopped long before it ends.
 constexpr char kLongJob[] = R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 8},
                                 "ga": {"population": 5000, "iterations": 1000000}})";
-constexpr char kModel[] = "name: \"tiny\"";  // refused or not, never stored on a full disk
+// A valid model file (the built-in Tyrannosaurus under the name "tiny").
+std::string TinyModel() {
+  std::ifstream in(std::string(GAGA_SOURCE_DIR) + "/models/tyrannosaurus.textproto");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  std::string text = ss.str();
+  const std::string from = "name: \"tyrannosaurus\"";
+  const size_t at = text.find(from);
+  EXPECT_NE(at, std::string::npos);
+  if (at != std::string::npos) text.replace(at, from.size(), "name: \"tiny\"");
+  return text;
+}
 
 class ServerFaultsTest : public ::testing::Test {
  protected:
@@ -98,9 +110,8 @@ void ExpectRefusesWork(const ServerProcess& server, int http_status, const std::
   EXPECT_EQ(submit.status, http_status) << submit.body;
   EXPECT_TRUE(Has(submit.body, "\"" + code + "\"")) << submit.body;
   EXPECT_TRUE(Has(submit.body, reason)) << submit.body;
-  const HttpReply upload = HttpCall(port, "POST", "/v1/models?name=tiny", kModel);
-  EXPECT_NE(upload.status, 200) << upload.body;
-  EXPECT_NE(upload.status, 500) << upload.body;
+  const HttpReply upload = HttpCall(port, "POST", "/v1/models", TinyModel());
+  EXPECT_TRUE(upload.status == 429 || upload.status == 503) << upload.body;
   EXPECT_FALSE(Has(HttpCall(port, "GET", "/v1/models").body, "\"tiny\"")) << "nothing was stored";
   HttpReply health;
   EXPECT_TRUE(Eventually([&] {
@@ -252,36 +263,40 @@ class ScopedTmpfs {
   bool ok_ = false;
 };
 
-TEST_F(ServerFaultsTest, AServerRestartedOnAFullDiskStartsServingReadsAndRunsOnceThereIsRoom) {
+// Stopped cleanly (its WAL and index files removed), the disk filled, a
+// restart cannot even create the WAL index: the server starts read-only.
+TEST_F(ServerFaultsTest, AServerRestartedOnAFullDiskStartsReadOnlyAndWorksAgainAfterARestartWithRoom) {
   const ScopedTmpfs disk(dir_ / "disk", 30);
   if (!disk.ok()) GTEST_SKIP() << "cannot mount a tmpfs here: " << std::strerror(errno);
   // The database on the tmpfs, named through a symlink outside it (SQLite
   // follows it; its -wal and -shm go beside the real file), so that the
   // server's log files, named after the given path, are not on the full disk.
   std::filesystem::create_symlink(dir_ / "disk" / "gaga.db", Db());
-  const std::string db = Db();
   const std::vector<std::string> args = {"--workers", "1", "--drain-seconds", "0"};
   std::string done, queued;
   {
-    ServerProcess server(db, "", args);
+    ServerProcess server(Db(), "", args);
     server.Start();
     done = SubmitJob(server.port(), kSmallJob);
     ASSERT_TRUE(Eventually([&] { return Ended(StateOf(server.port(), done)); }, 120));
     queued = SubmitJob(server.port(), kLongJob);
     ASSERT_TRUE(Eventually([&] { return StateOf(server.port(), queued) == v1::RUNNING; }, 30));
-    disk.Fill("filler");
-    server.Kill(SIGKILL);
+  }  // SIGTERM: the long job goes back to PENDING
+  disk.Fill("filler");
+  {
+    ServerProcess server(Db(), "", args);
+    server.Start();  // starts, on a disk with no room
+    ExpectRefusesWork(server, 429, "RESOURCE_EXHAUSTED", "is full", done);
+    EXPECT_EQ(StateOf(server.port(), done), v1::SUCCEEDED);
+    EXPECT_EQ(HttpCall(server.port(), "GET", "/v1/jobs/" + done + "/result").status, 200);
+    EXPECT_EQ(StateOf(server.port(), queued), v1::PENDING) << "kept, not run";
+    EXPECT_TRUE(Has(server.Stderr(), "starting read-only")) << server.Stderr();
   }
-  ServerProcess server(db, "", args);
-  server.Start();  // starts, on a disk with no room
-  ExpectRefusesWork(server, 429, "RESOURCE_EXHAUSTED", "is full", done);
-  EXPECT_EQ(StateOf(server.port(), done), v1::SUCCEEDED);
-  EXPECT_EQ(StateOf(server.port(), queued), v1::PENDING) << "not started while its start cannot be recorded";
   std::filesystem::remove(dir_ / "disk" / "filler");
-  EXPECT_TRUE(Eventually([&] { return HttpCall(server.port(), "GET", "/healthz?accepting_work=true").status == 200; },
-                         20));
+  ServerProcess server(Db(), "", args);
+  server.Start();
+  EXPECT_EQ(HttpCall(server.port(), "GET", "/healthz?accepting_work=true").status, 200);
   EXPECT_TRUE(Eventually([&] { return StateOf(server.port(), queued) == v1::RUNNING; }, 30));
-  server.Kill(SIGTERM);
 }
 
 }  // namespace
