@@ -25,6 +25,7 @@ add_library(gaga_translate
   model_registry.cc
   single_flight.cc
   job_options.cc
+  json_strict.cc
   study.cc
   ${EMBEDDED})
 target_include_directories(gaga_translate PUBLIC ${PROJECT_SOURCE_DIR})
@@ -58,3 +59,5 @@ add_executable(gaga-server main.cc)
 target_compile_definitions(gaga-server PRIVATE GAGA_WEB_DIR="${PROJECT_SOURCE_DIR}/web")
 target_link_libraries(gaga-server PRIVATE gaga_service gaga_translate gaga_spool gaga_slurm gaga_summary gRPC::grpc++_reflection CLI11::CLI11
                       spdlog::spdlog gaga_warnings)
+# The static route of the REST front (the dashboard files).
+target_sources(gaga_service PRIVATE static_route.cc)

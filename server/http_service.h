@@ -15,16 +15,47 @@
 // DELETE /v1/models/{name}, POST /v1/models:validate (body: the file;
 // ?format=json for JSON),
 // GET /v1/cache, POST /v1/cache:evict, GET /healthz, and GET of files under the
-// web directory at / (index.html for /).
+// web directory at / (index.html for /; /favicon.ico is 204 when the
+// directory has none).
+//
+// Static files: the path is percent-decoded once; NUL and control bytes,
+// backslashes, encoded '/' or '\', invalid UTF-8, empty, '.' and '..'
+// segments are 400, a path over kMaxStaticPathBytes is 414. Only a regular
+// file whose real path (symlinks resolved) lies inside the web directory, is
+// not hidden (no segment starting with '.') and is at most kMaxStaticFileBytes
+// is served (streamed from an open descriptor); anything else is 404.
+//
+// Query strings: keys and values are percent-decoded ('+' is a space) and
+// must be UTF-8 without control characters; priority and page_size must be
+// 32-bit integers, limit a 64-bit one (their ranges are the JobManager's),
+// else 400 with a field violation.
+//
+// JSON bodies (job and study specs, ?format=json model files) must be strict
+// JSON (server/json_strict.h: RFC 8259, depth <= 64, no duplicate keys).
+// Error bodies are always valid JSON and UTF-8 (invalid bytes echoed from the
+// request become U+FFFD).
+//
+// Connections (HttpServer): at most HttpOptions::max_connections at once. A
+// connection waiting for its next request is idle; when the limit is reached,
+// or accept fails for lack of file descriptors (EMFILE, ENFILE), the idle
+// connections that waited longest are closed to make room, and accept waits a
+// moment before trying again rather than spinning; with none idle, a
+// connection over the limit gets 503. Timeouts: kIdleTimeout waiting for a
+// request, kRequestTimeout from its first byte to its end, kWriteTimeout for
+// the response. Handlers run on the `threads` pool; reading and writing never
+// block a thread.
 //
 // Thread safety: HandleHttp is thread-safe; HttpServer runs its own threads.
 #ifndef GAGA_SERVER_HTTP_SERVICE_H_
 #define GAGA_SERVER_HTTP_SERVICE_H_
 
 #include <atomic>
+#include <chrono>
+#include <cstdint>
 #include <memory>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -40,10 +71,35 @@ struct HttpRequest {
   std::string authorization;  // the Authorization header, if any
 };
 
+inline constexpr size_t kMaxStaticPathBytes = 1024;           // the encoded path of a static file
+inline constexpr uint64_t kMaxStaticFileBytes = 64ull << 20;  // larger files are not served
+inline constexpr std::chrono::seconds kIdleTimeout{60};
+inline constexpr std::chrono::seconds kRequestTimeout{30};
+inline constexpr std::chrono::seconds kWriteTimeout{60};
+
+// An open file descriptor, closed on destruction unless released.
+// Not copyable; not thread-safe.
+class OpenFile {
+ public:
+  OpenFile(int fd, uint64_t size) : fd_(fd), size_(size) {}
+  ~OpenFile();
+  OpenFile(const OpenFile&) = delete;
+  OpenFile& operator=(const OpenFile&) = delete;
+  int fd() const { return fd_; }
+  uint64_t size() const { return size_; }
+  // The descriptor, now the caller's to close.
+  int Release() { return std::exchange(fd_, -1); }
+
+ private:
+  int fd_;
+  uint64_t size_;
+};
+
 struct HttpResponse {
   int status = 200;
-  std::string content_type = "application/json";
+  std::string content_type = "application/json";  // "": no Content-Type (204)
   std::string body;
+  std::shared_ptr<OpenFile> file;  // set: the body is this file's contents (`body` empty)
 };
 
 struct HttpOptions {
@@ -53,13 +109,16 @@ struct HttpOptions {
   StageCache* cache = nullptr;         // for /v1/cache (not owned)
   const ModelRegistry* models = nullptr;  // for /v1/models (not owned); nullptr: the built-ins only
   std::string token;                   // non-empty: POST and DELETE need "Authorization: Bearer <token>"
+  int max_connections = 1024;          // HttpServer: connections open at once (>= 1)
 };
 
 // Routes one request (no I/O; used by the server and by tests).
 HttpResponse HandleHttp(JobManager& jobs, const HttpOptions& options, const HttpRequest& request);
 
-// The HTTP error body for a status (exposed for the oversize-body path).
-HttpResponse ErrorResponse(const absl::Status& status);
+// The HTTP error body for a status, with the HTTP status mapped from its code
+// or, when http_status is not 0, that one (413, 414, 431); "code" in the body
+// is the HTTP status sent.
+HttpResponse ErrorResponse(const absl::Status& status, int http_status = 0);
 
 class HttpServer {
  public:

@@ -8,6 +8,7 @@
 #include "absl/strings/str_join.h"
 #include "google/protobuf/util/json_util.h"
 #include "server/job_options.h"
+#include "server/json_strict.h"
 #include "server/model_io.h"
 #include "server/model_registry.h"
 
@@ -134,6 +135,9 @@ void ResolveBiped(const v1::JobSpec& spec, ResolvedJob* job, std::vector<v1::Fie
 }  // namespace
 
 absl::StatusOr<v1::JobSpec> ParseJobSpecJson(std::string_view json) {
+  // Strict JSON first: protobuf's parser accepts trailing commas, single
+  // quotes and duplicate keys, and is quadratic in the nesting depth.
+  if (absl::Status strict = CheckStrictJsonBody(json, "job spec"); !strict.ok()) return strict;
   v1::JobSpec spec;
   google::protobuf::util::JsonParseOptions options;
   options.ignore_unknown_fields = false;

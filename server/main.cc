@@ -20,7 +20,9 @@
 #include <sstream>
 
 #include <csignal>
+#include <cstring>
 #include <pthread.h>
+#include <sys/resource.h>
 
 #include "CLI/CLI.hpp"
 #include "absl/strings/str_cat.h"
@@ -262,6 +264,7 @@ struct ServeFlags {
   int64_t memory_cache_mb = 0;
   int http_threads = 2;
   int64_t max_body_kb = 1024;
+  int max_connections = 1024;
   std::string tls_cert;
   std::string tls_key;
   double drain_seconds = 5;
@@ -329,11 +332,28 @@ absl::StatusOr<std::string> ReadFile(const std::string& path, const char* settin
   return ss.str();
 }
 
+// Raises the soft RLIMIT_NOFILE to the hard limit: every connection, gRPC or
+// REST, holds a descriptor, and the soft default (often 1024) is far below
+// what the server may be asked to keep open.
+void RaiseDescriptorLimit() {
+  struct rlimit limit = {};
+  if (getrlimit(RLIMIT_NOFILE, &limit) != 0 || limit.rlim_cur >= limit.rlim_max) return;
+  const rlim_t before = limit.rlim_cur;
+  // Linux refuses "unlimited" for this one; 2^20 is its default ceiling (fs.nr_open).
+  limit.rlim_cur = limit.rlim_max == RLIM_INFINITY ? rlim_t{1} << 20 : limit.rlim_max;
+  if (setrlimit(RLIMIT_NOFILE, &limit) != 0) {
+    spdlog::warn("gaga-server: cannot raise the open-file limit from {}: {}", before, std::strerror(errno));
+    return;
+  }
+  spdlog::info("gaga-server: open-file limit raised from {} to {}", before, limit.rlim_cur);
+}
+
 // gaga-server serve: the gRPC and REST service over one SQLite file (jobs,
 // stage cache, uploaded models) until SIGTERM or SIGINT, then a graceful
 // shutdown: health NOT_SERVING, no new jobs, running jobs get drain-seconds to
 // finish, then are interrupted and left queued for the next start.
 int Serve(const ServeFlags& f) {
+  RaiseDescriptorLimit();
   // Block the shutdown signals in every thread; one thread waits for them.
   sigset_t signals;
   sigemptyset(&signals);
@@ -419,6 +439,7 @@ int Serve(const ServeFlags& f) {
   http_options.models = &models;
   http_options.token = f.token;
   http_options.max_body_bytes = static_cast<size_t>(f.max_body_kb) << 10;
+  http_options.max_connections = f.max_connections;
   gaga::HttpServer http(jobs->get(), http_options);
   if (absl::Status s = http.Start(f.http_listen, f.http_threads); !s.ok()) return PrintStatus(s, kExitUsage);
   // The standard health service: the server ("") and each API service by name.
@@ -528,6 +549,10 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   serve->add_option("--max-body-kb", serve_flags.max_body_kb, "Largest REST request body, KiB (larger: 413)")
       ->check(CLI::Range(int64_t{1}, int64_t{1} << 20))
+      ->capture_default_str();
+  serve->add_option("--max-connections", serve_flags.max_connections,
+                    "REST connections open at once (idle ones are closed to make room; then 503)")
+      ->check(CLI::Range(1, 1000000))
       ->capture_default_str();
   serve->add_option("--tls-cert", serve_flags.tls_cert, "PEM certificate (chain) for gRPC over TLS; with --tls-key")
       ->capture_default_str();

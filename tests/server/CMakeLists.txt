@@ -64,3 +64,20 @@ target_compile_definitions(study_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gag
                            GAGA_CLIENT_BIN="$<TARGET_FILE:gaga>" GAGA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(study_test gaga-server gaga)
 gtest_discover_tests(study_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)
+# The strict JSON checker and ParseJobSpecJson's use of it.
+gaga_server_test(json_strict_test)
+# The static route against hostile paths, on a real server process.
+add_executable(static_route_test static_route_test.cc)
+target_link_libraries(static_route_test PRIVATE gaga_service GTest::gtest_main gaga_warnings)
+target_include_directories(static_route_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(static_route_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>")
+add_dependencies(static_route_test gaga-server)
+gtest_discover_tests(static_route_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)
+# REST limits on a real server process: JSON depth and syntax, query integers,
+# error bodies, the descriptor limit and --max-connections.
+add_executable(http_limits_test http_limits_test.cc)
+target_link_libraries(http_limits_test PRIVATE gaga_translate GTest::gtest_main Threads::Threads gaga_warnings)
+target_include_directories(http_limits_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(http_limits_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>")
+add_dependencies(http_limits_test gaga-server)
+gtest_discover_tests(http_limits_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service RESOURCE_LOCK gaga_server)
