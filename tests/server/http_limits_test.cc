@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <memory>
 #include <random>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
@@ -35,12 +36,12 @@ using Clock = std::chrono::steady_clock;
 constexpr char kPrlimit[] = "/usr/bin/prlimit";
 constexpr char kQuickJob[] = R"({"model": "tyrannosaurus", "explore_only": true, "explore": {"angular_resolution_deg": 8}})";
 
-// `gaga-server serve` as a child on port 0, optionally under
-// RLIMIT_NOFILE = nofile (soft and hard, through prlimit).
+// `gaga-server serve` as a child on port 0, optionally under RLIMIT_NOFILE
+// soft:hard (through prlimit; hard 0: the same as soft).
 class ServeChild {
  public:
-  ServeChild(std::string db, std::vector<std::string> args, int nofile = 0)
-      : db_(std::move(db)), args_(std::move(args)), nofile_(nofile) {}
+  ServeChild(std::string db, std::vector<std::string> args, int nofile = 0, int hard = 0)
+      : db_(std::move(db)), args_(std::move(args)), nofile_(nofile), hard_(hard > 0 ? hard : nofile) {}
   ~ServeChild() {
     if (pid_ > 0) {
       kill(pid_, SIGTERM);
@@ -51,8 +52,7 @@ class ServeChild {
   bool Start() {
     std::vector<std::string> argv;
     if (nofile_ > 0) {
-      const std::string n = std::to_string(nofile_);
-      argv = {kPrlimit, "--nofile=" + n + ":" + n, "--"};
+      argv = {kPrlimit, "--nofile=" + std::to_string(nofile_) + ":" + std::to_string(hard_), "--"};
     }
     for (const std::string& a : {std::string(GAGA_SERVER_BIN), std::string("serve"), std::string("--grpc-listen"),
                                  std::string("127.0.0.1:0"), std::string("--http-listen"), std::string("127.0.0.1:0"),
@@ -80,7 +80,7 @@ class ServeChild {
  private:
   std::string db_, log_;
   std::vector<std::string> args_;
-  int nofile_;
+  int nofile_, hard_;
   pid_t pid_ = -1;
   int port_ = 0;
 };
@@ -313,6 +313,20 @@ TEST_F(HttpLimitsTest, AtTheDescriptorLimitWithNoIdleConnectionAcceptBacksOff) {
   busy.clear();
   const RawReply health = RawGet(server.port(), "/healthz", std::chrono::seconds(5));
   EXPECT_EQ(health.status, 200) << health.error;
+}
+
+TEST_F(HttpLimitsTest, ServeRaisesTheSoftDescriptorLimitToTheHardOne) {
+  if (!fs::exists(kPrlimit)) GTEST_SKIP() << "needs " << kPrlimit;
+  ServeChild server(Db(), {}, 256, 4096);
+  ASSERT_TRUE(server.Start()) << server.Stderr();
+  std::istringstream limits(testing::ReadText("/proc/" + std::to_string(server.pid()) + "/limits"));
+  std::string line, soft, hard;
+  while (std::getline(limits, line)) {
+    if (line.rfind("Max open files", 0) == 0) std::istringstream(line.substr(14)) >> soft >> hard;
+  }
+  EXPECT_EQ(soft, "4096");
+  EXPECT_EQ(hard, "4096");
+  EXPECT_NE(server.Stderr().find("open-file limit raised from 256 to 4096"), std::string::npos) << server.Stderr();
 }
 
 TEST_F(HttpLimitsTest, MaxConnectionsClosesIdleConnectionsAndRefusesBeyondWith503) {
