@@ -322,6 +322,9 @@ constexpr int kEvictOnDescriptorShortage = 8;            // idle connections clo
 constexpr std::chrono::milliseconds kRetryAfterEvict{5};  // then accept again after this
 constexpr std::chrono::milliseconds kRetryNoDescriptors{100};
 constexpr std::chrono::milliseconds kRetryOtherError{10};
+// A connection is closed to make room only after waiting this long for a
+// request: one just accepted has had no time to send its request yet.
+constexpr int64_t kEvictAfterIdleNs = 200'000'000;
 
 // accept(2) failed for want of descriptors or memory: retrying at once spins.
 bool OutOfDescriptors(const beast::error_code& ec) {
@@ -554,8 +557,9 @@ int HttpServer::Impl::EvictIdle(int n) {
     }
   }
   std::vector<std::shared_ptr<Session>> idle;
+  const int64_t now = NowNs();
   for (std::shared_ptr<Session>& s : live) {
-    if (s->idle()) idle.push_back(s);
+    if (s->idle() && now - s->idle_since_ns() >= kEvictAfterIdleNs) idle.push_back(s);
   }
   std::sort(idle.begin(), idle.end(), [](const auto& a, const auto& b) { return a->idle_since_ns() < b->idle_since_ns(); });
   int evicted = 0;

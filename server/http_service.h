@@ -38,7 +38,7 @@
 // Connections (HttpServer): at most HttpOptions::max_connections at once. A
 // connection waiting for its next request is idle; when the limit is reached,
 // or accept fails for lack of file descriptors (EMFILE, ENFILE), the idle
-// connections that waited longest are closed to make room, and accept waits a
+// connections that waited longest (at least 200 ms) are closed to make room, and accept waits a
 // moment before trying again rather than spinning; with none idle, a
 // connection over the limit gets 503. Timeouts: kIdleTimeout waiting for a
 // request, kRequestTimeout from its first byte to its end, kWriteTimeout for

@@ -336,8 +336,10 @@ TEST_F(HttpLimitsTest, MaxConnectionsClosesIdleConnectionsAndRefusesBeyondWith50
   {
     std::vector<std::unique_ptr<HeldConnection>> idle;
     for (int i = 0; i < 30; ++i) idle.push_back(std::make_unique<HeldConnection>(server.port()));
-    const RawReply health = RawGet(server.port(), "/healthz", std::chrono::seconds(5));
-    EXPECT_EQ(health.status, 200) << health.error;
+    // Beyond the cap, new connections get 503 until the first ones have been
+    // idle long enough (200 ms) to be closed for them.
+    EXPECT_TRUE(WaitFor([&] { return RawGet(server.port(), "/healthz", std::chrono::seconds(2)).status == 200; },
+                        std::chrono::seconds(5)));
     EXPECT_TRUE(WaitFor([&] { return testing::ProcessSocketCount(server.pid()) <= baseline + 8; },
                         std::chrono::seconds(5)))
         << testing::ProcessSocketCount(server.pid()) - baseline << " connections open";
