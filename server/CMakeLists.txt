@@ -47,6 +47,7 @@ add_library(gaga_translate
   model_registry.cc
   single_flight.cc
   job_options.cc
+  json_strict.cc
   study.cc
   provenance.cc
   reproduce.cc
@@ -83,3 +84,5 @@ add_executable(gaga-server main.cc)
 target_compile_definitions(gaga-server PRIVATE GAGA_WEB_DIR="${PROJECT_SOURCE_DIR}/web")
 target_link_libraries(gaga-server PRIVATE gaga_service gaga_translate gaga_spool gaga_slurm gaga_summary gRPC::grpc++_reflection CLI11::CLI11
                       spdlog::spdlog gaga_warnings)
+# The static route of the REST front (the dashboard files).
+target_sources(gaga_service PRIVATE static_route.cc)
