@@ -282,7 +282,8 @@ HttpResponse HandleHttp(JobManager& jobs, const HttpOptions& opts, const HttpReq
                       JsonEscape(std::string(why.message())), "\"");
     }
     absl::StrAppend(&body, ", \"unrecorded_outcomes\": ", h.unrecorded_outcomes, "}");
-    const bool ready_check = q("accepting_work") == "true";
+    const absl::StatusOr<Query> hq = qpos == std::string::npos ? Query{} : ParseQuery(req.target.substr(qpos + 1));
+    const bool ready_check = hq.ok() && Param(*hq, "accepting_work") == "true";
     return {opts.draining || (ready_check && !accepting) ? 503 : 200, "application/json", body};
   }
   absl::StatusOr<Query> parsed = qpos == std::string::npos ? Query{} : ParseQuery(req.target.substr(qpos + 1));
