@@ -6,4 +6,5 @@ if(NOT GAGA_CORE_ONLY)
   add_subdirectory(storage)
   add_subdirectory(deploy)
   add_subdirectory(web)
+  add_subdirectory(fuzz)  # last: its sanitizer target lists the suites above
 endif()
