@@ -29,6 +29,7 @@
 #include <set>
 #include <string>
 #include <string_view>
+#include <tuple>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
@@ -52,8 +53,8 @@ constexpr int kMaxRequests = 8;
 constexpr int kMaxQueue = 4;
 constexpr const char* kToken = gaga::fuzz::kHttpToken;
 // A small job that finishes in seconds: its result, exports and spaces.
-constexpr char kDoneJob[] = R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 20,
-    "translational_resolution_cm": 20}, "ga": {"population": 20, "iterations": 20, "seed": 1}})";
+constexpr char kDoneJob[] = R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 10,
+    "translational_resolution_cm": 10}, "ga": {"population": 20, "iterations": 20, "seed": 1}})";
 
 template <typename T>
 T OrDie(absl::StatusOr<T> v, const char* what) {
@@ -143,12 +144,14 @@ struct World {
   void Reset() {
     gaga::v1::ListJobsRequest list;
     list.set_page_size(1000);
-    for (const gaga::v1::Job& j : OrDie(jobs->List(list), "list jobs").jobs()) {
+    const gaga::v1::ListJobsResponse listed = OrDie(jobs->List(list), "list jobs");
+    for (const gaga::v1::Job& j : listed.jobs()) {
       if (j.id() == done_id) continue;
       (void)jobs->Cancel(j.id());
       Check(jobs->Delete(j.id()).ok(), "http_reset", "cannot delete job " + j.id());
     }
-    for (const gaga::v1::ModelSummary& m : OrDie(models->List(), "list models").models()) {
+    const gaga::v1::ListModelsResponse uploaded = OrDie(models->List(), "list models");
+    for (const gaga::v1::ModelSummary& m : uploaded.models()) {
       if (!m.builtin()) Check(models->Delete(m.name()).ok(), "http_reset", "cannot delete model " + m.name());
     }
   }
