@@ -197,7 +197,8 @@ gaga::HttpRequest ParseRequest(std::string_view text, const World& w, const std:
 void CheckResponse(const World& w, const gaga::HttpRequest& req, const gaga::HttpResponse& res) {
   std::string why;
   if (res.content_type == "application/json") {
-    Check(gaga::fuzz::CheckStrictJson(res.body, &why) != gaga::fuzz::JsonVerdict::kInvalid, "http_json_body",
+    const bool strict = gaga::fuzz::CheckStrictJson(res.body, &why) != gaga::fuzz::JsonVerdict::kInvalid;
+    Check(strict, "http_json_body",
           absl::StrCat(req.method, " ", req.target, " -> ", res.status, " with a body that is not JSON (", why,
                        "): ", res.body.substr(0, 300)));
   }

@@ -23,8 +23,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   absl::StatusOr<gaga::v1::JobSpec> spec = gaga::ParseJobSpecJson(body);
   if (!spec.ok()) return 0;
   std::string why;
-  gaga::fuzz::Check(gaga::fuzz::CheckStrictJson(body, &why) != gaga::fuzz::JsonVerdict::kInvalid, "json_syntax",
-                    "ParseJobSpecJson accepted invalid JSON: " + why);
+  const bool strict = gaga::fuzz::CheckStrictJson(body, &why) != gaga::fuzz::JsonVerdict::kInvalid;
+  gaga::fuzz::Check(strict, "json_syntax", "ParseJobSpecJson accepted invalid JSON: " + why);
   if (gaga::IsStudySpec(*spec)) return 0;  // fuzz_study plans those
   absl::StatusOr<gaga::ResolvedJob> job = gaga::ResolveJobSpec(*spec, /*allow_model_paths=*/false);
   if (!job.ok() || !gaga::fuzz::CheckEnabled("explore_grid")) return 0;
