@@ -188,8 +188,11 @@ std::string StudySvg(const StudyTable& t, const std::vector<std::string>& only) 
       ys.push_back(st.mean - st.sd);
       ys.push_back(st.mean + st.sd);
     }
-    const auto [x0, x1] = numeric ? Range(xs, 0.06) : std::pair<double, double>{-0.5, static_cast<double>(cats.size()) - 0.5};
-    const auto [y0, y1] = Range(ys, 0.08);
+    // Plain variables, not structured bindings: clang before 16 cannot capture those in a lambda.
+    const std::pair<double, double> xr =
+        numeric ? Range(xs, 0.06) : std::pair<double, double>{-0.5, static_cast<double>(cats.size()) - 0.5};
+    const std::pair<double, double> yr = Range(ys, 0.08);
+    const double x0 = xr.first, x1 = xr.second, y0 = yr.first, y1 = yr.second;
     auto X = [&](double v) { return l + (v - x0) / (x1 - x0) * (r - l); };
     auto Y = [&](double v) { return b - (v - y0) / (y1 - y0) * (b - tp); };
     const std::string unit = t.units[m].empty() ? "" : absl::StrCat(" (", t.units[m], ")");
