@@ -93,7 +93,7 @@ int main(int argc, char** argv) {
           absl::StrCat(R"({"base": )", text, R"(, "sweep": [{"field": "ga.seed", "values": [1, 2]}], "repeats": 2})"));
     Write(out / "study" / ("models_" + name),
           absl::StrCat(R"({"base": )", text, R"(, "models": ["dog", "reptile"], "repeats": 1})"));
-    Write(out / "http" / name, absl::StrCat(Post("/v1/jobs?request_id=r1&priority=2", text),
+    Write(out / "http" / name, absl::StrCat(Post("/v1/jobs?request_id=r1", text),
                                             "\n%%\nGET /v1/jobs/{job}\n%%\nPOST /v1/jobs/{job}:cancel\n"
                                             "Authorization: Bearer fuzz-token\n\n"));
   }
