@@ -358,7 +358,8 @@ TEST(PoseIndex, ForEachMatchFindsExactlyTheBruteForceMatches) {
   const std::vector<std::pair<double, double>> radii = {{build_r, build_tol}, {0.4, 0.01}, {2.5, 0.08}, {10.0, 0.3},
                                                         {0.3, 0.2},           {4.0, 0.02}, {0.5, 2e-3}, {0.5, 2e-4}};
   int64_t all_with = 0, all_without = 0;
-  for (const auto& [r, tol] : radii) {
+  for (const auto& radius_tolerance : radii) {
+    const double r = radius_tolerance.first, tol = radius_tolerance.second;  // clang 14: a lambda cannot capture bindings
     SCOPED_TRACE(::testing::Message() << "radius " << r << " cm, tolerance " << tol << " rad");
     const TrunkMatch m{tol, r};
     int64_t with_match = 0, without = 0, total = 0;
