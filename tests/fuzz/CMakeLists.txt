@@ -55,8 +55,9 @@ endforeach()
 # storage unit suites (not the suites that start gaga-server processes) and
 # the fuzz targets with their replays.
 # Left out: the suites that start gaga-server and gaga processes or run full
-# jobs (label "service"), minutes under ASan; the fuzz targets cover the
-# server's input handling in-process instead.
+# jobs (label "service"): they would need ASan builds of both binaries and
+# their heavy jobs under ASan; the fuzz targets cover the server's input
+# handling in-process instead.
 set(GAGA_SANITIZE_SKIP_TARGETS service_test http_test spool_test serve_test space_route_test quad_job_test study_test)
 if(GAGA_SANITIZE)
   add_custom_target(gaga_sanitize)
