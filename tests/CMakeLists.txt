@@ -7,4 +7,5 @@ if(NOT GAGA_CORE_ONLY)
   add_subdirectory(deploy)
   add_subdirectory(web)
   add_subdirectory(exports)
+  add_subdirectory(fuzz)  # last: its sanitizer target lists the suites above
 endif()
