@@ -263,6 +263,9 @@ std::string HeaderText(const v1::Provenance& p) {
 
 std::string AnnotateOne(const std::string& name, const std::string& text, const v1::Provenance& p,
                         const std::string& json) {
+  // The data CSVs start with "# " lines (pandas: comment="#", R: comment.char="#"); the column
+  // dictionary stays plain CSV, so that any reader opens it with its defaults.
+  if (name == "animation_columns.csv") return text;
   if (name.ends_with(".csv")) return absl::StrCat(Indented(HeaderText(p), "# "), text);
   if (name.ends_with(".svg")) {
     const size_t open = text.find("<svg");

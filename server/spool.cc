@@ -33,6 +33,9 @@ using google::protobuf::Value;
 constexpr char kBlobMagic[] = "GAGA-SPOOL-BLOB 1";
 constexpr char kSpooledModelDir[] = "models/";
 constexpr char kSpooledModelSuffix[] = ".textproto";
+// tasks/<id>/model_ref: the model reference as submitted, when the task's
+// spec names a spooled model instead (WriteSpoolTask).
+constexpr char kModelReferenceFile[] = "model_ref";
 constexpr size_t kMaxHeaderBytes = 4096;
 
 std::string HostName() {
@@ -555,6 +558,11 @@ absl::StatusOr<v1::JobSpec> WriteSpoolTask(const Spool& spool, const std::string
     out.set_model(*ref);
   }
   if (absl::Status s = spool.WriteTaskSpec(task_id, out); !s.ok()) return s;
+  // The model as the user named it, for the result's provenance: the task
+  // resolves the spooled file, but the job was made from this reference.
+  if (out.model() != spec.model()) {
+    if (absl::Status s = AtomicWrite(spool.TaskDir(task_id) / kModelReferenceFile, {spec.model()}); !s.ok()) return s;
+  }
   if (cache) {
     absl::StatusOr<int> placed = PlaceStageBlobs(*cache, job, spool);
     if (!placed.ok()) spdlog::warn("spool: task {}: placing cached spaces: {}", task_id, placed.status().ToString());
@@ -602,6 +610,9 @@ absl::StatusOr<TaskOutcome> RunSpoolTask(const Spool& spool, const std::string& 
   if (!spec.ok()) return finish(spec.status());
   absl::StatusOr<ResolvedJob> job = ResolveJobSpec(*spec, /*allow_model_paths=*/true);
   if (!job.ok()) return finish(job.status());
+  absl::StatusOr<std::optional<std::string>> reference = ReadFile(dir / kModelReferenceFile);
+  if (!reference.ok()) return reference.status();  // spool I/O: no outcome, retry
+  if (reference->has_value()) job->source_spec.set_model(**reference);
 
   SpoolStageStore store(&spool);
   std::mutex progress_mu;

@@ -25,8 +25,9 @@ TOLERANCE_CM = 0.1
 
 
 def read_csv(path):
+    # The export starts with "# " provenance lines, as pandas' comment="#" skips them.
     with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
+        rows = list(csv.DictReader(line for line in f if not line.startswith("#")))
     return rows
 
 

@@ -46,7 +46,8 @@ const THREE = await import(pathToFileURL(path.join(threeDir, 'build/three.module
 const { GLTFLoader } = await import(pathToFileURL(loaderPath).href);
 
 function readCsv(file) {
-  const lines = readFileSync(file, 'utf8').trim().split('\n');
+  // The export starts with "# " provenance lines (skipped, as pandas' comment="#" does).
+  const lines = readFileSync(file, 'utf8').trim().split('\n').filter((l) => !l.startsWith('#'));
   const header = lines[0].split(',');
   const rows = lines.slice(1).map((l) => l.split(',').map(Number));
   const col = (name) => {

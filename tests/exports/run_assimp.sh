@@ -21,7 +21,7 @@ here=$(dirname "$0")
 field() { printf '%s\n' "$1" | sed -n "s/^$2: *\([0-9]*\).*/\1/p"; }
 passed=0
 for dir in "$@"; do
-  header=$(head -1 "$dir/animation.csv" | tr ',' '\n')
+  header=$(grep -v '^#' "$dir/animation.csv" | head -1 | tr ',' '\n')
   joints=$(printf '%s\n' "$header" | sed -n 's/_x_cm$//p' | grep -c -v -E '^(hind|fore)_(right|left)_root$')
   ends=$(printf '%s\n' "$header" | grep -c '_stance$')
   for file in animation.bvh animation.glb; do

@@ -21,6 +21,8 @@
 //   static_files    a 200 outside /v1/ and /healthz is the content of a
 //                   regular file inside the web directory (not a directory,
 //                   not a symlink out of it, not any other file).
+#include <unistd.h>
+
 #include <cstddef>
 #include <cstdint>
 #include <cstdio>
@@ -194,6 +196,21 @@ gaga::HttpRequest ParseRequest(std::string_view text, const World& w, const std:
   return r;
 }
 
+// The bytes a response sends: its body, or the file the static route
+// streams (read here with pread, leaving the descriptor's offset alone).
+std::string BodyOf(const gaga::HttpResponse& res) {
+  if (!res.file) return res.body;
+  std::string out(res.file->size(), '\0');
+  size_t done = 0;
+  while (done < out.size()) {
+    const ssize_t n = ::pread(res.file->fd(), out.data() + done, out.size() - done, static_cast<off_t>(done));
+    if (n <= 0) break;
+    done += static_cast<size_t>(n);
+  }
+  out.resize(done);
+  return out;
+}
+
 void CheckResponse(const World& w, const gaga::HttpRequest& req, const gaga::HttpResponse& res) {
   std::string why;
   if (res.content_type == "application/json") {
@@ -206,9 +223,10 @@ void CheckResponse(const World& w, const gaga::HttpRequest& req, const gaga::Htt
         absl::StrCat(req.method, " ", req.target, " -> 500: ", res.body.substr(0, 300)));
   const std::string path = req.target.substr(0, req.target.find('?'));
   if (res.status == 200 && !path.starts_with("/v1/") && path != "/healthz") {
-    Check(w.web_files.contains(res.body), "static_files",
-          absl::StrCat(req.method, " ", req.target, " -> 200 with ", res.body.size(),
-                       " bytes that are no file of the web directory: ", res.body.substr(0, 100)));
+    const std::string body = BodyOf(res);
+    Check(w.web_files.contains(body), "static_files",
+          absl::StrCat(req.method, " ", req.target, " -> 200 with ", body.size(),
+                       " bytes that are no file of the web directory: ", body.substr(0, 100)));
   }
 }
 

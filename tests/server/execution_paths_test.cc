@@ -36,6 +36,7 @@
 #include "server/job_spec.h"
 #include "server/model_io.h"
 #include "server/model_registry.h"
+#include "server/provenance.h"
 #include "server/spool.h"
 #include "server/study.h"
 #include "storage/job_store.h"
@@ -196,6 +197,9 @@ bool ClearPath(pb::Message* m, const std::vector<std::string>& path, size_t at =
 
 v1::JobResult WithoutWallClock(v1::JobResult r) {
   for (const char* path : kWallClockFields) EXPECT_TRUE(ClearPath(&r, absl::StrSplit(path, '.'))) << path;
+  // The provenance says how and when a result was made: its run facts (times,
+  // executor, host, threads, stage reuse) differ by path; the rest must not.
+  if (r.has_provenance()) *r.mutable_provenance() = ReproducibleProvenance(r.provenance());
   return r;
 }
 
@@ -406,7 +410,9 @@ TEST_P(ExecutionPathsTest, RunJobManagerAndSlurmTaskGiveTheSameResultAndExports)
   const PathOutput task = RunTask(spec);
   ASSERT_TRUE(task.ok) << "gaga-server task: " << task.error;
 
-  EXPECT_EQ(run.exports.empty(), spec.explore_only()) << "exports: " << run.result.exports_size();
+  // An explore-only job exports only its provenance sidecar.
+  EXPECT_EQ(run.exports.size() == 1 && run.exports.count("provenance.json") == 1, spec.explore_only())
+      << "exports: " << run.result.exports_size();
   EXPECT_EQ(run.result.model(), spec.model().size() == 64 ? kUploadName : spec.model());
   ExpectSame("run vs job manager", run, manager);
   ExpectSame("run vs Slurm task", run, task);

@@ -11,6 +11,7 @@
 
 #include "tests/server/http_client.h"
 #include "tests/server/server_process.h"
+#include "tests/server/temp_dir_test.h"
 
 namespace gaga {
 namespace {
@@ -19,19 +20,7 @@ using testing::HttpCall;
 using testing::RunCommand;
 using testing::ServerProcess;
 
-class JobLimitsServerTest : public ::testing::Test {
- protected:
-  void SetUp() override {
-    dir_ = std::filesystem::temp_directory_path() /
-           ("gaga_job_limits_" + std::to_string(::getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    std::filesystem::remove_all(dir_);
-    std::filesystem::create_directories(dir_);
-  }
-  void TearDown() override { std::filesystem::remove_all(dir_); }
-  std::string Db() const { return (dir_ / "gaga.db").string(); }
-  std::filesystem::path dir_;
-};
+class JobLimitsServerTest : public testing::TempDirTest {};
 
 TEST_F(JobLimitsServerTest, SubmitRefusesAJobOverTheLimitNamingTheField) {
   ServerProcess server(Db(), "", {"--max-job-memory-mb", "256"});

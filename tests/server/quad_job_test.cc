@@ -18,6 +18,7 @@
 #include "server/grpc_service.h"
 #include "server/job_manager.h"
 #include "storage/model_store.h"
+#include "tests/server/temp_dir_test.h"
 
 namespace gaga {
 namespace {
@@ -111,18 +112,7 @@ class Service {
   std::unique_ptr<v1::JobService::Stub> stub_;
 };
 
-class QuadJobTest : public ::testing::Test {
- protected:
-  void SetUp() override {
-    dir_ = std::filesystem::temp_directory_path() / ("gaga_quad_job_test_" + std::to_string(::getpid()) + "_" +
-                                                     ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    std::filesystem::remove_all(dir_);
-    std::filesystem::create_directories(dir_);
-  }
-  void TearDown() override { std::filesystem::remove_all(dir_); }
-  std::string Db() const { return (dir_ / "gaga.db").string(); }
-  std::filesystem::path dir_;
-};
+class QuadJobTest : public testing::TempDirTest {};
 
 const v1::StageTiming* Stage(const v1::Job& job, const std::string& name) {
   for (const auto& s : job.stages())

@@ -22,6 +22,7 @@
 #include "grpcpp/grpcpp.h"
 #include "tests/server/rest_json.h"
 #include "tests/server/server_process.h"
+#include "tests/server/temp_dir_test.h"
 #include "tests/storage/disk_faults.h"
 
 namespace gaga {
@@ -53,18 +54,7 @@ std::string TinyModel() {
   return text;
 }
 
-class ServerFaultsTest : public ::testing::Test {
- protected:
-  void SetUp() override {
-    dir_ = std::filesystem::temp_directory_path() / ("gaga_server_faults_" + std::to_string(::getpid()) + "_" +
-                                                     ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    std::filesystem::remove_all(dir_);
-    std::filesystem::create_directories(dir_);
-  }
-  void TearDown() override { std::filesystem::remove_all(dir_); }
-  std::string Db() const { return (dir_ / "gaga.db").string(); }
-  std::filesystem::path dir_;
-};
+class ServerFaultsTest : public testing::TempDirTest {};
 
 // Polls `pred` every 20 ms for at most `seconds`; its last value.
 template <typename Pred>

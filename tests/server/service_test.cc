@@ -23,6 +23,7 @@
 #include "server/job_manager.h"
 #include "storage/model_store.h"
 #include "tests/server/server_process.h"
+#include "tests/server/temp_dir_test.h"
 
 namespace gaga {
 namespace {
@@ -127,18 +128,7 @@ class Server {
   std::unique_ptr<v1::JobService::Stub> stub_;
 };
 
-class ServiceTest : public ::testing::Test {
- protected:
-  void SetUp() override {
-    dir_ = std::filesystem::temp_directory_path() / ("gaga_service_test_" + std::to_string(::getpid()) + "_" +
-                                                     ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    std::filesystem::remove_all(dir_);
-    std::filesystem::create_directories(dir_);
-  }
-  void TearDown() override { std::filesystem::remove_all(dir_); }
-  std::string Db() const { return (dir_ / "gaga.db").string(); }
-  std::filesystem::path dir_;
-};
+class ServiceTest : public testing::TempDirTest {};
 
 bool Cached(const v1::Job& j, const std::string& stage) {
   for (const auto& s : j.stages())
