@@ -1,4 +1,4 @@
-// Explore Space benchmark (issue: Core engine I).
+// Explore Space benchmark.
 //
 // Explores the Apatosaurus forelimb at 4 deg (5 cm for the translation-only
 // scapulothorax elevation) on 1 and 2 threads, and a naive baseline that

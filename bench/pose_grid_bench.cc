@@ -1,4 +1,4 @@
-// Pose-grid benchmark (issue 6): Find Quad Path at a phase between the hind
+// Pose-grid benchmark: Find Quad Path at a phase between the hind
 // key events, as the repeats of one study data point (the runs share their
 // fore lists through a QuadListCache), with exact per-pair lists
 // (quad.pose_grid 0, the baseline) and on the pose grid, in the same run on

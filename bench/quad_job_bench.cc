@@ -1,4 +1,4 @@
-// Quadrupedal job benchmark (issue 5): the whole Find Quad Path job for a
+// Quadrupedal job benchmark: the whole Find Quad Path job for a
 // quadruped from Explore Space to the animation, in-process on 2 threads, with
 // the per-stage split. "Cold" runs every stage; "warm" starts from the
 // explored, organized and trunk-constrained spaces (what the stage cache

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Study 5 of the dissertation (issue 6): the ipsilateral-phase study of the
+# Study 5 of the dissertation: the ipsilateral-phase study of the
 # four quadrupeds (studies/05-ipsilateral-phase/*.json: 10 phases x 10 runs
 # each, 400 GA runs) through a real gaga-server on a fresh SQLite file, all
 # four studies submitted at once. Prints each study's wall time, the total,

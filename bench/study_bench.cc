@@ -1,4 +1,4 @@
-// Study benchmark (issue 6): one data point of N GA runs (default 10) as a
+// Study benchmark: one data point of N GA runs (default 10) as a
 // study job through the job manager (the server's code path: SQLite job
 // records and stage cache in a fresh temporary file, a worker pool, child
 // jobs sharing the cached spaces), against the same N runs as independent
@@ -10,8 +10,8 @@
 // --baseline 0 skips the baseline (for trying settings; the ratio needs it).
 //
 // Default spec: the Tyrannosaurus walk at its defaults (5 deg, 50 boxes,
-// population 1000 x 10,000 iterations). For the Apatosaurus quadrupedal point
-// of the issue: --spec with {"model": "apatosaurus", "quad": {}}.
+// population 1000 x 10,000 iterations). For the Apatosaurus quadrupedal data point
+// of the benchmark table: --spec with {"model": "apatosaurus", "quad": {}}.
 #include <chrono>
 #include <cstdio>
 #include <filesystem>

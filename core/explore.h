@@ -1,5 +1,5 @@
 // Explore Space: exhaustive sampling of a limb's range of motion (LROM) with the
-// end effector fixed on the ground (shared/spec/gaga-method.md §4, Appendix F).
+// end effector fixed on the ground (docs/method.md §4, Appendix F).
 #ifndef GAGA_CORE_EXPLORE_H_
 #define GAGA_CORE_EXPLORE_H_
 

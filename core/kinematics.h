@@ -1,4 +1,4 @@
-// FDOF kinematics (shared/spec/gaga-method.md §2-§3).
+// FDOF kinematics (docs/method.md §2-§3).
 //
 //   spline     S_i(v): natural cubic spline through the keyframes at v = -1, 0, 1
 //   ROM        c(v) = N + sum_i (S_i(v_i) - N_i)          (6-vector, deg and cm)

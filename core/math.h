@@ -1,6 +1,6 @@
 // Small fixed-size linear algebra for rigid-body kinematics.
 //
-// Conventions (shared/spec/gaga-method.md §1-§2):
+// Conventions (docs/method.md §1-§2):
 //   - Rotations are proper 3x3 matrices stored row-major.
 //   - Euler angles (rx, ry, rz) compose as R = Rz(rz) * Ry(ry) * Rx(rx): rotations
 //     about fixed axes, x applied first. Body angles pitch/yaw/roll are the same

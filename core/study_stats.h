@@ -1,4 +1,4 @@
-// Study tables (issue 6): M and SD over the repeats of each sweep point, and
+// Study tables: M and SD over the repeats of each sweep point, and
 // the table's CSV and SVG exports. Pure functions on values; thread-safe.
 //
 // M is the arithmetic mean and SD the sample standard deviation (n - 1 in

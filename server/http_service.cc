@@ -418,7 +418,7 @@ class HttpServer::Impl::Session : public std::enable_shared_from_this<Session> {
   }
   bool idle() const { return idle_; }
   int64_t idle_since_ns() const { return idle_since_ns_; }
-  // True once: this session is picked for eviction.
+  // True once: this connection is picked for eviction.
   bool PickForEviction() { return !evicting_.exchange(true); }
 
  private:

@@ -527,7 +527,7 @@ absl::StatusOr<JobOutput> RunStages(const ResolvedJob& job, const RunOptions& op
   if (!path.ok()) return path.status();
   const double t_path = clock.Lap();
   AddStage(&r, "find_path", t_path, false);
-  // Refinement (issue 6, server/job_options.h): a no-op unless the spec asks.
+  // Refinement (server/job_options.h): a no-op unless the spec asks.
   if (job.refine) {
     if (absl::Status s = RunRefineStage(job, limb, *organize, threads, stage_control("refine"), &space, &cs, &*path, &r);
         !s.ok()) {

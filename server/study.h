@@ -1,4 +1,4 @@
-// Study jobs (issue 6): a sweep of job-spec fields with repeated GA runs.
+// Study jobs: a sweep of job-spec fields with repeated GA runs.
 //
 // A study is a JobSpec with `base` set (then only the study fields may be set
 // at its top level):

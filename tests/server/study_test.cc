@@ -1,4 +1,4 @@
-// Study jobs (issue 6): planning (points, seeds, field paths and their
+// Study jobs: planning (points, seeds, field paths and their
 // violations), the metrics of a child, and a real gaga-server process on
 // loopback ports with a real SQLite file: a small study end to end (gRPC,
 // REST and the gaga CLI), the table against a recomputation from the child
