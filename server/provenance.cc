@@ -4,8 +4,10 @@
 
 #include <algorithm>
 #include <charconv>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <map>
 
 #include "absl/strings/str_cat.h"
@@ -261,6 +263,37 @@ std::string HeaderText(const v1::Provenance& p) {
   return s;
 }
 
+// A binary glTF (12-byte header "glTF", version 2, total length; then
+// chunks of 4-byte length, 4-byte type and data padded to 4 bytes, the JSON
+// chunk first) with the provenance in its asset's extras
+// ({"asset":{"extras":{"provenance":...},...}}). Anything else is returned
+// unchanged.
+std::string GlbWithProvenance(const std::string& glb, const std::string& json) {
+  constexpr uint32_t kMagic = 0x46546C67, kJsonChunk = 0x4E4F534A;
+  auto u32 = [&](size_t at) {
+    uint32_t v = 0;
+    std::memcpy(&v, glb.data() + at, 4);
+    return v;
+  };
+  if (glb.size() < 20 || u32(0) != kMagic || u32(8) != glb.size() || u32(16) != kJsonChunk) return glb;
+  const uint32_t json_length = u32(12);
+  if (20 + static_cast<size_t>(json_length) > glb.size()) return glb;
+  std::string chunk = glb.substr(20, json_length);
+  const size_t asset = chunk.find("\"asset\":{");
+  if (asset == std::string::npos) return glb;
+  chunk.insert(asset + 9, absl::StrCat("\"extras\":{\"provenance\":", json, "},"));
+  while (chunk.size() % 4 != 0) chunk.push_back(' ');
+  auto put = [](std::string* out, uint32_t v) { out->append(reinterpret_cast<const char*>(&v), 4); };
+  const std::string rest = glb.substr(20 + json_length);
+  std::string out = glb.substr(0, 8);
+  put(&out, static_cast<uint32_t>(12 + 8 + chunk.size() + rest.size()));
+  put(&out, static_cast<uint32_t>(chunk.size()));
+  put(&out, kJsonChunk);
+  out += chunk;
+  out += rest;
+  return out;
+}
+
 std::string AnnotateOne(const std::string& name, const std::string& text, const v1::Provenance& p,
                         const std::string& json) {
   // The data CSVs start with "# " lines (pandas: comment="#", R: comment.char="#"); the column
@@ -281,6 +314,7 @@ std::string AnnotateOne(const std::string& name, const std::string& text, const 
     const bool empty = next != std::string::npos && text[next] == '}';
     return absl::StrCat(text.substr(0, open + 1), "\"provenance\":", json, empty ? "" : ",", text.substr(open + 1));
   }
+  if (name.ends_with(".glb")) return GlbWithProvenance(text, json);
   return text;  // BVH and others: provenance.json is their sidecar
 }
 

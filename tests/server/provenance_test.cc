@@ -5,6 +5,8 @@
 #include "server/provenance.h"
 
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <set>
@@ -303,6 +305,33 @@ TEST_F(ProvenanceRun, WritesTheReproducibleProvenanceIntoEveryTextExport) {
   v1::Provenance from_json;
   ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(CanonicalJson(animation.fields().at("provenance")), &from_json).ok());
   EXPECT_EQ(CanonicalJson(from_json), json);
+  // glTF: the asset's extras hold it, in a GLB whose header and JSON chunk
+  // lengths still add up (read here from the GLB layout, not the writer).
+  const std::string& glb = Export("animation.glb");
+  ASSERT_GE(glb.size(), 20u);
+  auto u32 = [&](size_t at) {
+    uint32_t v = 0;
+    std::memcpy(&v, glb.data() + at, 4);
+    return v;
+  };
+  EXPECT_EQ(glb.substr(0, 4), "glTF");
+  EXPECT_EQ(u32(8), glb.size());
+  const uint32_t json_length = u32(12);
+  EXPECT_EQ(json_length % 4, 0u);
+  EXPECT_EQ(u32(16), 0x4E4F534Au) << "the first chunk is JSON";
+  ASSERT_LE(20u + json_length, glb.size());
+  google::protobuf::Struct gltf;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(glb.substr(20, json_length), &gltf).ok());
+  const google::protobuf::Struct& asset = gltf.fields().at("asset").struct_value();
+  EXPECT_EQ(asset.fields().at("version").string_value(), "2.0");
+  v1::Provenance from_glb;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(
+                  CanonicalJson(asset.fields().at("extras").struct_value().fields().at("provenance")), &from_glb)
+                  .ok());
+  EXPECT_EQ(CanonicalJson(from_glb), json);
+  if (20u + json_length < glb.size()) {
+    EXPECT_EQ(u32(20 + json_length + 4), 0x004E4942u) << "then the BIN chunk";
+  }
   // BVH keeps its format (Blender reads line 1 as HIERARCHY and every line
   // after MOTION as frame data); the sidecar provenance.json covers it.
   EXPECT_TRUE(Export("animation.bvh").starts_with("HIERARCHY"));
