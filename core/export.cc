@@ -251,7 +251,7 @@ CsvExport QuadAnimationCsv(const Limb& hind_right, const Limb& fore_right, const
   const GaitAnimation& fa = *q.fore;
   std::vector<CsvColumn> cols;
   TimeColumns(t.time, cycle_seconds, &cols);
-  auto point_at = [&t](const ChainTrack& c, size_t k) {
+  auto point_at = [](const ChainTrack& c, size_t k) {
     return [&c, k](int f) { return &c.positions_cm[(static_cast<size_t>(f) * c.point_names.size() + k) * 3]; };
   };
   for (const ChainTrack& c : t.chains) {
