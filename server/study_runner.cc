@@ -70,7 +70,10 @@ void JobManager::AbandonStudyChildren(const std::string& id, const absl::Status&
   // A batch's children are followed only by their parent: end them here.
   (void)batch->Cancel(id, {});
   const absl::Status ended = absl::AbortedError(absl::StrCat("its study failed: ", why.message()));
-  for (const auto& [cid, c] : open) RecordOutcome(cid, c, ended, false, [batch, cid] { batch->ReleaseTask(cid); });
+  for (const auto& child : open) {
+    const std::string cid = child.first;  // a variable, not a binding: the lambda captures it (clang 14)
+    RecordOutcome(cid, child.second, ended, false, [batch, cid] { batch->ReleaseTask(cid); });
+  }
 }
 
 absl::Status JobManager::DeleteStudyChildren(const std::string& id) {
