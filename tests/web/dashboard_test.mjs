@@ -296,7 +296,7 @@ describe('dashboard', { concurrency: false }, () => {
     }, live);
     assert.match(await page.textContent(`#jobs-body tr[data-id="${live}"] .ptext`), /done|%/);
     await waitJob(live, ['SUCCEEDED']);
-    await page.waitForFunction((id) => /done/.test(document.querySelector(`#jobs-body tr[data-id="${id}"] .ptext`).textContent), live);
+    await page.waitForFunction((id) => /done/.test(document.querySelector(`#jobs-body tr[data-id="${id}"] .ptext`)?.textContent), live);
 
     await page.selectOption('#filter-state', 'FAILED');
     await page.waitForFunction(() => document.querySelectorAll('#jobs-body tr').length === 1);
@@ -312,13 +312,13 @@ describe('dashboard', { concurrency: false }, () => {
     const first = await page.$$eval('#jobs-body tr', (r) => r.map((x) => x.dataset.id));
     assert.equal(await page.isDisabled('#page-next'), false);
     await page.click('#page-next');
-    await page.waitForFunction(() => document.querySelector('#page-label').textContent === 'page 2');
+    await page.waitForFunction(() => document.querySelector('#page-label')?.textContent === 'page 2');
     await page.waitForFunction(() => document.querySelectorAll('#jobs-body tr').length === 3);
     const second = await page.$$eval('#jobs-body tr', (r) => r.map((x) => x.dataset.id));
     assert.equal(new Set([...first, ...second]).size, 8, 'pages overlap or lose jobs');
     assert.equal(await page.isDisabled('#page-next'), true);
     await page.click('#page-prev');
-    await page.waitForFunction(() => document.querySelector('#page-label').textContent === 'page 1');
+    await page.waitForFunction(() => document.querySelector('#page-label')?.textContent === 'page 1');
 
     // The failed job's detail shows its error.
     await go(`#/jobs/${failing}`);
@@ -341,7 +341,7 @@ describe('dashboard', { concurrency: false }, () => {
   journey('draws the gait viewer, and play advances the frame counter', [], async () => {
     await go(`#/jobs/${formJobId}/gait`);
     await page.waitForSelector('#gait-canvas');
-    await page.waitForFunction(() => /frame 1 \//.test(document.querySelector('#gait-frame').textContent));
+    await page.waitForFunction(() => /frame 1 \//.test(document.querySelector('#gait-frame')?.textContent));
     await canvasDrawn('#gait-canvas');
     const stats = await canvasStats('#gait-canvas');
     assert.ok(stats.width > 300 && stats.height > 200, JSON.stringify(stats));
@@ -353,7 +353,7 @@ describe('dashboard', { concurrency: false }, () => {
     await shot('gait-viewer');
     const before = Number(await page.getAttribute('#gait-frame', 'data-frame'));
     await page.click('#gait-play');
-    await page.waitForFunction((f) => Number(document.querySelector('#gait-frame').dataset.frame) > f, before, { timeout: 5000 }).catch(() => {});
+    await page.waitForFunction((f) => Number(document.querySelector('#gait-frame')?.dataset.frame) > f, before, { timeout: 5000 }).catch(() => {});
     const during = Number(await page.getAttribute('#gait-frame', 'data-frame'));
     assert.ok(during > before, `play did not advance the frame (${before} -> ${during})`);
     assert.equal(await page.getAttribute('#gait-play', 'aria-pressed'), 'true');
@@ -367,7 +367,7 @@ describe('dashboard', { concurrency: false }, () => {
     const early = await prints();
     await page.selectOption('#gait-speed', '2');
     await page.click('#gait-play');
-    await page.waitForFunction(() => /cycle 3 \//.test(document.querySelector('#gait-frame').textContent), null, { timeout: 15000 });
+    await page.waitForFunction(() => /cycle 3 \//.test(document.querySelector('#gait-frame')?.textContent), null, { timeout: 15000 });
     await page.click('#gait-play');
     assert.ok((await prints()) > early, 'no new prints appeared over the cycles');
     // Scrub with the keyboard, jump to an event, change the view.
@@ -401,12 +401,12 @@ describe('dashboard', { concurrency: false }, () => {
     await shot('space-viewer-kept-boxes');
     await page.fill('#space-limit', '250000');
     await page.click('#space-reload');
-    await page.waitForFunction(() => document.querySelector('#space-limit-error').textContent.length > 0);
+    await page.waitForFunction(() => document.querySelector('#space-limit-error')?.textContent.length > 0);
     assert.match(await page.textContent('#space-limit-error'), /must be an integer in \[1, 200000\]/);
     assert.equal(await page.getAttribute('#space-limit', 'aria-invalid'), 'true');
     await page.fill('#space-limit', '3000');
     await page.click('#space-reload');
-    await page.waitForFunction(() => document.querySelector('#space-status').dataset.shown === '3000');
+    await page.waitForFunction(() => document.querySelector('#space-status')?.dataset.shown === '3000');
     assert.equal(await page.getAttribute('#space-limit', 'aria-invalid'), null);
   });
 
@@ -453,7 +453,7 @@ describe('dashboard', { concurrency: false }, () => {
     assert.equal(await page.textContent('#methods-bibtex'), methods.bibtex);
     await context.grantPermissions(['clipboard-read', 'clipboard-write'], { origin: base });
     await page.click('#copy-methods');
-    await page.waitForFunction(() => /Cop/.test(document.querySelector('#methods-copied').textContent));
+    await page.waitForFunction(() => /Cop/.test(document.querySelector('#methods-copied')?.textContent));
     assert.equal(await page.evaluate(() => navigator.clipboard.readText()), `${methods.text}\n\n${methods.bibtex}`);
     await shot('provenance');
     // Reproduce (the token is in the session since the form journey): the new job's page has the verdict.
@@ -514,7 +514,7 @@ describe('dashboard', { concurrency: false }, () => {
     await page.fill('#f-ga-population', '');
     await page.fill('#f-ga-crossover', 'lots');
     await page.click('#submit-job');
-    await page.waitForFunction(() => document.querySelector('#f-ga-crossover-error').textContent.length > 0);
+    await page.waitForFunction(() => document.querySelector('#f-ga-crossover-error')?.textContent.length > 0);
     assert.equal(await page.textContent('#f-explore-angular_resolution_deg-error'), '', 'a stale message stayed');
     assert.match(page.url(), /#\/submit$/, 'an invalid job must not navigate away');
   });
@@ -530,8 +530,8 @@ describe('dashboard', { concurrency: false }, () => {
     assert.equal(JSON.parse(await page.textContent('#spec-preview')).quad.ipsilateral_phase, 0.3);
     await page.click('#submit-form button[type="reset"]');
     // The form is back where it started: a biped job, the first model, an empty spec.
-    await page.waitForFunction(() => document.querySelector('#kind-biped').checked, null, { timeout: 5000 });
-    await page.waitForFunction((want) => document.querySelector('#spec-preview').textContent === want,
+    await page.waitForFunction(() => document.querySelector('#kind-biped')?.checked, null, { timeout: 5000 });
+    await page.waitForFunction((want) => document.querySelector('#spec-preview')?.textContent === want,
       JSON.stringify(initial, null, 2), { timeout: 5000 });
     assert.equal(await page.isHidden('#quad-section'), true);
     assert.equal(await page.inputValue('#f-model'), initial.model);
@@ -540,7 +540,7 @@ describe('dashboard', { concurrency: false }, () => {
     await page.fill('#f-ga-population', '1');
     assert.deepEqual(JSON.parse(await page.textContent('#spec-preview')).ga, { population: 1 });
     await page.click('#submit-job');
-    await page.waitForFunction(() => document.querySelector('#f-ga-population-error').textContent.length > 0, null, { timeout: 5000 });
+    await page.waitForFunction(() => document.querySelector('#f-ga-population-error')?.textContent.length > 0, null, { timeout: 5000 });
     assert.match(await page.textContent('#submit-errors'), /INVALID_ARGUMENT/);
     assert.match(page.url(), /#\/submit$/);
   });
@@ -606,13 +606,13 @@ describe('dashboard', { concurrency: false }, () => {
     await waitJob(id, ['RUNNING']);
     await go(`#/jobs/${id}`);
     await page.waitForSelector('#cancel-job');
-    await page.waitForFunction(() => document.querySelector('#job-state').textContent === 'RUNNING');
+    await page.waitForFunction(() => document.querySelector('#job-state')?.textContent === 'RUNNING');
     // The stages as far as the job got: the running one with its progress.
     await page.waitForSelector('#stages-table tr[data-stage="find_path"][data-status="running"]', { timeout: 10000 });
     assert.match(await page.textContent('#stages-table tr[data-stage="find_path"]'), /running \(job \d+%\)/);
     await shot('job-running');
     await page.click('#cancel-job');
-    await page.waitForFunction(() => document.querySelector('#job-state').textContent === 'CANCELLED', null, { timeout: 10000 });
+    await page.waitForFunction(() => document.querySelector('#job-state')?.textContent === 'CANCELLED', null, { timeout: 10000 });
     assert.equal((await api('GET', `/v1/jobs/${id}`)).state, 'CANCELLED');
     assert.equal(await page.locator('#cancel-job').count(), 0);
     await shot('job-cancelled');
@@ -623,16 +623,16 @@ describe('dashboard', { concurrency: false }, () => {
       const id = await submitLong({ ...LONG, ga: { population: 1000, iterations: 150000, seed: 7 } });
       await waitJob(id, ['RUNNING']);
       await go(`#/jobs/${id}`);
-      await page.waitForFunction(() => document.querySelector('#job-state').textContent === 'RUNNING');
-      await page.waitForFunction(() => /serving/.test(document.querySelector('#health').textContent));
+      await page.waitForFunction(() => document.querySelector('#job-state')?.textContent === 'RUNNING');
+      await page.waitForFunction(() => /serving/.test(document.querySelector('#health')?.textContent));
       const port = new URL(base).port;
       await stopServer();
       // The header says so promptly, and the page keeps trying (the server is
       // started again whatever happens, for the journeys after this one).
       let gone = null;
       try {
-        await page.waitForFunction(() => /unreachable|not serving/.test(document.querySelector('#health').textContent), null, { timeout: 5000 });
-        await page.waitForFunction(() => /retrying/i.test(document.querySelector('#job-message').textContent), null, { timeout: 5000 });
+        await page.waitForFunction(() => /unreachable|not serving/.test(document.querySelector('#health')?.textContent), null, { timeout: 5000 });
+        await page.waitForFunction(() => /retrying/i.test(document.querySelector('#job-message')?.textContent), null, { timeout: 5000 });
         await shot('job-server-gone');
       } catch (e) {
         gone = e;
@@ -640,8 +640,8 @@ describe('dashboard', { concurrency: false }, () => {
       ({ proc: server } = await startServer(Number(port)));
       if (gone) throw gone;
       // The job runs again after the restart (it was interrupted, so requeued) and the page follows it to the end.
-      await page.waitForFunction(() => document.querySelector('#job-state').textContent === 'SUCCEEDED', null, { timeout: 90000 });
-      await page.waitForFunction(() => /server serving/.test(document.querySelector('#health').textContent), null, { timeout: 5000 });
+      await page.waitForFunction(() => document.querySelector('#job-state')?.textContent === 'SUCCEEDED', null, { timeout: 90000 });
+      await page.waitForFunction(() => /server serving/.test(document.querySelector('#health')?.textContent), null, { timeout: 5000 });
       assert.equal((await page.textContent('#job-progress .ptext')).trim(), 'done');
       assert.equal((await page.textContent('#job-message')).trim(), '');
       assert.equal(await page.locator('#panel-summary').count(), 1);
@@ -653,9 +653,9 @@ describe('dashboard', { concurrency: false }, () => {
     const id = await submitLong({ ...LONG, ga: { population: 1000, iterations: 100000, seed: 8 } });
     await waitJob(id, ['RUNNING']);
     await go(`#/jobs/${id}`);
-    await page.waitForFunction(() => document.querySelector('#job-state').textContent === 'RUNNING');
+    await page.waitForFunction(() => document.querySelector('#job-state')?.textContent === 'RUNNING');
     await page.waitForSelector('#panel-summary #job-spec');
-    await page.waitForFunction(() => document.querySelector('#job-state').textContent === 'SUCCEEDED', null, { timeout: 60000 });
+    await page.waitForFunction(() => document.querySelector('#job-state')?.textContent === 'SUCCEEDED', null, { timeout: 60000 });
     await page.waitForFunction(() => [...document.querySelectorAll('#panel-summary dt')].some((d) => d.textContent === 'Fitness'));
     assert.equal(await page.locator('#panel-summary').count(), 1);
     assert.equal(await page.locator('#job-spec').count(), 1);
@@ -717,7 +717,7 @@ describe('dashboard', { concurrency: false }, () => {
     assert.doesNotMatch(await page.textContent('#space-status'), /pruned/);
     assert.doesNotMatch(await page.textContent('#space-legend'), /pruned/);
     assert.equal(await page.isHidden('#space-show-pruned'), true, 'a toggle for pruned samples without any');
-    await page.waitForFunction(() => document.querySelector('#space-status').dataset.drawn === 'explored');
+    await page.waitForFunction(() => document.querySelector('#space-status')?.dataset.drawn === 'explored');
     const coloured = await page.evaluate(() => {
       const src = document.querySelector('#space-canvas');
       const c = document.createElement('canvas');
@@ -739,11 +739,11 @@ describe('dashboard', { concurrency: false }, () => {
     await page.waitForFunction(() => Number(document.querySelector('#space-status')?.dataset.shown || 0) > 0, null, { timeout: 30000 });
     await page.fill('#space-limit', '3000');
     await page.click('#space-reload');
-    await page.waitForFunction(() => document.querySelector('#space-status').dataset.shown === '3000');
+    await page.waitForFunction(() => document.querySelector('#space-status')?.dataset.shown === '3000');
     await page.fill('#space-limit', '');
     await page.click('#space-reload');
-    await page.waitForFunction(() => document.querySelector('#space-status').dataset.shown === '20000'
-      || document.querySelector('#space-limit-error').textContent.length > 0);
+    await page.waitForFunction(() => document.querySelector('#space-status')?.dataset.shown === '20000'
+      || document.querySelector('#space-limit-error')?.textContent.length > 0);
     assert.equal(await page.textContent('#space-limit-error'), '');
     assert.equal(await page.getAttribute('#space-limit', 'aria-invalid'), null);
     // The icon the page names is served (and no request for /favicon.ico fails: see the journey's errors).
