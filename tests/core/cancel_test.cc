@@ -20,7 +20,20 @@
 namespace gaga {
 namespace {
 
+// Every stage polls its cancel flag at least every 100 ms. Under
+// AddressSanitizer (the sanitizer build) the same loops run several times
+// slower, so there the bound is scaled; the Release suite checks 100 ms.
+#if defined(__SANITIZE_ADDRESS__)
+constexpr double kBoundSeconds = 0.5;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+constexpr double kBoundSeconds = 0.5;
+#else
 constexpr double kBoundSeconds = 0.1;
+#endif
+#else
+constexpr double kBoundSeconds = 0.1;
+#endif
 
 using Clock = std::chrono::steady_clock;
 
