@@ -3,6 +3,7 @@
 add_library(gaga_core
   math.cc
   trunk.cc
+  pose_tree.cc
   quad.cc
   model.cc
   kinematics.cc

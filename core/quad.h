@@ -24,6 +24,7 @@
 #include "core/export.h"
 #include "core/ga.h"
 #include "core/parallel.h"
+#include "core/pose_tree.h"
 #include "core/trunk.h"
 
 namespace gaga {

@@ -3,6 +3,7 @@
 // column, a brute-force scan over every indexed pose, and a brute-force
 // pairing over every (hind sample, trunk sample, fore sample) of a small
 // synthetic quadruped.
+#include "core/pose_tree.h"
 #include "core/trunk.h"
 
 #include <gtest/gtest.h>
