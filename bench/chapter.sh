@@ -44,7 +44,11 @@ for path in sys.argv[4:]:
                 if k in axis:
                     axis[k] = axis[k][:points]
     if repeats > 0:
-        spec["repeats"] = repeats
+        if "rom_uncertainty" in spec:  # one GA per member, no repeats
+            ru = spec["rom_uncertainty"]
+            ru["members"] = min(ru.get("members", repeats), repeats)
+        else:
+            spec["repeats"] = repeats
     key = path.removeprefix("studies/").removesuffix(".json").replace("/", "__")
     json.dump(spec, open(os.path.join(out, key + ".json"), "w"), indent=1)
 EOF
