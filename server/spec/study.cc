@@ -129,52 +129,58 @@ std::string UnitForFdof(const Fdof& f) { return ComputeExcursion(f).translationa
 
 std::string StudyChildId(const std::string& study_id, int index) { return absl::StrFormat("%s-%05d", study_id, index); }
 
-absl::StatusOr<StudyPlan> PlanStudy(const v1::JobSpec& spec, const ModelRegistry* models, bool validate_children,
-                                    const JobLimits& limits) {
-  std::vector<v1::FieldViolation> v;
-  StudyPlan plan;
+namespace {
+
+// The study-level fields next to the sweep: job fields misplaced beside
+// "base", a nested study, the repeats or ROM members, best_fitness_at.
+void PlanStudyFields(const v1::JobSpec& spec, StudyPlan* plan, std::vector<v1::FieldViolation>* v) {
   for (const std::string& f : JobFieldsSet(spec)) {
-    v.push_back(Violation(f, "a study spec takes its job spec under \"base\"; only base, sweep, repeats, models, "
+    v->push_back(Violation(f, "a study spec takes its job spec under \"base\"; only base, sweep, repeats, models, "
                              "best_fitness_at and rom_uncertainty may be set next to it"));
   }
   if (spec.base().has_base() || spec.base().sweep_size() > 0 || spec.base().has_repeats() ||
       spec.base().models_size() > 0 || spec.base().best_fitness_at_size() > 0 || spec.base().has_rom_uncertainty()) {
-    v.push_back(Violation("base", "a study's base must be a job spec, not a study"));
+    v->push_back(Violation("base", "a study's base must be a job spec, not a study"));
   }
   if (spec.has_rom_uncertainty()) {
-    CheckRomUncertainty(spec, &v);
-    plan.rom_uncertainty = spec.rom_uncertainty();
-    if (!plan.rom_uncertainty->has_seed()) plan.rom_uncertainty->set_seed(1);
+    CheckRomUncertainty(spec, v);
+    plan->rom_uncertainty = spec.rom_uncertainty();
+    if (!plan->rom_uncertainty->has_seed()) plan->rom_uncertainty->set_seed(1);
     const int members = spec.rom_uncertainty().members();
-    plan.repeats = members >= 1 && members <= kMaxRomMembers ? members : 1;
+    plan->repeats = members >= 1 && members <= kMaxRomMembers ? members : 1;
   } else if (spec.has_repeats()) {
     if (spec.repeats() < 1 || spec.repeats() > kMaxStudyRepeats) {
-      v.push_back(Violation("repeats", absl::StrCat("must be in [1, ", kMaxStudyRepeats, "], got ", spec.repeats())));
+      v->push_back(Violation("repeats", absl::StrCat("must be in [1, ", kMaxStudyRepeats, "], got ", spec.repeats())));
     }
-    plan.repeats = spec.repeats();
+    plan->repeats = spec.repeats();
   }
   for (int i = 0; i < spec.best_fitness_at_size(); ++i) {
     if (spec.best_fitness_at(i) < 1 || spec.best_fitness_at(i) > 10000000) {
-      v.push_back(Violation(absl::StrCat("best_fitness_at[", i, "]"), "must be an iteration in [1, 10000000]"));
+      v->push_back(Violation(absl::StrCat("best_fitness_at[", i, "]"), "must be an iteration in [1, 10000000]"));
     }
-    plan.best_fitness_at.push_back(spec.best_fitness_at(i));
+    plan->best_fitness_at.push_back(spec.best_fitness_at(i));
   }
+}
+
+// The sweep axes (and "models" as one more axis); the study's child count is
+// bounded by kMaxStudyChildren.
+void PlanStudyAxes(const v1::JobSpec& spec, StudyPlan* plan, std::vector<v1::FieldViolation>* v) {
   std::set<std::string> seen_fields;
   int64_t combos = 1;
   for (int i = 0; i < spec.sweep_size(); ++i) {
     const v1::SweepAxis& a = spec.sweep(i);
     const std::string f = absl::StrCat("sweep[", i, "]");
-    if (const std::string why = CheckFieldPath(a.field()); !why.empty()) v.push_back(Violation(f + ".field", why));
-    if (!seen_fields.insert(a.field()).second) v.push_back(Violation(f + ".field", absl::StrCat("'", a.field(), "' is swept twice")));
+    if (const std::string why = CheckFieldPath(a.field()); !why.empty()) v->push_back(Violation(f + ".field", why));
+    if (!seen_fields.insert(a.field()).second) v->push_back(Violation(f + ".field", absl::StrCat("'", a.field(), "' is swept twice")));
     if (a.field() == "model" && spec.models_size() > 0) {
-      v.push_back(Violation(f + ".field", "sweep \"model\" or give \"models\", not both"));
+      v->push_back(Violation(f + ".field", "sweep \"model\" or give \"models\", not both"));
     }
-    if (a.values_size() == 0) v.push_back(Violation(f + ".values", "must list at least one value"));
+    if (a.values_size() == 0) v->push_back(Violation(f + ".values", "must list at least one value"));
     if (a.labels_size() > 0 && a.labels_size() != a.values_size()) {
-      v.push_back(Violation(f + ".labels", absl::StrCat("must have one label per value (", a.values_size(), "), got ",
+      v->push_back(Violation(f + ".labels", absl::StrCat("must have one label per value (", a.values_size(), "), got ",
                                                         a.labels_size())));
     }
-    plan.axes.push_back(a);
+    plan->axes.push_back(a);
     combos *= std::max(1, a.values_size());
     if (combos > kMaxStudyChildren) combos = kMaxStudyChildren + 1;
   }
@@ -182,20 +188,43 @@ absl::StatusOr<StudyPlan> PlanStudy(const v1::JobSpec& spec, const ModelRegistry
     v1::SweepAxis m;
     m.set_field("model");
     for (int k = 0; k < spec.models_size(); ++k) {
-      if (spec.models(k).empty()) v.push_back(Violation(absl::StrCat("models[", k, "]"), "must name a model"));
+      if (spec.models(k).empty()) v->push_back(Violation(absl::StrCat("models[", k, "]"), "must name a model"));
       m.add_values()->set_string_value(spec.models(k));
     }
-    plan.axes.push_back(m);
+    plan->axes.push_back(m);
     combos *= spec.models_size();
   } else if (spec.base().model().empty()) {
-    v.push_back(Violation("base.model", "required: a built-in or uploaded model name (or give \"models\")"));
+    v->push_back(Violation("base.model", "required: a built-in or uploaded model name (or give \"models\")"));
   }
-  if (combos * plan.repeats > kMaxStudyChildren) {
-    v.push_back(Violation(plan.rom_uncertainty ? "rom_uncertainty.members" : "repeats",
+  if (combos * plan->repeats > kMaxStudyChildren) {
+    v->push_back(Violation(plan->rom_uncertainty ? "rom_uncertainty.members" : "repeats",
                           absl::StrCat("the study would have more than ", kMaxStudyChildren,
-                                       plan.rom_uncertainty ? " child jobs (sweep points x models x members)"
+                                       plan->rom_uncertainty ? " child jobs (sweep points x models x members)"
                                                             : " child jobs (sweep points x models x repeats)")));
   }
+}
+
+// The built-in or uploaded models' FDOF units (deg or cm), for the table.
+void PlanFdofUnits(const ModelRegistry* models, StudyPlan* plan) {
+  for (const std::string& name : plan->models) {
+    absl::StatusOr<Model> m = (models ? *models : ModelRegistry::BuiltinOnly()).Resolve(name);
+    if (!m.ok()) continue;
+    for (const Limb* l : {&m->hind, m->fore ? &*m->fore : nullptr}) {
+      if (!l) continue;
+      for (const Joint& j : l->joints)
+        for (const Fdof& f : j.fdofs) plan->fdof_units.emplace(f.name, UnitForFdof(f));
+    }
+  }
+}
+
+}  // namespace
+
+absl::StatusOr<StudyPlan> PlanStudy(const v1::JobSpec& spec, const ModelRegistry* models, bool validate_children,
+                                    const JobLimits& limits) {
+  std::vector<v1::FieldViolation> v;
+  StudyPlan plan;
+  PlanStudyFields(spec, &plan, &v);
+  PlanStudyAxes(spec, &plan, &v);
   if (!v.empty()) return InvalidArgumentWithViolations(v);
 
   // The points: every combination of the axes' values, the first axis slowest.
@@ -275,15 +304,7 @@ absl::StatusOr<StudyPlan> PlanStudy(const v1::JobSpec& spec, const ModelRegistry
   }
   if (!v.empty()) return InvalidArgumentWithViolations(v);
   plan.models.assign(model_names.begin(), model_names.end());
-  for (const std::string& name : plan.models) {
-    absl::StatusOr<Model> m = (models ? *models : ModelRegistry::BuiltinOnly()).Resolve(name);
-    if (!m.ok()) continue;
-    for (const Limb* l : {&m->hind, m->fore ? &*m->fore : nullptr}) {
-      if (!l) continue;
-      for (const Joint& j : l->joints)
-        for (const Fdof& f : j.fdofs) plan.fdof_units.emplace(f.name, UnitForFdof(f));
-    }
-  }
+  PlanFdofUnits(models, &plan);
   return plan;
 }
 
