@@ -44,6 +44,22 @@ void AddToken(grpc::ClientContext* ctx) {
   if (!g_token.empty()) ctx->AddMetadata("authorization", "Bearer " + g_token);
 }
 
+// One unary call, `rpc` of `stub`, with the bearer token; its status.
+template <typename Stub, typename Request, typename Response>
+grpc::Status CallWithToken(Stub& stub, grpc::Status (Stub::*rpc)(grpc::ClientContext*, const Request&, Response*),
+                           const Request& request, Response* response) {
+  grpc::ClientContext ctx;
+  AddToken(&ctx);
+  return (stub.*rpc)(&ctx, request, response);
+}
+
+// A finished job's result, or the call's status.
+grpc::Status FetchResult(gaga::v1::JobService::Stub& stub, const std::string& id, gaga::v1::JobResult* result) {
+  gaga::v1::GetJobResultRequest r;
+  r.set_id(id);
+  return CallWithToken(stub, &gaga::v1::JobService::Stub::GetJobResult, r, result);
+}
+
 std::string Json(const google::protobuf::Message& m) { return gaga::ProtoToJsonOrEmpty(m, {.pretty = true}); }
 
 int Fail(const grpc::Status& s) {
@@ -146,12 +162,8 @@ int Reproduce(gaga::v1::JobService::Stub& stub, const std::string& id, bool forc
     return 0;
   }
   if (int rc = Watch(stub, job.id(), json, /*final_json=*/true); rc != 0) return rc;
-  grpc::ClientContext ctx;
-  AddToken(&ctx);
-  gaga::v1::GetJobResultRequest r;
-  r.set_id(job.id());
   gaga::v1::JobResult res;
-  if (auto s = stub.GetJobResult(&ctx, r, &res); !s.ok()) return Fail(s);
+  if (auto s = FetchResult(stub, job.id(), &res); !s.ok()) return Fail(s);
   const gaga::v1::Reproduction& rep = res.provenance().reproduction();
   if (json) {
     std::cout << Json(rep);
@@ -170,22 +182,24 @@ int Reproduce(gaga::v1::JobService::Stub& stub, const std::string& id, bool forc
   return rep.identical() ? 0 : kExitDiffers;
 }
 
-// `gaga result ID --methods`: the methods paragraph and BibTeX (GetJobMethods).
-int Methods(gaga::v1::JobService::Stub& stub, const std::string& id, bool json, const std::string& out_file) {
-  grpc::ClientContext ctx;
-  AddToken(&ctx);
-  gaga::v1::GetJobMethodsRequest req;
-  req.set_id(id);
-  gaga::v1::JobMethods m;
-  if (auto s = stub.GetJobMethods(&ctx, req, &m); !s.ok()) return Fail(s);
-  const std::string text = json ? Json(m) : m.text() + "\n\n" + m.bibtex();
+// Writes `data` to `out_file`, or to stdout when it is empty; 0 or kExitUsage.
+int Emit(const std::string& out_file, const std::string& data) {
   if (out_file.empty()) {
-    std::cout << text;
-  } else if (!WriteFile(out_file, text)) {
+    std::cout << data;
+  } else if (!WriteFile(out_file, data)) {
     std::cerr << "error: cannot write '" << out_file << "'\n";
     return kExitUsage;
   }
   return 0;
+}
+
+// `gaga result ID --methods`: the methods paragraph and BibTeX (GetJobMethods).
+int Methods(gaga::v1::JobService::Stub& stub, const std::string& id, bool json, const std::string& out_file) {
+  gaga::v1::GetJobMethodsRequest req;
+  req.set_id(id);
+  gaga::v1::JobMethods m;
+  if (auto s = CallWithToken(stub, &gaga::v1::JobService::Stub::GetJobMethods, req, &m); !s.ok()) return Fail(s);
+  return Emit(out_file, json ? Json(m) : m.text() + "\n\n" + m.bibtex());
 }
 
 // Every option and positional argument of every subcommand (CLI11 writes them).
@@ -217,13 +231,29 @@ void DefineGlobalOptions(CLI::App& app, Args& a) {
   app.add_flag("--tls", a.tls, "Connect over TLS, trusting the system's root certificates");
 }
 
+// --priority of a subcommand that submits a job.
+void AddPriorityOption(CLI::App* cmd, Args& a) {
+  cmd->add_option("--priority", a.priority, "Higher runs first")->check(CLI::Range(-10, 10));
+}
+
+// --wait (described by `wait_help`), --request-id and --priority of a
+// subcommand that submits a spec.
+void AddSubmitOptions(CLI::App* cmd, Args& a, const std::string& wait_help) {
+  cmd->add_flag("--wait", a.wait, wait_help);
+  cmd->add_option("--request-id", a.request_id, "Idempotency key");
+  AddPriorityOption(cmd, a);
+}
+
+// -o,--output of a subcommand that prints a file.
+void AddOutputOption(CLI::App* cmd, Args& a) {
+  cmd->add_option("-o,--output", a.out_file, "Write to this file instead of stdout");
+}
+
 // The job subcommands: submit, get, list, cancel, delete, watch, result, reproduce.
 void DefineJobCommands(CLI::App& app, Args& a, Commands& c) {
   c.submit = app.add_subcommand("submit", "Submit a job spec (JSON file, '-' for stdin)");
   c.submit->add_option("spec", a.spec_file)->required();
-  c.submit->add_flag("--wait", a.wait, "Follow progress until the job ends (the last line starts with the job id)");
-  c.submit->add_option("--request-id", a.request_id, "Idempotency key");
-  c.submit->add_option("--priority", a.priority, "Higher runs first")->check(CLI::Range(-10, 10));
+  AddSubmitOptions(c.submit, a, "Follow progress until the job ends (the last line starts with the job id)");
   c.get = app.add_subcommand("get", "Show a job");
   c.get->add_option("id", a.id)->required();
   c.list = app.add_subcommand("list", "List jobs, newest first");
@@ -241,14 +271,14 @@ void DefineJobCommands(CLI::App& app, Args& a, Commands& c) {
   c.result->add_option("id", a.id)->required();
   c.result->add_flag("--summary", a.summary, "Print a short human-readable summary");
   c.result->add_option("--export", a.export_name, "One export, e.g. animation.bvh");
-  c.result->add_option("-o,--output", a.out_file, "Write to this file instead of stdout");
+  AddOutputOption(c.result, a);
   c.result->add_option("--out", a.out_dir, "Write result.json and every export into this directory");
   c.result->add_flag("--methods", a.methods, "Print the methods paragraph and BibTeX generated from the provenance");
   c.reproduce = app.add_subcommand("reproduce", "Run a finished job's recorded resolved spec again and compare");
   c.reproduce->add_option("id", a.id)->required();
   c.reproduce->add_flag("--force", a.force, "Go ahead when the engine version or the model's SHA-256 differs");
   c.reproduce->add_flag("--wait", a.wait, "Follow it and print whether the result is bit-identical (exit 5 if not)");
-  c.reproduce->add_option("--priority", a.priority, "Higher runs first")->check(CLI::Range(-10, 10));
+  AddPriorityOption(c.reproduce, a);
 }
 
 // The other subcommands: models, cache, health, study.
@@ -273,27 +303,14 @@ void DefineServiceCommands(CLI::App& app, Args& a, Commands& c) {
   study->require_subcommand(1);
   c.study_run = study->add_subcommand("run", "Submit a study spec (JSON with \"base\", \"sweep\", \"repeats\")");
   c.study_run->add_option("file", a.spec_file)->required();
-  c.study_run->add_flag("--wait", a.wait, "Follow progress until the study ends");
-  c.study_run->add_option("--request-id", a.request_id, "Idempotency key");
-  c.study_run->add_option("--priority", a.priority, "Higher runs first")->check(CLI::Range(-10, 10));
+  AddSubmitOptions(c.study_run, a, "Follow progress until the study ends");
   c.study_table =
       study->add_subcommand("table", "A finished study's table as CSV (header, one row per sweep point)");
   c.study_table->add_option("id", a.id)->required();
-  c.study_table->add_option("-o,--output", a.out_file, "Write to this file instead of stdout");
+  AddOutputOption(c.study_table, a);
   c.study_plot = study->add_subcommand("plot", "A finished study's plot as SVG (M with SD error bars per metric)");
   c.study_plot->add_option("id", a.id)->required();
-  c.study_plot->add_option("-o,--output", a.out_file, "Write to this file instead of stdout");
-}
-
-// Writes `data` to `out_file`, or to stdout when it is empty; 0 or kExitUsage.
-int Emit(const std::string& out_file, const std::string& data) {
-  if (out_file.empty()) {
-    std::cout << data;
-  } else if (!WriteFile(out_file, data)) {
-    std::cerr << "error: cannot write '" << out_file << "'\n";
-    return kExitUsage;
-  }
-  return 0;
+  AddOutputOption(c.study_plot, a);
 }
 
 // gaga health
@@ -433,13 +450,11 @@ int CacheStats(const std::shared_ptr<grpc::Channel>& channel, bool json) {
 // One export of a job or study: its data, or the call's status.
 grpc::Status FetchExport(gaga::v1::JobService::Stub& stub, const std::string& id, const std::string& name,
                          std::string* data) {
-  grpc::ClientContext ctx;
-  AddToken(&ctx);
   gaga::v1::GetExportRequest r;
   r.set_id(id);
   r.set_name(name);
   gaga::v1::Export e;
-  grpc::Status s = stub.GetExport(&ctx, r, &e);
+  grpc::Status s = CallWithToken(stub, &gaga::v1::JobService::Stub::GetExport, r, &e);
   *data = e.data();
   return s;
 }
@@ -470,10 +485,8 @@ int Submit(gaga::v1::JobService::Stub& stub, const Args& a, bool study) {
   }
   req.set_request_id(a.request_id);
   req.set_priority(a.priority);
-  grpc::ClientContext ctx;
-  AddToken(&ctx);
   gaga::v1::Job job;
-  if (auto s = stub.SubmitJob(&ctx, req, &job); !s.ok()) return Fail(s);
+  if (auto s = CallWithToken(stub, &gaga::v1::JobService::Stub::SubmitJob, req, &job); !s.ok()) return Fail(s);
   if (!a.wait) {
     PrintJob(job, a.json);
     return 0;
@@ -504,12 +517,10 @@ int GetOrCancel(gaga::v1::JobService::Stub& stub, const Args& a, bool get) {
 
 // gaga delete ID
 int Delete(gaga::v1::JobService::Stub& stub, const Args& a) {
-  grpc::ClientContext ctx;
-  AddToken(&ctx);
   gaga::v1::DeleteJobRequest r;
   r.set_id(a.id);
   gaga::v1::DeleteJobResponse resp;
-  if (auto s = stub.DeleteJob(&ctx, r, &resp); !s.ok()) return Fail(s);
+  if (auto s = CallWithToken(stub, &gaga::v1::JobService::Stub::DeleteJob, r, &resp); !s.ok()) return Fail(s);
   if (!a.json) std::printf("deleted %s\n", a.id.c_str());
   return 0;
 }
@@ -528,10 +539,8 @@ int List(gaga::v1::JobService::Stub& stub, const Args& a) {
   r.set_model(a.model);
   r.set_page_size(a.page_size);
   r.set_page_token(a.page_token);
-  grpc::ClientContext ctx;
-  AddToken(&ctx);
   gaga::v1::ListJobsResponse resp;
-  if (auto s = stub.ListJobs(&ctx, r, &resp); !s.ok()) return Fail(s);
+  if (auto s = CallWithToken(stub, &gaga::v1::JobService::Stub::ListJobs, r, &resp); !s.ok()) return Fail(s);
   if (a.json) {
     std::cout << Json(resp);
   } else {
@@ -570,12 +579,8 @@ int Result(gaga::v1::JobService::Stub& stub, const Args& a) {
     if (auto s = FetchExport(stub, a.id, a.export_name, &data); !s.ok()) return Fail(s);
     return Emit(a.out_file, data);
   }
-  grpc::ClientContext ctx;
-  AddToken(&ctx);
-  gaga::v1::GetJobResultRequest r;
-  r.set_id(a.id);
   gaga::v1::JobResult res;
-  if (auto s = stub.GetJobResult(&ctx, r, &res); !s.ok()) return Fail(s);
+  if (auto s = FetchResult(stub, a.id, &res); !s.ok()) return Fail(s);
   if (!a.out_dir.empty()) {
     if (int rc = WriteResultDir(stub, a, res); rc != 0) return rc;
   }
