@@ -91,6 +91,18 @@ def legend(root):
     return [t.text for t in legends[0].iter(NS + "text")]
 
 
+def check_map(root, what):
+    """A plan in cm (space, trackway): both axes in cm at one scale, and a scale
+    bar as long as the axes say."""
+    a = axes(root)
+    sx, xt = check_axis(a["x"], "x", False)
+    sy, yt = check_axis(a["y"], "y", False)
+    assert "(cm)" in xt and "(cm)" in yt, (xt, yt)
+    assert abs(abs(sx) - abs(sy)) < 1e-3 * abs(sx), "%s: unequal scales %g %g" % (what, sx, sy)
+    cm, px = scale_bar(root)
+    assert abs(px - cm * abs(sx)) < 0.5, "%s: scale bar %g cm drawn %g px, axis %g px/cm" % (what, cm, px, sx)
+
+
 def check_dir(d):
     names = sorted(f for f in os.listdir(d) if f.endswith(".svg"))
     quad = "space_fore.svg" in names
@@ -105,21 +117,9 @@ def check_dir(d):
             assert "iteration" in xt and "fitness" in yt, (xt, yt)
             assert len(legend(root)) == 2
         if name.startswith("space"):
-            a = axes(root)
-            sx, xt = check_axis(a["x"], "x", False)
-            sy, yt = check_axis(a["y"], "y", False)
-            assert "(cm)" in xt and "(cm)" in yt, (xt, yt)
-            assert abs(abs(sx) - abs(sy)) < 1e-3 * abs(sx), "space: unequal scales %g %g" % (sx, sy)
-            cm, px = scale_bar(root)
-            assert abs(px - cm * abs(sx)) < 0.5, "space: scale bar %g cm drawn %g px, axis %g px/cm" % (cm, px, sx)
+            check_map(root, "space")
         if name == "trackway.svg":
-            a = axes(root)
-            sx, xt = check_axis(a["x"], "x", False)
-            sy, yt = check_axis(a["y"], "y", False)
-            assert "(cm)" in xt and "(cm)" in yt, (xt, yt)
-            assert abs(abs(sx) - abs(sy)) < 1e-3 * abs(sx), "trackway: unequal scales %g %g" % (sx, sy)
-            cm, px = scale_bar(root)
-            assert abs(px - cm * abs(sx)) < 0.5, "trackway: scale bar %g cm drawn %g px, axis %g px/cm" % (cm, px, sx)
+            check_map(root, "trackway")
             labels = legend(root)
             if quad:
                 for limb in ("hind right", "hind left", "fore right", "fore left"):
