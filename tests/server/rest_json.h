@@ -23,9 +23,9 @@ M Parse(const std::string& json) {
   return m;
 }
 
-// POST /v1/jobs; the new job's id.
-inline std::string Submit(int port, const std::string& spec) {
-  const auto r = HttpCall(port, "POST", "/v1/jobs", spec);
+// POST /v1/jobs`query` (e.g. "?priority=5"); the new job's id.
+inline std::string Submit(int port, const std::string& spec, const std::string& query = "") {
+  const auto r = HttpCall(port, "POST", "/v1/jobs" + query, spec);
   EXPECT_EQ(r.status, 200) << r.body;
   return Parse<v1::Job>(r.body).id();
 }

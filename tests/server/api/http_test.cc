@@ -5,57 +5,26 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include <utility>  // before Asio: boost 1.74 awaitable.hpp uses std::exchange
-
-#include <boost/asio.hpp>
-#include <boost/beast/core.hpp>
-#include <boost/beast/http.hpp>
-
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
-#include <filesystem>
-#include <fstream>
 #include <regex>
-#include <sstream>
 #include <thread>
 
 #include <gtest/gtest.h>
 
+#include "tests/server/http_client.h"
 #include "tests/server/server_process.h"
+#include "tests/server/source_file.h"
+#include "tests/server/temp_dir_test.h"
 
 namespace {
 
-namespace beast = boost::beast;
-namespace http = beast::http;
-namespace net = boost::asio;
-
-struct Reply {
-  int status = 0;
-  std::string body;
-  std::string content_type;
-};
-
-Reply Call(int port, http::verb verb, const std::string& target, const std::string& body = "",
-           const std::string& token = "") {
-  net::io_context ioc;
-  beast::tcp_stream stream(ioc);
-  stream.connect(net::ip::tcp::endpoint(net::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)));
-  http::request<http::string_body> req{verb, target, 11};
-  req.set(http::field::host, "127.0.0.1");
-  req.set(http::field::content_type, "application/json");
-  if (!token.empty()) req.set(http::field::authorization, "Bearer " + token);
-  req.body() = body;
-  req.prepare_payload();
-  beast::error_code ec;
-  http::write(stream, req, ec);  // an oversized body may be cut off by the server's early reply
-  beast::flat_buffer buf;
-  http::response<http::string_body> res;
-  http::read(stream, buf, res, ec);
-  Reply r{static_cast<int>(res.result_int()), res.body(), std::string(res[http::field::content_type])};
-  stream.socket().shutdown(net::ip::tcp::socket::shutdown_both, ec);
-  return r;
-}
+using gaga::testing::HttpCall;
+using gaga::testing::HttpReply;
+using gaga::testing::RenamedTyrannosaurus;
+using gaga::testing::ReplaceFirst;
+using gaga::testing::ServerProcess;
 
 std::string Field(const std::string& json, const std::string& key) {
   std::smatch m;
@@ -63,31 +32,18 @@ std::string Field(const std::string& json, const std::string& key) {
   return std::regex_search(json, m, re) ? std::string(m[1]) : "";
 }
 
-using gaga::testing::ServerProcess;
-
-class HttpTest : public ::testing::Test {
+class HttpTest : public gaga::testing::TempDirTest {
  protected:
-  void SetUp() override {
-    dir_ = std::filesystem::temp_directory_path() /
-           ("gaga_http_test_" + std::to_string(::getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    std::filesystem::remove_all(dir_);
-    std::filesystem::create_directories(dir_);
-  }
-  void TearDown() override { std::filesystem::remove_all(dir_); }
-  std::string Db() const { return (dir_ / "gaga.db").string(); }
-
   std::string WaitState(int port, const std::string& id, const std::string& until, double timeout_s) {
     const auto t0 = std::chrono::steady_clock::now();
     std::string state;
     while (std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() < timeout_s) {
-      state = Field(Call(port, http::verb::get, "/v1/jobs/" + id).body, "state");
+      state = Field(HttpCall(port, "GET", "/v1/jobs/" + id).body, "state");
       if (state == until || state == "FAILED" || state == "CANCELLED" || state == "SUCCEEDED") break;
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
     }
     return state;
   }
-  std::filesystem::path dir_;
 };
 
 constexpr char kSmallJob[] = R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 8},
@@ -96,66 +52,66 @@ constexpr char kSmallJob[] = R"({"model": "tyrannosaurus", "explore": {"angular_
 TEST_F(HttpTest, JobFlowOverRest) {
   ServerProcess server(Db());
   server.Start();
-  const Reply submitted = Call(server.port(), http::verb::post, "/v1/jobs?request_id=r1", kSmallJob);
+  const HttpReply submitted = HttpCall(server.port(), "POST", "/v1/jobs?request_id=r1", kSmallJob);
   ASSERT_EQ(submitted.status, 200) << submitted.body;
   const std::string id = Field(submitted.body, "id");
   ASSERT_EQ(id.size(), 16u);
   // Idempotent.
-  EXPECT_EQ(Field(Call(server.port(), http::verb::post, "/v1/jobs?request_id=r1", kSmallJob).body, "id"), id);
+  EXPECT_EQ(Field(HttpCall(server.port(), "POST", "/v1/jobs?request_id=r1", kSmallJob).body, "id"), id);
   EXPECT_EQ(WaitState(server.port(), id, "SUCCEEDED", 60), "SUCCEEDED");
-  const Reply result = Call(server.port(), http::verb::get, "/v1/jobs/" + id + "/result");
+  const HttpReply result = HttpCall(server.port(), "GET", "/v1/jobs/" + id + "/result");
   EXPECT_EQ(result.status, 200);
   EXPECT_NE(result.body.find("\"fitness\""), std::string::npos);
-  const Reply svg = Call(server.port(), http::verb::get, "/v1/jobs/" + id + "/exports/trackway.svg");
+  const HttpReply svg = HttpCall(server.port(), "GET", "/v1/jobs/" + id + "/exports/trackway.svg");
   EXPECT_EQ(svg.status, 200);
   EXPECT_EQ(svg.content_type, "image/svg+xml");
-  const Reply list = Call(server.port(), http::verb::get, "/v1/jobs?page_size=1&state=SUCCEEDED");
+  const HttpReply list = HttpCall(server.port(), "GET", "/v1/jobs?page_size=1&state=SUCCEEDED");
   EXPECT_EQ(Field(list.body, "id"), id);
-  EXPECT_EQ(Call(server.port(), http::verb::get, "/healthz").status, 200);
-  const Reply page = Call(server.port(), http::verb::get, "/");
+  EXPECT_EQ(HttpCall(server.port(), "GET", "/healthz").status, 200);
+  const HttpReply page = HttpCall(server.port(), "GET", "/");
   EXPECT_EQ(page.status, 200);
   EXPECT_NE(page.content_type.find("text/html"), std::string::npos);
   // Models and cache resources.
-  const Reply models = Call(server.port(), http::verb::get, "/v1/models");
+  const HttpReply models = HttpCall(server.port(), "GET", "/v1/models");
   EXPECT_NE(models.body.find("\"tyrannosaurus\""), std::string::npos);
-  EXPECT_EQ(Call(server.port(), http::verb::get, "/v1/models/dog").status, 200);
-  EXPECT_EQ(Call(server.port(), http::verb::get, "/v1/models/stegosaurus").status, 404);
-  const Reply bad = Call(server.port(), http::verb::post, "/v1/models:validate", "name: \"x\"\nhind {\n  colour: 1\n}\n");
+  EXPECT_EQ(HttpCall(server.port(), "GET", "/v1/models/dog").status, 200);
+  EXPECT_EQ(HttpCall(server.port(), "GET", "/v1/models/stegosaurus").status, 404);
+  const HttpReply bad = HttpCall(server.port(), "POST", "/v1/models:validate", "name: \"x\"\nhind {\n  colour: 1\n}\n");
   EXPECT_EQ(bad.status, 200);
   EXPECT_NE(bad.body.find("\"line\":3"), std::string::npos) << bad.body;
   EXPECT_NE(bad.body.find("colour"), std::string::npos);
-  const Reply cache = Call(server.port(), http::verb::get, "/v1/cache");
+  const HttpReply cache = HttpCall(server.port(), "GET", "/v1/cache");
   EXPECT_NE(cache.body.find("\"stage\":\"explore\""), std::string::npos) << cache.body;
   // Cancelling a finished job is an illegal transition; deleting it works once.
-  EXPECT_EQ(Call(server.port(), http::verb::post, "/v1/jobs/" + id + ":cancel").status, 409);
-  EXPECT_EQ(Call(server.port(), http::verb::delete_, "/v1/jobs/" + id).status, 200);
-  EXPECT_EQ(Call(server.port(), http::verb::get, "/v1/jobs/" + id).status, 404);
+  EXPECT_EQ(HttpCall(server.port(), "POST", "/v1/jobs/" + id + ":cancel").status, 409);
+  EXPECT_EQ(HttpCall(server.port(), "DELETE", "/v1/jobs/" + id).status, 200);
+  EXPECT_EQ(HttpCall(server.port(), "GET", "/v1/jobs/" + id).status, 404);
 }
 
 TEST_F(HttpTest, BadInputGetsPreciseErrorsAndLeavesTheServerWorking) {
   ServerProcess server(Db());
   server.Start();
   const int p = server.port();
-  const Reply malformed = Call(p, http::verb::post, "/v1/jobs", R"({"model": "dog",)");
+  const HttpReply malformed = HttpCall(p, "POST", "/v1/jobs", R"({"model": "dog",)");
   EXPECT_EQ(malformed.status, 400);
   EXPECT_NE(malformed.body.find("\"status\": \"INVALID_ARGUMENT\""), std::string::npos) << malformed.body;
-  const Reply unknown_model = Call(p, http::verb::post, "/v1/jobs", R"({"model": "stegosaurus"})");
+  const HttpReply unknown_model = HttpCall(p, "POST", "/v1/jobs", R"({"model": "stegosaurus"})");
   EXPECT_EQ(unknown_model.status, 404);
-  const Reply range = Call(p, http::verb::post, "/v1/jobs", R"({"model": "dog", "ga": {"population": 1}})");
+  const HttpReply range = HttpCall(p, "POST", "/v1/jobs", R"({"model": "dog", "ga": {"population": 1}})");
   EXPECT_EQ(range.status, 400);
   EXPECT_NE(range.body.find("\"field\": \"ga.population\""), std::string::npos) << range.body;
-  const Reply type = Call(p, http::verb::post, "/v1/jobs", R"({"model": "dog", "ga": {"population": "many"}})");
+  const HttpReply type = HttpCall(p, "POST", "/v1/jobs", R"({"model": "dog", "ga": {"population": "many"}})");
   EXPECT_EQ(type.status, 400);
   EXPECT_NE(type.body.find("ga.population"), std::string::npos) << type.body;
-  const Reply unknown_field = Call(p, http::verb::post, "/v1/jobs", R"({"model": "dog", "colour": "red"})");
+  const HttpReply unknown_field = HttpCall(p, "POST", "/v1/jobs", R"({"model": "dog", "colour": "red"})");
   EXPECT_EQ(unknown_field.status, 400);
   EXPECT_NE(unknown_field.body.find("\"field\": \"colour\""), std::string::npos) << unknown_field.body;
-  const Reply big = Call(p, http::verb::post, "/v1/jobs", std::string(2 << 20, ' '));
+  const HttpReply big = HttpCall(p, "POST", "/v1/jobs", std::string(2 << 20, ' '));
   EXPECT_EQ(big.status, 413);
   EXPECT_NE(big.body.find("RESOURCE_EXHAUSTED"), std::string::npos);
-  EXPECT_EQ(Call(p, http::verb::get, "/v1/jobs/nope").status, 404);
+  EXPECT_EQ(HttpCall(p, "GET", "/v1/jobs/nope").status, 404);
   // Still working.
-  const Reply ok = Call(p, http::verb::post, "/v1/jobs", kSmallJob);
+  const HttpReply ok = HttpCall(p, "POST", "/v1/jobs", kSmallJob);
   ASSERT_EQ(ok.status, 200);
   EXPECT_EQ(WaitState(p, Field(ok.body, "id"), "SUCCEEDED", 60), "SUCCEEDED");
 }
@@ -163,22 +119,22 @@ TEST_F(HttpTest, BadInputGetsPreciseErrorsAndLeavesTheServerWorking) {
 TEST_F(HttpTest, ATokenIsRequiredForStateChangingCallsWhenConfigured) {
   ServerProcess server(Db(), "s3cret");
   server.Start();
-  const Reply anonymous = Call(server.port(), http::verb::post, "/v1/jobs", kSmallJob);
+  const HttpReply anonymous = HttpCall(server.port(), "POST", "/v1/jobs", kSmallJob);
   EXPECT_EQ(anonymous.status, 401);
   EXPECT_NE(anonymous.body.find("UNAUTHENTICATED"), std::string::npos);
-  EXPECT_EQ(Call(server.port(), http::verb::post, "/v1/jobs", kSmallJob, "wrong").status, 401);
-  const Reply ok = Call(server.port(), http::verb::post, "/v1/jobs", kSmallJob, "s3cret");
+  EXPECT_EQ(HttpCall(server.port(), "POST", "/v1/jobs", kSmallJob, "wrong").status, 401);
+  const HttpReply ok = HttpCall(server.port(), "POST", "/v1/jobs", kSmallJob, "s3cret");
   ASSERT_EQ(ok.status, 200);
   // Reads stay open.
-  EXPECT_EQ(Call(server.port(), http::verb::get, "/v1/jobs/" + Field(ok.body, "id")).status, 200);
-  EXPECT_EQ(Call(server.port(), http::verb::delete_, "/v1/jobs/" + Field(ok.body, "id")).status, 401);
+  EXPECT_EQ(HttpCall(server.port(), "GET", "/v1/jobs/" + Field(ok.body, "id")).status, 200);
+  EXPECT_EQ(HttpCall(server.port(), "DELETE", "/v1/jobs/" + Field(ok.body, "id")).status, 401);
 }
 
 TEST_F(HttpTest, SigkillDuringAJobThenRestartCompletesIt) {
   ServerProcess server(Db());
   server.Start();
   // Long enough to be caught running: the Apatosaurus forelimb at 4.5 deg.
-  const Reply r = Call(server.port(), http::verb::post, "/v1/jobs",
+  const HttpReply r = HttpCall(server.port(), "POST", "/v1/jobs",
                        R"({"model": "apatosaurus", "limb": "fore", "explore": {"angular_resolution_deg": 4.5},
                            "ga": {"population": 200, "iterations": 200}})");
   ASSERT_EQ(r.status, 200);
@@ -193,25 +149,11 @@ TEST_F(HttpTest, SigkillDuringAJobThenRestartCompletesIt) {
 
 namespace {
 
-std::string ReadSource(const std::string& rel) {
-  std::ifstream in(std::string(GAGA_SOURCE_DIR) + "/" + rel);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 // The 1-based line of the first occurrence of `needle` in `text` (0 if absent).
 int LineOf(const std::string& text, const std::string& needle) {
   const size_t at = text.find(needle);
   if (at == std::string::npos) return 0;
   return 1 + static_cast<int>(std::count(text.begin(), text.begin() + static_cast<std::ptrdiff_t>(at), '\n'));
-}
-
-std::string Replace(std::string text, const std::string& from, const std::string& to) {
-  const size_t at = text.find(from);
-  EXPECT_NE(at, std::string::npos) << from;
-  if (at != std::string::npos) text.replace(at, from.size(), to);
-  return text;
 }
 
 }  // namespace
@@ -220,42 +162,41 @@ TEST_F(HttpTest, ModelUploadListGetDeleteAndAJobOnTheUploadedModel) {
   ServerProcess server(Db());
   server.Start();
   const int p = server.port();
-  const std::string rex =
-      Replace(ReadSource("models/tyrannosaurus.textproto"), "name: \"tyrannosaurus\"", "name: \"rex_upload\"");
-  const Reply up = Call(p, http::verb::post, "/v1/models", rex);
+  const std::string rex = RenamedTyrannosaurus("rex_upload");
+  const HttpReply up = HttpCall(p, "POST", "/v1/models", rex);
   ASSERT_EQ(up.status, 200) << up.body;
   EXPECT_EQ(Field(up.body, "name"), "rex_upload");
   const std::string sha = Field(up.body, "sha256");
   ASSERT_EQ(sha.size(), 64u) << up.body;
   EXPECT_EQ(up.body.find("\"builtin\":true"), std::string::npos);
   // Uploading the same file again under the same name is idempotent.
-  EXPECT_EQ(Field(Call(p, http::verb::post, "/v1/models", rex).body, "sha256"), sha);
+  EXPECT_EQ(Field(HttpCall(p, "POST", "/v1/models", rex).body, "sha256"), sha);
   // Listed after the built-ins, marked uploaded, with its hash.
-  const Reply list = Call(p, http::verb::get, "/v1/models");
+  const HttpReply list = HttpCall(p, "GET", "/v1/models");
   EXPECT_LT(list.body.find("\"tyrannosaurus\""), list.body.find("\"rex_upload\"")) << list.body;
   EXPECT_NE(list.body.find("\"builtin\":true"), std::string::npos);
   EXPECT_NE(list.body.find(sha), std::string::npos);
   // Get by name and by hash.
-  const Reply by_hash = Call(p, http::verb::get, "/v1/models/" + sha);
+  const HttpReply by_hash = HttpCall(p, "GET", "/v1/models/" + sha);
   EXPECT_EQ(by_hash.status, 200);
   EXPECT_EQ(Field(by_hash.body, "name"), "rex_upload");
-  EXPECT_EQ(Call(p, http::verb::get, "/v1/models/rex_upload").status, 200);
+  EXPECT_EQ(HttpCall(p, "GET", "/v1/models/rex_upload").status, 200);
 
   // A job on the uploaded model, by name; by hash the spec validates too.
-  const Reply job = Call(p, http::verb::post, "/v1/jobs", R"({"model": "rex_upload", "explore": {"angular_resolution_deg": 8},
+  const HttpReply job = HttpCall(p, "POST", "/v1/jobs", R"({"model": "rex_upload", "explore": {"angular_resolution_deg": 8},
                                                              "ga": {"population": 200, "iterations": 300}})");
   ASSERT_EQ(job.status, 200) << job.body;
   EXPECT_EQ(WaitState(p, Field(job.body, "id"), "SUCCEEDED", 60), "SUCCEEDED");
-  const Reply result = Call(p, http::verb::get, "/v1/jobs/" + Field(job.body, "id") + "/result");
+  const HttpReply result = HttpCall(p, "GET", "/v1/jobs/" + Field(job.body, "id") + "/result");
   EXPECT_EQ(Field(result.body, "model"), "rex_upload");
-  const Reply by_hash_job = Call(p, http::verb::post, "/v1/jobs", R"({"model": ")" + sha + R"(", "explore_only": true})");
+  const HttpReply by_hash_job = HttpCall(p, "POST", "/v1/jobs", R"({"model": ")" + sha + R"(", "explore_only": true})");
   EXPECT_EQ(by_hash_job.status, 200) << by_hash_job.body;
 
   // An invalid file: every problem with its field, line and column, nothing stored.
-  std::string broken = Replace(rex, "base { r_deg: [0, 0, 0] t_cm: [4, 5, 6] }", "base { r_deg: [0, 0] t_cm: [4, 5, 6] }");
-  broken = Replace(broken, "max { r_deg: [0, 5, 0] t_cm: [0, 0, 0] }", "max { r_deg: [0, 5, 0, 1] t_cm: [0, 0, 0] }");
-  broken = Replace(broken, "name: \"rex_upload\"", "name: \"rex_broken\"");
-  const Reply bad = Call(p, http::verb::post, "/v1/models", broken);
+  std::string broken = ReplaceFirst(rex, "base { r_deg: [0, 0, 0] t_cm: [4, 5, 6] }", "base { r_deg: [0, 0] t_cm: [4, 5, 6] }");
+  broken = ReplaceFirst(broken, "max { r_deg: [0, 5, 0] t_cm: [0, 0, 0] }", "max { r_deg: [0, 5, 0, 1] t_cm: [0, 0, 0] }");
+  broken = ReplaceFirst(broken, "name: \"rex_upload\"", "name: \"rex_broken\"");
+  const HttpReply bad = HttpCall(p, "POST", "/v1/models", broken);
   EXPECT_EQ(bad.status, 400) << bad.body;
   const int line1 = LineOf(broken, "base { r_deg: [0, 0] t_cm");
   const int line2 = LineOf(broken, "max { r_deg: [0, 5, 0, 1]");
@@ -264,21 +205,21 @@ TEST_F(HttpTest, ModelUploadListGetDeleteAndAJobOnTheUploadedModel) {
   EXPECT_NE(bad.body.find("\"line\": " + std::to_string(line1) + ","), std::string::npos) << bad.body;
   EXPECT_NE(bad.body.find("\"field\": \"hind.joints[0].fdofs[1].max.r_deg\""), std::string::npos) << bad.body;
   EXPECT_NE(bad.body.find("\"line\": " + std::to_string(line2) + ","), std::string::npos) << bad.body;
-  const Reply syntax = Call(p, http::verb::post, "/v1/models?name=x", "name: \"x\"\nhind {\n  colour: 1\n}\n");
+  const HttpReply syntax = HttpCall(p, "POST", "/v1/models?name=x", "name: \"x\"\nhind {\n  colour: 1\n}\n");
   EXPECT_EQ(syntax.status, 400);
   EXPECT_NE(syntax.body.find("\"line\": 3,"), std::string::npos) << syntax.body;
-  EXPECT_EQ(Call(p, http::verb::get, "/v1/models/rex_broken").status, 404);
+  EXPECT_EQ(HttpCall(p, "GET", "/v1/models/rex_broken").status, 404);
   // Names: a built-in's is taken; a path-like one is refused.
-  EXPECT_EQ(Call(p, http::verb::post, "/v1/models?name=dog", rex).status, 409);
-  EXPECT_EQ(Call(p, http::verb::post, "/v1/models?name=Rex-1", rex).status, 400);
+  EXPECT_EQ(HttpCall(p, "POST", "/v1/models?name=dog", rex).status, 409);
+  EXPECT_EQ(HttpCall(p, "POST", "/v1/models?name=Rex-1", rex).status, 400);
 
   // Delete: built-ins cannot be, unknown ones are 404, the upload goes.
-  const Reply builtin = Call(p, http::verb::delete_, "/v1/models/dog");
+  const HttpReply builtin = HttpCall(p, "DELETE", "/v1/models/dog");
   EXPECT_EQ(builtin.status, 409);
   EXPECT_NE(builtin.body.find("FAILED_PRECONDITION"), std::string::npos);
-  EXPECT_EQ(Call(p, http::verb::delete_, "/v1/models/nope").status, 404);
-  EXPECT_EQ(Call(p, http::verb::delete_, "/v1/models/rex_upload").status, 200);
-  EXPECT_EQ(Call(p, http::verb::get, "/v1/models/rex_upload").status, 404);
-  EXPECT_EQ(Call(p, http::verb::delete_, "/v1/models/" + sha).status, 404);
-  EXPECT_EQ(Call(p, http::verb::post, "/v1/jobs", R"({"model": "rex_upload"})").status, 404);
+  EXPECT_EQ(HttpCall(p, "DELETE", "/v1/models/nope").status, 404);
+  EXPECT_EQ(HttpCall(p, "DELETE", "/v1/models/rex_upload").status, 200);
+  EXPECT_EQ(HttpCall(p, "GET", "/v1/models/rex_upload").status, 404);
+  EXPECT_EQ(HttpCall(p, "DELETE", "/v1/models/" + sha).status, 404);
+  EXPECT_EQ(HttpCall(p, "POST", "/v1/jobs", R"({"model": "rex_upload"})").status, 404);
 }

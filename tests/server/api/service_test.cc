@@ -23,11 +23,18 @@
 #include "server/api/grpc_service.h"
 #include "server/jobs/job_manager.h"
 #include "storage/model_store.h"
+#include "tests/server/in_process_server.h"
 #include "tests/server/server_process.h"
+#include "tests/server/source_file.h"
 #include "tests/server/temp_dir_test.h"
 
 namespace gaga {
 namespace {
+
+using Server = testing::InProcessServer;
+using testing::ReadSource;
+using testing::RenamedTyrannosaurus;
+using testing::ReplaceFirst;
 
 // Stages poll the cancel flag every block, chunk or GA iteration (~ms); the
 // bound adds the watch stream's wake-up and the final SQLite write.
@@ -42,92 +49,6 @@ v1::JobSpec Spec(const std::string& json) {
   EXPECT_TRUE(google::protobuf::util::JsonStringToMessage(json, &spec).ok());
   return spec;
 }
-
-class Server {
- public:
-  // `workers` 0: nothing runs. `start_workers` false: the caller calls jobs().Start().
-  explicit Server(std::string db, int workers = 1, int max_queue = 8, bool start_workers = true)
-      : db_(std::move(db)), max_queue_(max_queue) {
-    Start(workers, start_workers);
-  }
-  ~Server() { Stop(); }
-
-  void Start(int workers, bool start_workers = true) {
-    cache_ = *StageCache::Open(db_);
-    store_ = *JobStore::Open(db_);
-    model_store_ = *ModelStore::Open(db_);
-    models_ = std::make_unique<ModelRegistry>(model_store_.get());
-    JobManagerOptions o;
-    o.workers = workers;
-    o.threads_per_job = 2;
-    o.max_queue = max_queue_;
-    o.models = models_.get();
-    jobs_ = *JobManager::Create(store_.get(), cache_.get(), o);
-    if (workers > 0 && start_workers) jobs_->Start();
-    service_ = std::make_unique<JobServiceImpl>(jobs_.get());
-    model_service_ = std::make_unique<ModelServiceImpl>(models_.get());
-    grpc::ServerBuilder b;
-    b.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port_);
-    b.RegisterService(service_.get());
-    b.RegisterService(model_service_.get());
-    server_ = b.BuildAndStart();
-    channel_ = grpc::CreateChannel(address(), grpc::InsecureChannelCredentials());
-    stub_ = v1::JobService::NewStub(channel_);
-  }
-  void Stop() {
-    if (!server_) return;
-    jobs_->Shutdown();
-    server_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(1));
-    server_.reset();
-    service_.reset();
-    model_service_.reset();
-    jobs_.reset();
-    models_.reset();
-    model_store_.reset();
-    store_.reset();
-    cache_.reset();
-  }
-  std::string address() const { return "127.0.0.1:" + std::to_string(port_); }
-  v1::JobService::Stub& stub() { return *stub_; }
-  std::unique_ptr<v1::ModelService::Stub> model_stub() { return v1::ModelService::NewStub(channel_); }
-  JobManager& jobs() { return *jobs_; }
-  StageCache& cache() { return *cache_; }
-
-  grpc::Status Submit(const std::string& json, v1::Job* job, const std::string& request_id = "") {
-    grpc::ClientContext ctx;
-    v1::SubmitJobRequest req;
-    *req.mutable_spec() = Spec(json);
-    req.set_request_id(request_id);
-    return stub_->SubmitJob(&ctx, req, job);
-  }
-  // Follows WatchJob to the end; returns the last job seen.
-  v1::Job WaitForEnd(const std::string& id) {
-    grpc::ClientContext ctx;
-    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
-    v1::WatchJobRequest req;
-    req.set_id(id);
-    auto reader = stub_->WatchJob(&ctx, req);
-    v1::Job job, last;
-    while (reader->Read(&job)) last = job;
-    EXPECT_TRUE(reader->Finish().ok());
-    return last;
-  }
-
- private:
-  std::string db_;
-  int max_queue_;
-  int port_ = 0;
-  std::unique_ptr<StageCache> cache_;
-  std::unique_ptr<JobStore> store_;
-  std::unique_ptr<ModelStore> model_store_;
-  std::unique_ptr<ModelRegistry> models_;
-  std::unique_ptr<JobManager> jobs_;
-  std::unique_ptr<JobServiceImpl> service_;
-  std::unique_ptr<ModelServiceImpl> model_service_;
-  std::unique_ptr<grpc::Server> server_;
-  std::shared_ptr<grpc::Channel> channel_;
-  std::unique_ptr<v1::JobService::Stub> stub_;
-};
 
 class ServiceTest : public testing::TempDirTest {};
 
@@ -339,25 +260,6 @@ TEST_F(ServiceTest, AJobQueuedWhenTheServerStopsRunsAfterRestart) {
   EXPECT_EQ(server.stub().DeleteJob(&ctx2, del, &resp).error_code(), grpc::StatusCode::NOT_FOUND);
 }
 
-std::string ReadSource(const std::string& rel) {
-  std::ifstream in(std::string(GAGA_SOURCE_DIR) + "/" + rel);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
-std::string Replace(std::string text, const std::string& from, const std::string& to) {
-  const size_t at = text.find(from);
-  EXPECT_NE(at, std::string::npos) << from;
-  if (at != std::string::npos) text.replace(at, from.size(), to);
-  return text;
-}
-
-// The built-in Tyrannosaurus file under another name.
-std::string RenamedTyrannosaurus(const std::string& name) {
-  return Replace(ReadSource("models/tyrannosaurus.textproto"), "name: \"tyrannosaurus\"", "name: \"" + name + "\"");
-}
-
 void WriteText(const std::filesystem::path& path, const std::string& text) {
   std::ofstream out(path, std::ios::binary);
   out << text;
@@ -412,8 +314,8 @@ TEST_F(ServiceTest, ModelServiceUploadsListsGetsDeletesAndJobsRunOnUploadedModel
 
   // An invalid file: INVALID_ARGUMENT with one violation per problem, each
   // with the model field, the line and the column.
-  std::string broken = Replace(rex, "name: \"my_rex\"", "name: \"my_broken\"");
-  broken = Replace(broken, "neutral { r_deg: [0, 0, 0] t_cm: [0, 0, 0] }", "neutral { r_deg: [0, 0, 0] t_cm: [0, 0] }");
+  std::string broken = ReplaceFirst(rex, "name: \"my_rex\"", "name: \"my_broken\"");
+  broken = ReplaceFirst(broken, "neutral { r_deg: [0, 0, 0] t_cm: [0, 0, 0] }", "neutral { r_deg: [0, 0, 0] t_cm: [0, 0] }");
   const size_t at = broken.find("t_cm: [0, 0] }");
   const int line = 1 + static_cast<int>(std::count(broken.begin(), broken.begin() + static_cast<long>(at), '\n'));
   up.set_content(broken);
@@ -453,6 +355,13 @@ StageCounters Counters(StageCache& cache, const std::string& stage) {
   return stats.ok() && stats->contains(stage) ? stats->at(stage) : StageCounters{};
 }
 
+// `spec_format` (a JSON job spec with one %d for the GA seed) with `seed`.
+std::string WithSeed(const char* spec_format, int seed) {
+  char spec[512];
+  std::snprintf(spec, sizeof spec, spec_format, seed);
+  return spec;
+}
+
 // Two jobs with the same spaces (only the GA seed differs) start together:
 // one computes each space, the other waits for it and is served it: from the
 // server's memory, where the computing job keeps it before letting go of it,
@@ -462,12 +371,9 @@ TEST_F(ServiceTest, TwoJobsNeedingTheSameSpacesAtOnceComputeEachOnce) {
   // 5 deg: 2.75 M samples, long enough (compute + a 66 MB write) for the two to overlap.
   const char* kSpec = R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 5},
                           "ga": {"population": 200, "iterations": 300, "seed": %d}})";
-  char spec[512];
   v1::Job a, b;
-  std::snprintf(spec, sizeof spec, kSpec, 1);
-  ASSERT_TRUE(server.Submit(spec, &a).ok());
-  std::snprintf(spec, sizeof spec, kSpec, 2);
-  ASSERT_TRUE(server.Submit(spec, &b).ok());
+  ASSERT_TRUE(server.Submit(WithSeed(kSpec, 1), &a).ok());
+  ASSERT_TRUE(server.Submit(WithSeed(kSpec, 2), &b).ok());
   server.jobs().Start();  // both queued: the two workers take them at once
   const v1::Job da = server.WaitForEnd(a.id()), db = server.WaitForEnd(b.id());
   ASSERT_EQ(da.state(), v1::SUCCEEDED) << da.error().message();
@@ -490,12 +396,9 @@ TEST_F(ServiceTest, AJobWaitingForAnotherJobsStageIsCancelledWithin200Ms) {
   // computing and writing the 250 MB explored space.
   const char* kSpec = R"({"model": "apatosaurus", "limb": "fore", "explore": {"angular_resolution_deg": 5},
                           "ga": {"population": 200, "iterations": 300, "seed": %d}})";
-  char spec[512];
   v1::Job holder, waiter;
-  std::snprintf(spec, sizeof spec, kSpec, 1);
-  ASSERT_TRUE(server.Submit(spec, &holder).ok());
-  std::snprintf(spec, sizeof spec, kSpec, 2);
-  ASSERT_TRUE(server.Submit(spec, &waiter).ok());
+  ASSERT_TRUE(server.Submit(WithSeed(kSpec, 1), &holder).ok());
+  ASSERT_TRUE(server.Submit(WithSeed(kSpec, 2), &waiter).ok());
   server.jobs().Start();
   // Whichever of the two waits is the one to cancel.
   std::string waiting_id, other_id;

@@ -2,22 +2,13 @@
 // process on loopback ports (a real SQLite file): the downsampled space of a
 // finished job matches its result, REST and gRPC agree, a bad limit names the
 // field, and an evicted space is NOT_FOUND.
-#include <signal.h>
-#include <sys/wait.h>
-#include <unistd.h>
-
-#include <utility>  // before Asio: boost 1.74 awaitable.hpp uses std::exchange
-
-#include <boost/asio.hpp>
-#include <boost/beast/core.hpp>
-#include <boost/beast/http.hpp>
-
+#include <algorithm>
 #include <chrono>
-#include <cstdio>
-#include <filesystem>
-#include <fstream>
+#include <memory>
 #include <set>
+#include <string>
 #include <thread>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -25,35 +16,16 @@
 #include "gaga/v1/service.grpc.pb.h"
 #include "google/protobuf/util/json_util.h"
 #include "grpcpp/grpcpp.h"
+#include "tests/server/http_client.h"
+#include "tests/server/server_process.h"
+#include "tests/server/temp_dir_test.h"
 
 namespace gaga {
 namespace {
 
-namespace beast = boost::beast;
-namespace http = beast::http;
-namespace net = boost::asio;
-
-struct Reply {
-  int status = 0;
-  std::string body;
-};
-
-Reply Call(int port, http::verb verb, const std::string& target, const std::string& body = "") {
-  net::io_context ioc;
-  beast::tcp_stream stream(ioc);
-  stream.connect(net::ip::tcp::endpoint(net::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)));
-  http::request<http::string_body> req{verb, target, 11};
-  req.set(http::field::host, "127.0.0.1");
-  req.body() = body;
-  req.prepare_payload();
-  http::write(stream, req);
-  beast::flat_buffer buf;
-  http::response<http::string_body> res;
-  http::read(stream, buf, res);
-  beast::error_code ec;
-  stream.socket().shutdown(net::ip::tcp::socket::shutdown_both, ec);
-  return {static_cast<int>(res.result_int()), res.body()};
-}
+using testing::HttpCall;
+using testing::HttpReply;
+using testing::ServerProcess;
 
 template <typename M>
 M Parse(const std::string& json) {
@@ -65,54 +37,29 @@ M Parse(const std::string& json) {
   return m;
 }
 
-class SpaceRouteTest : public ::testing::Test {
+class SpaceRouteTest : public testing::TempDirTest {
  protected:
   void SetUp() override {
-    dir_ = std::filesystem::temp_directory_path() /
-           ("gaga_space_test_" + std::to_string(::getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    std::filesystem::remove_all(dir_);
-    std::filesystem::create_directories(dir_);
-    const std::string log = (dir_ / "server.log").string(), db = (dir_ / "gaga.db").string();
-    pid_ = fork();
-    if (pid_ == 0) {
-      std::freopen(log.c_str(), "w", stdout);
-      std::freopen((log + ".err").c_str(), "w", stderr);
-      execl(GAGA_SERVER_BIN, GAGA_SERVER_BIN, "serve", "--grpc-listen", "127.0.0.1:0", "--http-listen",
-            "127.0.0.1:0", "--db", db.c_str(), "--threads-per-job", "2", "--workers", "1", nullptr);
-      _exit(127);
-    }
-    for (int i = 0; i < 400 && http_port_ == 0; ++i) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(25));
-      std::ifstream in(log);
-      std::string word;
-      while (in >> word) {
-        if (word == "grpc") in >> grpc_port_;
-        if (word == "http") in >> http_port_;
-      }
-    }
-    ASSERT_GT(http_port_, 0) << "server did not start";
-    stub_ = v1::JobService::NewStub(grpc::CreateChannel("127.0.0.1:" + std::to_string(grpc_port_),
-                                                        grpc::InsecureChannelCredentials()));
+    TempDirTest::SetUp();
+    server_ = std::make_unique<ServerProcess>(Db(), "", std::vector<std::string>{"--workers", "1"});
+    server_->Start();  // a test failure when it does not
+    http_port_ = server_->port();
+    stub_ = v1::JobService::NewStub(grpc::CreateChannel(server_->grpc_address(), grpc::InsecureChannelCredentials()));
   }
   void TearDown() override {
-    if (pid_ > 0) {
-      kill(pid_, SIGTERM);
-      int status = 0;
-      waitpid(pid_, &status, 0);
-    }
-    std::filesystem::remove_all(dir_);
+    server_.reset();
+    TempDirTest::TearDown();
   }
 
   // Submits the small Tyrannosaurus job and waits for SUCCEEDED.
   std::string RunSmallJob() {
-    const Reply r = Call(http_port_, http::verb::post, "/v1/jobs",
-                         R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 8},
-                             "ga": {"population": 200, "iterations": 300, "seed": 1}})");
+    const HttpReply r = HttpCall(http_port_, "POST", "/v1/jobs",
+                                 R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 8},
+                                     "ga": {"population": 200, "iterations": 300, "seed": 1}})");
     EXPECT_EQ(r.status, 200) << r.body;
     const std::string id = Parse<v1::Job>(r.body).id();
     for (int i = 0; i < 1200; ++i) {
-      const v1::Job j = Parse<v1::Job>(Call(http_port_, http::verb::get, "/v1/jobs/" + id).body);
+      const v1::Job j = Parse<v1::Job>(HttpCall(http_port_, "GET", "/v1/jobs/" + id).body);
       if (j.state() == v1::SUCCEEDED) return id;
       if (j.state() == v1::FAILED || j.state() == v1::CANCELLED) break;
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
@@ -121,20 +68,19 @@ class SpaceRouteTest : public ::testing::Test {
     return id;
   }
 
-  std::filesystem::path dir_;
-  pid_t pid_ = -1;
-  int http_port_ = 0, grpc_port_ = 0;
+  std::unique_ptr<ServerProcess> server_;
+  int http_port_ = 0;
   std::unique_ptr<v1::JobService::Stub> stub_;
 };
 
 TEST_F(SpaceRouteTest, ServesADownsampledSpaceThatMatchesTheResultOverRestAndGrpc) {
   const std::string id = RunSmallJob();
-  const v1::JobResult result = Parse<v1::JobResult>(Call(http_port_, http::verb::get, "/v1/jobs/" + id + "/result").body);
+  const v1::JobResult result = Parse<v1::JobResult>(HttpCall(http_port_, "GET", "/v1/jobs/" + id + "/result").body);
   const uint64_t explored = result.explore().sample_count(), constrained = result.organize().constrained_count();
   ASSERT_GT(explored, 1000u);
   ASSERT_GT(constrained, 0u);
 
-  const Reply r = Call(http_port_, http::verb::get, "/v1/jobs/" + id + "/space?limit=1000");
+  const HttpReply r = HttpCall(http_port_, "GET", "/v1/jobs/" + id + "/space?limit=1000");
   ASSERT_EQ(r.status, 200) << r.body.substr(0, 300);
   const v1::JobSpace s = Parse<v1::JobSpace>(r.body);
   EXPECT_EQ(s.job_id(), id);
@@ -195,13 +141,13 @@ TEST_F(SpaceRouteTest, ServesADownsampledSpaceThatMatchesTheResultOverRestAndGrp
   EXPECT_EQ(g.boxes_size(), s.boxes_size());
 
   // The default limit is 20000 (all samples when fewer).
-  const v1::JobSpace d = Parse<v1::JobSpace>(Call(http_port_, http::verb::get, "/v1/jobs/" + id + "/space").body);
+  const v1::JobSpace d = Parse<v1::JobSpace>(HttpCall(http_port_, "GET", "/v1/jobs/" + id + "/space").body);
   EXPECT_EQ(static_cast<uint64_t>(d.samples_size()), std::min<uint64_t>(explored, 20000));
   EXPECT_EQ(d.limit(), 20000u);
 
   // Bad limits name the field, over REST and gRPC.
   for (const char* bad : {"abc", "200001", "-3", ""}) {
-    const Reply e = Call(http_port_, http::verb::get, "/v1/jobs/" + id + "/space?limit=" + bad);
+    const HttpReply e = HttpCall(http_port_, "GET", "/v1/jobs/" + id + "/space?limit=" + bad);
     EXPECT_EQ(e.status, 400) << bad;
     EXPECT_NE(e.body.find("\"field\": \"limit\""), std::string::npos) << e.body;
   }
@@ -214,19 +160,19 @@ TEST_F(SpaceRouteTest, ServesADownsampledSpaceThatMatchesTheResultOverRestAndGrp
   ASSERT_EQ(details.field_violations_size(), 1);
   EXPECT_EQ(details.field_violations(0).field(), "limit");
 
-  EXPECT_EQ(Call(http_port_, http::verb::get, "/v1/jobs/0123456789abcdef/space").status, 404);
+  EXPECT_EQ(HttpCall(http_port_, "GET", "/v1/jobs/0123456789abcdef/space").status, 404);
 }
 
 TEST_F(SpaceRouteTest, AnEvictedSpaceIsNotFoundWithAClearMessage) {
   const std::string id = RunSmallJob();
-  ASSERT_EQ(Call(http_port_, http::verb::get, "/v1/jobs/" + id + "/space?limit=10").status, 200);
-  ASSERT_EQ(Call(http_port_, http::verb::post, "/v1/cache:evict").status, 200);
-  const Reply r = Call(http_port_, http::verb::get, "/v1/jobs/" + id + "/space?limit=10");
+  ASSERT_EQ(HttpCall(http_port_, "GET", "/v1/jobs/" + id + "/space?limit=10").status, 200);
+  ASSERT_EQ(HttpCall(http_port_, "POST", "/v1/cache:evict").status, 200);
+  const HttpReply r = HttpCall(http_port_, "GET", "/v1/jobs/" + id + "/space?limit=10");
   EXPECT_EQ(r.status, 404);
   EXPECT_NE(r.body.find("NOT_FOUND"), std::string::npos) << r.body;
   EXPECT_NE(r.body.find("evicted"), std::string::npos) << r.body;
   // The job itself and its result are untouched.
-  EXPECT_EQ(Call(http_port_, http::verb::get, "/v1/jobs/" + id + "/result").status, 200);
+  EXPECT_EQ(HttpCall(http_port_, "GET", "/v1/jobs/" + id + "/result").status, 200);
 }
 
 }  // namespace

@@ -16,9 +16,7 @@
 #include "google/protobuf/struct.pb.h"
 #include "google/protobuf/util/json_util.h"
 #include "grpcpp/grpcpp.h"
-#include "server/api/grpc_service.h"
-#include "server/jobs/job_manager.h"
-#include "storage/model_store.h"
+#include "tests/server/in_process_server.h"
 #include "tests/server/temp_dir_test.h"
 
 namespace gaga {
@@ -37,81 +35,6 @@ std::string DogQuadJob(const std::string& quad) {
 const char* const kSpaceStages[] = {"explore",       "explore_fore",  "organize",
                                     "organize_fore", "explore_trunk", "trunk_constraint"};
 
-class Service {
- public:
-  explicit Service(const std::string& db) {
-    cache_ = *StageCache::Open(db);
-    store_ = *JobStore::Open(db);
-    model_store_ = *ModelStore::Open(db);
-    models_ = std::make_unique<ModelRegistry>(model_store_.get());
-    JobManagerOptions o;
-    o.workers = 1;
-    o.threads_per_job = 2;
-    o.models = models_.get();
-    jobs_ = *JobManager::Create(store_.get(), cache_.get(), o);
-    jobs_->Start();
-    service_ = std::make_unique<JobServiceImpl>(jobs_.get());
-    grpc::ServerBuilder b;
-    b.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port_);
-    b.RegisterService(service_.get());
-    server_ = b.BuildAndStart();
-    stub_ = v1::JobService::NewStub(
-        grpc::CreateChannel("127.0.0.1:" + std::to_string(port_), grpc::InsecureChannelCredentials()));
-  }
-  ~Service() {
-    jobs_->Shutdown();
-    server_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(1));
-  }
-
-  grpc::Status Submit(const std::string& json, v1::Job* job) {
-    v1::SubmitJobRequest req;
-    if (!google::protobuf::util::JsonStringToMessage(json, req.mutable_spec()).ok()) {
-      ADD_FAILURE() << "test spec does not parse: " << json;
-    }
-    grpc::ClientContext ctx;
-    return stub_->SubmitJob(&ctx, req, job);
-  }
-  v1::Job WaitForEnd(const std::string& id) {
-    grpc::ClientContext ctx;
-    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
-    v1::WatchJobRequest req;
-    req.set_id(id);
-    auto reader = stub_->WatchJob(&ctx, req);
-    v1::Job job, last;
-    while (reader->Read(&job)) last = job;
-    EXPECT_TRUE(reader->Finish().ok());
-    return last;
-  }
-  v1::JobResult Result(const std::string& id) {
-    grpc::ClientContext ctx;
-    v1::GetJobResultRequest req;
-    req.set_id(id);
-    v1::JobResult r;
-    EXPECT_TRUE(stub_->GetJobResult(&ctx, req, &r).ok());
-    return r;
-  }
-  std::string Export(const std::string& id, const std::string& name) {
-    grpc::ClientContext ctx;
-    v1::GetExportRequest req;
-    req.set_id(id);
-    req.set_name(name);
-    v1::Export e;
-    const grpc::Status s = stub_->GetExport(&ctx, req, &e);
-    EXPECT_TRUE(s.ok()) << name << ": " << s.error_message();
-    return e.data();
-  }
-
- private:
-  int port_ = 0;
-  std::unique_ptr<StageCache> cache_;
-  std::unique_ptr<JobStore> store_;
-  std::unique_ptr<ModelStore> model_store_;
-  std::unique_ptr<ModelRegistry> models_;
-  std::unique_ptr<JobManager> jobs_;
-  std::unique_ptr<JobServiceImpl> service_;
-  std::unique_ptr<grpc::Server> server_;
-  std::unique_ptr<v1::JobService::Stub> stub_;
-};
 
 class QuadJobTest : public testing::TempDirTest {};
 
@@ -122,7 +45,7 @@ const v1::StageTiming* Stage(const v1::Job& job, const std::string& name) {
 }
 
 TEST_F(QuadJobTest, ADogWalkSucceedsAndAPhaseChangeReusesEverySpace) {
-  Service service(Db());
+  testing::InProcessServer service(Db(), /*workers=*/1, /*max_queue=*/256);
   v1::Job job;
   ASSERT_TRUE(service.Submit(DogQuadJob("{}"), &job).ok());
   const v1::Job done = service.WaitForEnd(job.id());
@@ -243,7 +166,7 @@ TEST_F(QuadJobTest, ADogWalkSucceedsAndAPhaseChangeReusesEverySpace) {
 }
 
 TEST_F(QuadJobTest, BadQuadrupedalInputIsInvalidArgumentNamingTheField) {
-  Service service(Db());
+  testing::InProcessServer service(Db(), /*workers=*/1, /*max_queue=*/256);
   auto expect_violation = [&](const std::string& json, const std::string& field) {
     SCOPED_TRACE(json);
     v1::Job job;

@@ -13,7 +13,6 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
-#include <sstream>
 #include <thread>
 
 #include <gtest/gtest.h>
@@ -22,37 +21,25 @@
 #include "grpcpp/grpcpp.h"
 #include "tests/server/rest_json.h"
 #include "tests/server/server_process.h"
+#include "tests/server/source_file.h"
 #include "tests/server/temp_dir_test.h"
 #include "tests/storage/disk_faults.h"
 
 namespace gaga {
 namespace {
 
-using gaga::testing::GetJob;
-using gaga::testing::HttpCall;
-using gaga::testing::HttpReply;
-using gaga::testing::Parse;
-using gaga::testing::ReadOnlyFile;
-using gaga::testing::ServerProcess;
-using grpc::health::v1::HealthCheckResponse;
-
 constexpr char kSmallJob[] = R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 8},
                                  "ga": {"population": 200, "iterations": 300}})";
 // Runs for minutes: killed or stopped long before it ends.
 constexpr char kLongJob[] = R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 8},
                                 "ga": {"population": 5000, "iterations": 1000000}})";
-// A valid model file (the built-in Tyrannosaurus under the name "tiny").
-std::string TinyModel() {
-  std::ifstream in(std::string(GAGA_SOURCE_DIR) + "/models/tyrannosaurus.textproto");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  std::string text = ss.str();
-  const std::string from = "name: \"tyrannosaurus\"";
-  const size_t at = text.find(from);
-  EXPECT_NE(at, std::string::npos);
-  if (at != std::string::npos) text.replace(at, from.size(), "name: \"tiny\"");
-  return text;
-}
+
+using grpc::health::v1::HealthCheckResponse;
+using testing::GetJob;
+using testing::HttpCall;
+using testing::HttpReply;
+using testing::ServerProcess;
+using testing::Submit;
 
 class ServerFaultsTest : public testing::TempDirTest {};
 
@@ -70,12 +57,6 @@ bool Eventually(Pred&& pred, double seconds) {
 v1::JobState StateOf(int port, const std::string& id) { return GetJob(port, id).state(); }
 
 bool Ended(v1::JobState s) { return s == v1::SUCCEEDED || s == v1::FAILED || s == v1::CANCELLED; }
-
-std::string SubmitJob(int port, const std::string& spec, const std::string& query = "") {
-  const HttpReply r = HttpCall(port, "POST", "/v1/jobs" + query, spec);
-  EXPECT_EQ(r.status, 200) << r.body;
-  return Parse<v1::Job>(r.body).id();
-}
 
 HealthCheckResponse::ServingStatus GrpcHealth(const ServerProcess& server, const std::string& service) {
   auto stub = grpc::health::v1::Health::NewStub(
@@ -100,7 +81,7 @@ void ExpectRefusesWork(const ServerProcess& server, int http_status, const std::
   EXPECT_EQ(submit.status, http_status) << submit.body;
   EXPECT_TRUE(Has(submit.body, "\"" + code + "\"")) << submit.body;
   EXPECT_TRUE(Has(submit.body, reason)) << submit.body;
-  const HttpReply upload = HttpCall(port, "POST", "/v1/models", TinyModel());
+  const HttpReply upload = HttpCall(port, "POST", "/v1/models", testing::RenamedTyrannosaurus("tiny"));  // a valid model
   EXPECT_TRUE(upload.status == 429 || upload.status == 503) << upload.body;
   EXPECT_FALSE(Has(HttpCall(port, "GET", "/v1/models").body, "\"tiny\"")) << "nothing was stored";
   HttpReply health;
@@ -134,8 +115,8 @@ TEST_F(ServerFaultsTest, AJobRunningWhenTheServerDiesTwiceIsFailedAtTheNextStart
   {
     ServerProcess server(Db(), "", args);
     server.Start();
-    poison = SubmitJob(server.port(), kLongJob, "?priority=5");
-    other = SubmitJob(server.port(), kSmallJob);
+    poison = Submit(server.port(), kLongJob, "?priority=5");
+    other = Submit(server.port(), kSmallJob);
     ASSERT_TRUE(Eventually([&] { return StateOf(server.port(), poison) == v1::RUNNING; }, 30));
     server.Kill(SIGKILL);  // 1st death while it runs
   }
@@ -177,10 +158,10 @@ TEST_F(ServerFaultsTest, ADiskThatFillsUpWhileServingRefusesWorkAndLosesNoOutcom
   ServerProcess server(Db(), "", {"--workers", "1"});
   server.Start();
   const int port = server.port();
-  const std::string done = SubmitJob(port, kSmallJob);
+  const std::string done = Submit(port, kSmallJob);
   ASSERT_TRUE(Eventually([&] { return Ended(StateOf(port, done)); }, 120));
   // A job that ends while the disk is full.
-  const std::string running = SubmitJob(port, R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 8},
+  const std::string running = Submit(port, R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 8},
                                                   "ga": {"population": 400, "iterations": 3000}})");
   ASSERT_TRUE(Eventually([&] { return StateOf(port, running) == v1::RUNNING; }, 30));
   SetFileSizeLimit(server.pid(), 1);
@@ -201,7 +182,7 @@ TEST_F(ServerFaultsTest, ADiskThatFillsUpWhileServingRefusesWorkAndLosesNoOutcom
   }, 20)) << health.body;
   EXPECT_TRUE(Eventually([&] { return GrpcHealth(server, "gaga.v1.AcceptingWork") == HealthCheckResponse::SERVING; },
                          5));
-  const std::string after = SubmitJob(port, kSmallJob);
+  const std::string after = Submit(port, kSmallJob);
   EXPECT_TRUE(Eventually([&] { return StateOf(port, after) == v1::SUCCEEDED; }, 120));
   // Stored: a restart has the outcome and the result.
   server.Kill(SIGTERM);
@@ -215,10 +196,10 @@ TEST_F(ServerFaultsTest, AReadOnlyDatabaseIsReportedByHealthAndRefusesWorkAsUnav
   {
     ServerProcess server(Db());
     server.Start();
-    done = SubmitJob(server.port(), kSmallJob);
+    done = Submit(server.port(), kSmallJob);
     ASSERT_TRUE(Eventually([&] { return Ended(StateOf(server.port(), done)); }, 120));
   }
-  ReadOnlyFile read_only(Db());
+  testing::ReadOnlyFile read_only(Db());
   if (!read_only.ok()) GTEST_SKIP() << "cannot make a file read-only here (uid " << geteuid() << ")";
   ServerProcess server(Db());
   server.Start();
@@ -269,9 +250,9 @@ TEST_F(ServerFaultsTest, AServerRestartedOnAFullDiskStartsReadOnlyAndWorksAgainA
   {
     ServerProcess server(Db(), "", args);
     server.Start();
-    done = SubmitJob(server.port(), kSmallJob);
+    done = Submit(server.port(), kSmallJob);
     ASSERT_TRUE(Eventually([&] { return Ended(StateOf(server.port(), done)); }, 120));
-    queued = SubmitJob(server.port(), kLongJob);
+    queued = Submit(server.port(), kLongJob);
     ASSERT_TRUE(Eventually([&] { return StateOf(server.port(), queued) == v1::RUNNING; }, 30));
   }  // SIGTERM: the long job goes back to PENDING
   // A clean stop checkpoints and removes the WAL and its index: the restart has to create them.

@@ -28,7 +28,10 @@
 #include "server/spec/model_io.h"
 #include "server/run/provenance.h"
 #include "tests/server/http_client.h"
+#include "tests/server/job_stub.h"
 #include "tests/server/server_process.h"
+#include "tests/server/temp_dir_test.h"
+#include "tests/server/violated_fields.h"
 
 namespace gaga {
 namespace {
@@ -36,12 +39,7 @@ namespace {
 using testing::HttpCall;
 using testing::RunCommand;
 using testing::ServerProcess;
-
-std::vector<std::string> Fields(const absl::Status& s) {
-  std::vector<std::string> out;
-  for (const auto& v : ViolationsFromStatus(s)) out.push_back(v.field());
-  return out;
-}
+using testing::ViolatedFields;
 
 absl::StatusOr<StudyPlan> Plan(const std::string& json) {
   absl::StatusOr<v1::JobSpec> spec = ParseJobSpecJson(json);
@@ -117,14 +115,14 @@ TEST(StudyPlan, ProblemsNameTheStudyField) {
       "repeats": 0})");
   ASSERT_FALSE(plan.ok());
   EXPECT_EQ(plan.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_EQ(Fields(plan.status()), (std::vector<std::string>{"model", "repeats", "sweep[0].field", "sweep[2].field",
+  EXPECT_EQ(ViolatedFields(plan.status()), (std::vector<std::string>{"model", "repeats", "sweep[0].field", "sweep[2].field",
                                                              "sweep[3].labels", "sweep[4].field", "sweep[5].values"}));
   // Values and base fields, checked per point, mapped back to the study.
   plan = Plan(Study(R"("sweep": [{"field": "ga.tournament_probability", "values": [0.5, 1.5, "high"]}],
                        "models": ["tyrannosaurus", "unicorn"])",
                     R"({"ga": {"population": 1}})"));
   ASSERT_FALSE(plan.ok());
-  const std::vector<std::string> fields = Fields(plan.status());
+  const std::vector<std::string> fields = ViolatedFields(plan.status());
   const std::set<std::string> set(fields.begin(), fields.end());
   EXPECT_EQ(set, (std::set<std::string>{"sweep[0].values[1]", "sweep[0].values[2]", "base.ga.population", "models[1]"}))
       << plan.status();
@@ -133,12 +131,12 @@ TEST(StudyPlan, ProblemsNameTheStudyField) {
   // The model operations of a value are checked against the model.
   plan = Plan(Study(R"("sweep": [{"field": "remove_fdofs", "values": [[], ["tail_wag"]]},
                                  {"field": "scale", "values": [[{"joint": "knee", "factor": 1.1}], [{"joint": "knee"}]]}])"));
-  EXPECT_EQ(Fields(plan.status()), (std::vector<std::string>{"sweep[1].values[1]", "sweep[0].values[1]"})) << plan.status();
+  EXPECT_EQ(ViolatedFields(plan.status()), (std::vector<std::string>{"sweep[1].values[1]", "sweep[0].values[1]"})) << plan.status();
   // A study in a study, and too many children.
   plan = Plan(R"({"base": {"base": {"model": "dog"}}})");
-  EXPECT_EQ(Fields(plan.status()), (std::vector<std::string>{"base", "base.model"}));
+  EXPECT_EQ(ViolatedFields(plan.status()), (std::vector<std::string>{"base", "base.model"}));
   plan = Plan(Study(R"("sweep": [{"field": "ga.seed", "values": [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11]}], "repeats": 1000)"));
-  EXPECT_EQ(Fields(plan.status()), std::vector<std::string>{"repeats"});
+  EXPECT_EQ(ViolatedFields(plan.status()), std::vector<std::string>{"repeats"});
 }
 
 // ---- ROM uncertainty.
@@ -239,7 +237,7 @@ TEST(RomUncertaintyPlan, ProblemsNameTheField) {
     absl::StatusOr<StudyPlan> plan = Plan(Study(rest, base));
     EXPECT_FALSE(plan.ok()) << rest;
     EXPECT_EQ(plan.status().code(), absl::StatusCode::kInvalidArgument) << rest;
-    return Fields(plan.status());
+    return ViolatedFields(plan.status());
   };
   using V = std::vector<std::string>;
   EXPECT_EQ(fields(R"("rom_uncertainty": {"fraction": 0.6, "members": 4})"), V{"rom_uncertainty.fraction"});
@@ -265,7 +263,7 @@ TEST(RomUncertaintyPlan, ProblemsNameTheField) {
   auto job_fields = [](const std::string& json) {
     absl::StatusOr<ResolvedJob> job = ResolveJobSpec(*ParseJobSpecJson(json), false);
     EXPECT_EQ(job.status().code(), absl::StatusCode::kInvalidArgument) << json;
-    return Fields(job.status());
+    return ViolatedFields(job.status());
   };
   EXPECT_EQ(job_fields(R"({"model": "dog", "rom_perturbation": {"fraction": 0.51}})"), V{"rom_perturbation.fraction"});
   EXPECT_EQ(job_fields(R"({"model": "dog", "rom_perturbation": {"seed": 3}})"), V{"rom_perturbation.fraction"});
@@ -353,22 +351,14 @@ TEST(StudyFiles, EveryDissertationStudyUnderStudiesIsAValidStudy) {
 
 // ---- Through a real server.
 
-class StudyServer : public ::testing::Test {
+class StudyServer : public testing::TempDirTest {
  protected:
-  void SetUp() override {
-    dir_ = std::filesystem::temp_directory_path() /
-           ("gaga_study_" + std::to_string(::getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    std::filesystem::remove_all(dir_);
-    std::filesystem::create_directories(dir_);
-  }
   void TearDown() override {
     server_.reset();
-    std::filesystem::remove_all(dir_);
+    TempDirTest::TearDown();
   }
   void StartServer(int workers) {
-    server_ = std::make_unique<ServerProcess>((dir_ / "gaga.db").string(), "",
-                                              std::vector<std::string>{"--workers", std::to_string(workers)});
+    server_ = std::make_unique<ServerProcess>(Db(), "", std::vector<std::string>{"--workers", std::to_string(workers)});
     server_->Start();
     channel_ = grpc::CreateChannel(server_->grpc_address(), grpc::InsecureChannelCredentials());
     stub_ = v1::JobService::NewStub(channel_);
@@ -382,43 +372,10 @@ class StudyServer : public ::testing::Test {
     if (!s.ok()) return absl::Status(static_cast<absl::StatusCode>(s.error_code()), s.error_message());
     return job;
   }
-  v1::Job Get(const std::string& id) {
-    grpc::ClientContext ctx;
-    v1::GetJobRequest r;
-    r.set_id(id);
-    v1::Job job;
-    EXPECT_TRUE(stub_->GetJob(&ctx, r, &job).ok()) << id;
-    return job;
-  }
-  v1::Job WaitForEnd(const std::string& id, double seconds = 120) {
-    const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
-    v1::Job job;
-    while (std::chrono::steady_clock::now() < deadline) {
-      job = Get(id);
-      if (job.state() == v1::SUCCEEDED || job.state() == v1::FAILED || job.state() == v1::CANCELLED) return job;
-      std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    }
-    ADD_FAILURE() << "job " << id << " did not end: " << job.DebugString();
-    return job;
-  }
-  v1::JobResult Result(const std::string& id) {
-    grpc::ClientContext ctx;
-    v1::GetJobResultRequest r;
-    r.set_id(id);
-    v1::JobResult res;
-    grpc::Status s = stub_->GetJobResult(&ctx, r, &res);
-    EXPECT_TRUE(s.ok()) << id << ": " << s.error_message();
-    return res;
-  }
-  std::string Export(const std::string& id, const std::string& name) {
-    grpc::ClientContext ctx;
-    v1::GetExportRequest r;
-    r.set_id(id);
-    r.set_name(name);
-    v1::Export e;
-    EXPECT_TRUE(stub_->GetExport(&ctx, r, &e).ok()) << name;
-    return e.data();
-  }
+  v1::Job Get(const std::string& id) { return testing::FetchJob(*stub_, id); }
+  v1::Job WaitForEnd(const std::string& id, double seconds = 120) { return testing::PollUntilEnd(*stub_, id, seconds); }
+  v1::JobResult Result(const std::string& id) { return testing::FetchResult(*stub_, id); }
+  std::string Export(const std::string& id, const std::string& name) { return testing::FetchExport(*stub_, id, name); }
   // Children not created yet count as not in `state`.
   int CountState(const std::string& study, int n, v1::JobState state) {
     int k = 0;
@@ -432,7 +389,6 @@ class StudyServer : public ::testing::Test {
     return k;
   }
 
-  std::filesystem::path dir_;
   std::unique_ptr<ServerProcess> server_;
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::JobService::Stub> stub_;
