@@ -10,6 +10,7 @@
 #include <gtest/gtest.h>
 
 #include "tests/core/dog_limb.h"
+#include "tests/core/dog_walk.h"
 
 #include "tests/core/reference_math.h"
 
@@ -89,42 +90,8 @@ Mat4 MirrorX(Mat4 m) {
 // ---- Fixture: the dog-like hindlimb (tests/core/dog_limb.h).
 Limb WalkingHindlimb() { return DogLikeHindlimb(); }
 
-struct Walk {
-  Limb limb;
-  LimbSpace space;
-  ConstrainedSpace cs;
-  PathResult path;
-  AnimationResult anim;
-  bool ok = false;
-};
-
 const Walk& TheWalk() {
-  static const Walk* w = [] {
-    auto* out = new Walk;
-    out->limb = WalkingHindlimb();
-    const SamplingParams sampling{5.0, 5.0};
-    absl::Status st = RunExploreStage(out->limb, sampling, 0, {}, &out->space);
-    EXPECT_TRUE(st.ok()) << st;
-    OrganizeSpec organize;  // defaults: beta 0.6, tolerance = resolution, 0.48 h, 50 boxes
-    st = RunOrganizeStage(out->limb, out->space, organize, 0, {}, &out->cs);
-    EXPECT_TRUE(st.ok()) << st;
-    if (!st.ok()) return out;
-    FindPathSpec find;
-    find.ga.population = 200;
-    find.ga.iterations = 200;
-    find.ga.seed = 7;
-    absl::StatusOr<PathResult> path = RunFindPathStage(out->space, out->cs, find, {});
-    EXPECT_TRUE(path.ok()) << path.status();
-    if (!path.ok()) return out;
-    out->path = *path;
-    AnimateSpec animate;  // 100 frames, step height 0.1 h
-    absl::StatusOr<AnimationResult> anim = RunAnimateStage(out->limb, out->space, out->cs, out->path, animate);
-    EXPECT_TRUE(anim.ok()) << anim.status();
-    if (!anim.ok()) return out;
-    out->anim = *std::move(anim);
-    out->ok = true;
-    return out;
-  }();
+  static const Walk* w = WalkLimb(WalkingHindlimb(), AnimateSpec{}).release();  // 100 frames, step height 0.1 h
   return *w;
 }
 

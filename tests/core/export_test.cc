@@ -14,6 +14,7 @@
 #include <gtest/gtest.h>
 
 #include "tests/core/dog_limb.h"
+#include "tests/core/dog_walk.h"
 
 #include "tests/core/bvh_reader.h"
 #include "tests/core/reference_math.h"
@@ -31,8 +32,6 @@ constexpr double kBvhTolCm = 1e-3;
 // The CSV prints positions and angles with 4 decimals, FDOF values with 6.
 constexpr double kCsv4Tol = 5.1e-5;
 constexpr double kCsv6Tol = 5.1e-7;
-// Trackway geometry is closed-form double arithmetic.
-constexpr double kTrackTol = 1e-9;
 
 // ---- Fixture: the dog-like hindlimb of animate_test, walked by the pipeline,
 // with a translation FDOF at the knee and small base rotations about y and z
@@ -49,41 +48,10 @@ Limb WalkingHindlimb() {
   });
 }
 
-struct Walk {
-  Limb limb;
-  LimbSpace space;
-  ConstrainedSpace cs;
-  PathResult path;
-  GaitAnimation anim;
-  bool ok = false;
-};
-
 const Walk& TheWalk() {
-  static const Walk* w = [] {
-    auto* out = new Walk;
-    out->limb = WalkingHindlimb();
-    absl::Status st = RunExploreStage(out->limb, {5.0, 5.0}, 0, {}, &out->space);
-    EXPECT_TRUE(st.ok()) << st;
-    st = RunOrganizeStage(out->limb, out->space, {}, 0, {}, &out->cs);
-    EXPECT_TRUE(st.ok()) << st;
-    if (!st.ok()) return out;
-    FindPathSpec find;
-    find.ga.population = 200;
-    find.ga.iterations = 200;
-    find.ga.seed = 7;
-    absl::StatusOr<PathResult> path = RunFindPathStage(out->space, out->cs, find, {});
-    EXPECT_TRUE(path.ok()) << path.status();
-    if (!path.ok()) return out;
-    out->path = *path;
-    AnimateSpec animate;
-    animate.frames_per_cycle = 60;
-    absl::StatusOr<AnimationResult> anim = RunAnimateStage(out->limb, out->space, out->cs, out->path, animate);
-    EXPECT_TRUE(anim.ok()) << anim.status();
-    if (!anim.ok()) return out;
-    out->anim = anim->animation;
-    out->ok = true;
-    return out;
-  }();
+  AnimateSpec animate;
+  animate.frames_per_cycle = 60;
+  static const Walk* w = WalkLimb(WalkingHindlimb(), animate).release();
   return *w;
 }
 
@@ -97,7 +65,7 @@ using bvh::BvhParser;
 TEST(BipedPosedSkeleton, WorldPositionsAreTheAnimationsJointsAndFixedJointsKeepTheirOffset) {
   const Walk& w = TheWalk();
   ASSERT_TRUE(w.ok);
-  const GaitAnimation& a = w.anim;
+  const GaitAnimation& a = w.anim.animation;
   const PosedSkeleton s = BipedPosedSkeleton(w.limb, a);
   ASSERT_EQ(s.joints.size(), 1 + 2 * w.limb.joints.size());
   ASSERT_EQ(s.frames, a.frames);
@@ -131,7 +99,7 @@ TEST(BipedPosedSkeleton, WorldPositionsAreTheAnimationsJointsAndFixedJointsKeepT
 TEST(AnimationBvh, ReparsedJointPositionsMatchTheAnimation) {
   const Walk& w = TheWalk();
   ASSERT_TRUE(w.ok);
-  const GaitAnimation& a = w.anim;
+  const GaitAnimation& a = w.anim.animation;
   const std::string text = AnimationBvh(w.limb, a, 1.2);
   Bvh bvh;
   std::string error;
@@ -180,7 +148,7 @@ TEST(AnimationBvh, PositionChannelsOnlyOnTheRootAndTranslatingJoints) {
   ASSERT_TRUE(w.ok);
   Bvh bvh;
   std::string error;
-  ASSERT_TRUE(BvhParser(AnimationBvh(w.limb, w.anim)).Parse(&bvh, &error)) << error;
+  ASSERT_TRUE(BvhParser(AnimationBvh(w.limb, w.anim.animation)).Parse(&bvh, &error)) << error;
   std::vector<const BvhJoint*> joints;
   bvh::BvhJoints(*bvh.root, &joints);
   ASSERT_EQ(joints.size(), 1 + 2 * w.limb.joints.size());
@@ -200,7 +168,7 @@ TEST(AnimationBvh, RestPoseIsTheNeutralStance) {
   ASSERT_TRUE(w.ok);
   Bvh bvh;
   std::string error;
-  ASSERT_TRUE(BvhParser(AnimationBvh(w.limb, w.anim)).Parse(&bvh, &error)) << error;
+  ASSERT_TRUE(BvhParser(AnimationBvh(w.limb, w.anim.animation)).Parse(&bvh, &error)) << error;
   for (int k = 0; k < 3; ++k) EXPECT_EQ(bvh.root->offset[k], 0.0);
   // The right chain at neutral: X_R = R(world_from_root), joints below it.
   Mat4 X = Rot(w.limb.world_from_root_r_deg);
@@ -229,7 +197,7 @@ uint32_t U32(const std::string& s, size_t at) {
 TEST(SkeletonGlb, BinaryContainerHoldsOneNodePerJointAndTheirChannels) {
   const Walk& w = TheWalk();
   ASSERT_TRUE(w.ok);
-  const PosedSkeleton s = BipedPosedSkeleton(w.limb, w.anim);
+  const PosedSkeleton s = BipedPosedSkeleton(w.limb, w.anim.animation);
   const std::string glb = SkeletonGlb(s, 1.5, "walker \"test\"");
   ASSERT_GE(glb.size(), 28u);
   EXPECT_EQ(glb.substr(0, 4), "glTF");
@@ -311,7 +279,7 @@ double DistanceToPrints(const double* q, Vec3 print, double stride) {
 TEST(AnimationCsv, OneRowPerFrameWithTimeDegreesAndGeometricStance) {
   const Walk& w = TheWalk();
   ASSERT_TRUE(w.ok);
-  const GaitAnimation& a = w.anim;
+  const GaitAnimation& a = w.anim.animation;
   const double cycle = 1.25;
   const CsvExport csv = AnimationCsv(w.limb, a, cycle);
   ASSERT_FALSE(csv.data.empty());
@@ -386,7 +354,7 @@ TEST(AnimationCsv, OneRowPerFrameWithTimeDegreesAndGeometricStance) {
 TEST(AnimationCsv, ColumnDictionaryNamesEveryColumnWithItsUnit) {
   const Walk& w = TheWalk();
   ASSERT_TRUE(w.ok);
-  const CsvExport csv = AnimationCsv(w.limb, w.anim, 1.0);
+  const CsvExport csv = AnimationCsv(w.limb, w.anim.animation, 1.0);
   const std::vector<std::string> header = Split(csv.data.substr(0, csv.data.find('\n')), ',');
   std::vector<std::string> rows = Split(csv.columns.substr(0, csv.columns.size() - 1), '\n');
   ASSERT_EQ(rows.size(), header.size() + 1);
@@ -417,7 +385,7 @@ TEST(AnimationCsv, ColumnDictionaryNamesEveryColumnWithItsUnit) {
 TEST(BipedSkeletonTrack, ChainsAreRootThenJointsAndStanceFeetStayOnTheirPrints) {
   const Walk& w = TheWalk();
   ASSERT_TRUE(w.ok);
-  const GaitAnimation& a = w.anim;
+  const GaitAnimation& a = w.anim.animation;
   const SkeletonTrack t = BipedSkeletonTrack(w.limb, a, "hind");
   ASSERT_EQ(t.chains.size(), 2u);
   EXPECT_EQ(t.chains[0].name, "hind_right");
@@ -457,10 +425,13 @@ TEST(BipedSkeletonTrack, ChainsAreRootThenJointsAndStanceFeetStayOnTheirPrints) 
 }
 
 // ---- Trackway
+// Trackway geometry is closed-form double arithmetic.
+constexpr double kTrackTol = 1e-9;
+
 TEST(ComputeTrackway, PrintsRepeatEveryStrideAndTheGeometryFollows) {
   const Walk& w = TheWalk();
   ASSERT_TRUE(w.ok);
-  const GaitAnimation& a = w.anim;
+  const GaitAnimation& a = w.anim.animation;
   const Trackway t = ComputeTrackway(a, 3);
   const double S = a.timing.stride_cm;
   ASSERT_EQ(t.right_prints_cm.size(), 3u);
@@ -529,11 +500,11 @@ TEST(Svg, ExportsAreWellFormed) {
   const std::string escaped = "dog &lt;hind&gt; &amp; co";
   {
     SCOPED_TRACE("key poses");
-    const std::string svg = KeyPosesSvg(title, w.anim);
+    const std::string svg = KeyPosesSvg(title, w.anim.animation);
     ExpectSvg(svg, {"<polyline", escaped});
     EXPECT_EQ(svg.find(title), std::string::npos);  // the raw title must be escaped
   }
-  const Trackway tw = ComputeTrackway(w.anim);
+  const Trackway tw = ComputeTrackway(w.anim.animation);
   {
     SCOPED_TRACE("trackway pes");
     ExpectSvg(TrackwaySvg(title, tw, false), {"<rect", escaped});
@@ -587,8 +558,8 @@ TEST(Svg, ConvergenceTakesALogIterationAxisWhenTheBestComesEarly) {
 TEST(Svg, PicturesHaveScaleBarsLegendsAndAxesWithUnits) {
   const Walk& w = TheWalk();
   ASSERT_TRUE(w.ok);
-  const Trackway tw = ComputeTrackway(w.anim);
-  ExpectSvg(KeyPosesSvg("k", w.anim), {"class=\"scale-bar\"", "class=\"legend\"", ">right limb<", ">left limb<"});
+  const Trackway tw = ComputeTrackway(w.anim.animation);
+  ExpectSvg(KeyPosesSvg("k", w.anim.animation), {"class=\"scale-bar\"", "class=\"legend\"", ">right limb<", ">left limb<"});
   ExpectSvg(TrackwaySvg("t", tw, false), {"class=\"scale-bar\"", "class=\"legend\"", "class=\"axis x\"",
                                           "forward, z (cm)", "lateral, x (cm)"});
   ExpectSvg(SpaceSvg("s", w.space, w.cs), {"class=\"axis x\"", "class=\"axis y\"", "(cm)", "class=\"scale-bar\""});

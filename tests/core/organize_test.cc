@@ -6,12 +6,13 @@
 #include <cstdint>
 #include <limits>
 #include <map>
-#include <random>
 #include <set>
 #include <string>
 #include <vector>
 
 #include <gtest/gtest.h>
+
+#include "tests/core/synthetic_space.h"
 
 namespace gaga {
 namespace {
@@ -20,46 +21,6 @@ namespace {
 constexpr double kTimingTolCm = 1e-9;
 // RMS offsets are stored as float32: relative 2^-24, absolute ~1e-8 rad here.
 constexpr double kRmsTolRad = 1e-7;
-
-// ---- Fixture: a synthetic explored space written directly (no kinematics).
-// Positions uniform in a box, angles uniform in [-A, A]. The grid is a
-// two-FDOF mixed-radix grid whose product is the sample count, so the space
-// satisfies LimbSpace's invariants without ever running ExploreLimb.
-struct SyntheticSpec {
-  int counts[2] = {80, 150};  // FDOF sample counts: 12000 samples
-  double x_lo = -23, x_hi = 19;   // cm (deliberately not symmetric about x = 0)
-  double y_lo = 41, y_hi = 63;    // cm
-  double z_lo = -37, z_hi = 71;   // cm
-  double max_angle_rad = 0.12;    // |pitch|, |yaw|, |roll| <= this
-  double neutral_foot_x_cm = -6;
-  uint64_t seed = 20240611;
-};
-
-LimbSpace SyntheticSpace(const SyntheticSpec& spec) {
-  std::vector<std::vector<double>> values(2);
-  for (int f = 0; f < 2; ++f) {
-    for (int k = 0; k < spec.counts[f]; ++k) values[f].push_back(-1.0 + 2.0 * k / (spec.counts[f] - 1));
-  }
-  absl::StatusOr<FdofGrid> grid = MakeFdofGrid(std::move(values), "test");
-  EXPECT_TRUE(grid.ok()) << grid.status();
-  LimbSpace space;
-  space.grid = *std::move(grid);
-  const int64_t n = space.grid.total;
-  std::mt19937_64 rng(spec.seed);
-  std::uniform_real_distribution<double> ux(spec.x_lo, spec.x_hi), uy(spec.y_lo, spec.y_hi), uz(spec.z_lo, spec.z_hi);
-  std::uniform_real_distribution<double> ua(-spec.max_angle_rad, spec.max_angle_rad);
-  space.positions_cm.resize(3 * n);
-  space.angles_rad.resize(3 * n);
-  for (int64_t s = 0; s < n; ++s) {
-    space.positions_cm[3 * s + 0] = static_cast<float>(ux(rng));
-    space.positions_cm[3 * s + 1] = static_cast<float>(uy(rng));
-    space.positions_cm[3 * s + 2] = static_cast<float>(uz(rng));
-    for (int k = 0; k < 3; ++k) space.angles_rad[3 * s + k] = static_cast<float>(ua(rng));
-  }
-  space.hip_height_cm = 0.5 * (spec.y_lo + spec.y_hi);
-  space.neutral_foot_x_cm = spec.neutral_foot_x_cm;
-  return space;
-}
 
 // ---- Independent reference of §5-§7 by brute force.
 struct Reference {
@@ -245,16 +206,6 @@ void ExpectMatchesBruteForce(const LimbSpace& space, const OrganizeParams& p) {
   }
 }
 
-OrganizeParams DefaultParams() {
-  OrganizeParams p;
-  p.duty_factor = 0.65;
-  p.tolerance_deg = 1.6;
-  p.step_length_cm = 30;  // S = 46.2, D = 6.9, swing 23.1 cm over a 108 cm space
-  p.box_count = 12;       // box 9 cm: nx = 5, ny = 3
-  p.threads = 2;
-  return p;
-}
-
 TEST(GaitTiming, FollowsTheStrideAndDualSupportFormulas) {
   for (double beta : {0.55, 0.6, 0.75, 0.9}) {
     for (double L : {10.0, 33.3, 120.0}) {
@@ -275,16 +226,12 @@ TEST(GaitTiming, FollowsTheStrideAndDualSupportFormulas) {
 TEST(OrganizeSpace, SiblingsBackAndSlicesMatchBruteForce) {
   const LimbSpace space = SyntheticSpace({});
   ASSERT_EQ(space.size(), 12000);
-  ExpectMatchesBruteForce(space, DefaultParams());
+  ExpectMatchesBruteForce(space, SyntheticOrganizeParams());
 }
 
 TEST(OrganizeSpace, MatchesBruteForceWithAStepWidthShift) {
-  SyntheticSpec spec;
-  spec.counts[0] = 60;
-  spec.counts[1] = 100;
-  spec.seed = 7;
-  const LimbSpace space = SyntheticSpace(spec);
-  OrganizeParams p = DefaultParams();
+  const LimbSpace space = SyntheticSpace({.counts = {60, 100}, .seed = 7});
+  OrganizeParams p = SyntheticOrganizeParams();
   p.step_width_cm = 9;  // every sample shifts by -4.5 - (-6) = +1.5 cm
   p.duty_factor = 0.8;
   p.tolerance_deg = 2.2;
@@ -293,13 +240,8 @@ TEST(OrganizeSpace, MatchesBruteForceWithAStepWidthShift) {
 }
 
 TEST(OrganizeSpace, MatchesBruteForceWithOneThread) {
-  SyntheticSpec spec;
-  spec.counts[0] = 50;
-  spec.counts[1] = 80;
-  spec.seed = 99;
-  spec.max_angle_rad = 0.08;
-  const LimbSpace space = SyntheticSpace(spec);
-  OrganizeParams p = DefaultParams();
+  const LimbSpace space = SyntheticSpace({.counts = {50, 80}, .max_angle_rad = 0.08, .seed = 99});
+  OrganizeParams p = SyntheticOrganizeParams();
   p.threads = 1;
   p.tolerance_deg = 1.0;
   ExpectMatchesBruteForce(space, p);
@@ -308,7 +250,7 @@ TEST(OrganizeSpace, MatchesBruteForceWithOneThread) {
 TEST(OrganizeSpace, SiblingIsMirroredForwardAndWithinTolerance) {
   // Direct checks of §7 on the library's own output, pair by pair.
   const LimbSpace space = SyntheticSpace({});
-  const OrganizeParams p = DefaultParams();
+  const OrganizeParams p = SyntheticOrganizeParams();
   ConstrainedSpace cs;
   ASSERT_TRUE(OrganizeSpace(space, p, &cs).ok());
   ASSERT_FALSE(cs.samples.empty());
@@ -337,12 +279,8 @@ TEST(OrganizeSpace, MirroredRmsOffsetFlipsYawAndRoll) {
 
 TEST(OrganizeSpace, OneAndTwoThreadsGiveIdenticalResults) {
   // Large enough that the sibling search splits into several work chunks.
-  SyntheticSpec spec;
-  spec.counts[0] = 256;
-  spec.counts[1] = 400;  // 102400 samples
-  spec.seed = 3;
-  const LimbSpace space = SyntheticSpace(spec);
-  OrganizeParams p = DefaultParams();
+  const LimbSpace space = SyntheticSpace({.counts = {256, 400}, .seed = 3});  // 102400 samples
+  OrganizeParams p = SyntheticOrganizeParams();
   p.box_count = 40;
   p.tolerance_deg = 1.0;
   ConstrainedSpace one, two;
@@ -366,7 +304,7 @@ TEST(OrganizeSpace, OneAndTwoThreadsGiveIdenticalResults) {
 
 TEST(OrganizeSpace, FarTooLongStepIsFailedPreconditionNamingTheStepLength) {
   const LimbSpace space = SyntheticSpace({});
-  OrganizeParams p = DefaultParams();
+  OrganizeParams p = SyntheticOrganizeParams();
   p.step_length_cm = 1000;  // swing 770 cm across a 108 cm space: no sibling anywhere
   ConstrainedSpace cs;
   const absl::Status st = OrganizeSpace(space, p, &cs);
@@ -382,19 +320,19 @@ TEST(OrganizeSpace, OutOfRangeParametersAreInvalidArgumentNamingTheField) {
     OrganizeParams p;
   };
   std::vector<Case> cases;
-  OrganizeParams p = DefaultParams();
+  OrganizeParams p = SyntheticOrganizeParams();
   p.duty_factor = 0.4;  // a run, not a walk
   cases.push_back({"organize.duty_factor", p});
-  p = DefaultParams();
+  p = SyntheticOrganizeParams();
   p.duty_factor = 1.0;
   cases.push_back({"organize.duty_factor", p});
-  p = DefaultParams();
+  p = SyntheticOrganizeParams();
   p.tolerance_deg = 0;
   cases.push_back({"organize.tolerance_deg", p});
-  p = DefaultParams();
+  p = SyntheticOrganizeParams();
   p.step_length_cm = -3;
   cases.push_back({"organize.step_length", p});
-  p = DefaultParams();
+  p = SyntheticOrganizeParams();
   p.box_count = 1;
   cases.push_back({"organize.box_count", p});
   for (const Case& c : cases) {
@@ -406,7 +344,7 @@ TEST(OrganizeSpace, OutOfRangeParametersAreInvalidArgumentNamingTheField) {
 
 TEST(OrganizeSpace, CancellationStopsTheStage) {
   const LimbSpace space = SyntheticSpace({});
-  OrganizeParams p = DefaultParams();
+  OrganizeParams p = SyntheticOrganizeParams();
   std::atomic<bool> cancel{true};
   p.control.cancelled = &cancel;
   ConstrainedSpace cs;
@@ -511,14 +449,9 @@ TEST(OrganizeSpace, MatchesBruteForceOnALatticeWithManyExactTies) {
   // Angles on a lattice of 1/128 rad: many candidates of a query share its
   // nearest RMS offset exactly, so the lower-index rule decides (and every
   // difference of two angles is exact in float and double alike).
-  SyntheticSpec spec;
-  spec.counts[0] = 60;
-  spec.counts[1] = 100;
-  spec.seed = 41;
-  spec.max_angle_rad = 0.06;
-  LimbSpace space = SyntheticSpace(spec);
+  LimbSpace space = SyntheticSpace({.counts = {60, 100}, .max_angle_rad = 0.06, .seed = 41});
   for (float& a : space.angles_rad) a = std::round(a * 128) / 128;
-  OrganizeParams p = DefaultParams();
+  OrganizeParams p = SyntheticOrganizeParams();
   p.tolerance_deg = 1.6;
   ExpectMatchesBruteForce(space, p);
   // The fixture has ties: some query with two candidates at its smallest offset.
@@ -549,13 +482,8 @@ TEST(OrganizeSpace, MatchesBruteForceOnALatticeWithManyExactTies) {
 TEST(OrganizeSpace, MatchesBruteForceWhenMostTargetBoxesAreEmpty) {
   // Few samples in many boxes: most queries' target boxes are empty or lie
   // outside the grid, and many boxes hold a single sample.
-  SyntheticSpec spec;
-  spec.counts[0] = 40;
-  spec.counts[1] = 50;
-  spec.seed = 5;
-  spec.max_angle_rad = 0.05;
-  const LimbSpace space = SyntheticSpace(spec);
-  OrganizeParams p = DefaultParams();
+  const LimbSpace space = SyntheticSpace({.counts = {40, 50}, .max_angle_rad = 0.05, .seed = 5});
+  OrganizeParams p = SyntheticOrganizeParams();
   p.box_count = 40;       // box 2.7 cm: about 1300 boxes for 2000 samples
   p.tolerance_deg = 2.5;  // wide enough to keep a fraction
   ExpectMatchesBruteForce(space, p);

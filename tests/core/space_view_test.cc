@@ -6,49 +6,20 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
-#include <random>
 #include <set>
 #include <tuple>
 
 #include <gtest/gtest.h>
 
 #include "core/math.h"
+#include "tests/core/synthetic_space.h"
 
 namespace gaga {
 namespace {
 
-LimbSpace Synthetic(int a, int b, uint64_t seed) {
-  std::vector<std::vector<double>> values(2);
-  for (int k = 0; k < a; ++k) values[0].push_back(-1.0 + 2.0 * k / (a - 1));
-  for (int k = 0; k < b; ++k) values[1].push_back(-1.0 + 2.0 * k / (b - 1));
-  absl::StatusOr<FdofGrid> grid = MakeFdofGrid(std::move(values), "test");
-  EXPECT_TRUE(grid.ok());
-  LimbSpace s;
-  s.grid = *std::move(grid);
-  const int64_t n = s.grid.total;
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> ux(-23, 19), uy(41, 63), uz(-37, 71), ua(-0.12, 0.12);
-  s.positions_cm.resize(3 * n);
-  s.angles_rad.resize(3 * n);
-  for (int64_t i = 0; i < n; ++i) {
-    s.positions_cm[3 * i] = static_cast<float>(ux(rng));
-    s.positions_cm[3 * i + 1] = static_cast<float>(uy(rng));
-    s.positions_cm[3 * i + 2] = static_cast<float>(uz(rng));
-    for (int k = 0; k < 3; ++k) s.angles_rad[3 * i + k] = static_cast<float>(ua(rng));
-  }
-  s.hip_height_cm = 52;
-  s.neutral_foot_x_cm = -6;
-  return s;
-}
-
 ConstrainedSpace Organized(const LimbSpace& space, double width_cm) {
-  OrganizeParams p;
-  p.duty_factor = 0.65;
-  p.tolerance_deg = 1.6;
-  p.step_length_cm = 30;
-  p.box_count = 12;
+  OrganizeParams p = SyntheticOrganizeParams();
   p.step_width_cm = width_cm;
-  p.threads = 2;
   ConstrainedSpace cs;
   const absl::Status st = OrganizeSpace(space, p, &cs);
   EXPECT_TRUE(st.ok()) << st;
@@ -58,8 +29,8 @@ ConstrainedSpace Organized(const LimbSpace& space, double width_cm) {
 class SpaceViewTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    space_ = Synthetic(80, 150, 20240611);  // 12000 samples
-    cs_ = Organized(space_, 9);             // shifts every sample by +1.5 cm laterally
+    space_ = SyntheticSpace({});  // 12000 samples
+    cs_ = Organized(space_, 9);   // shifts every sample by +1.5 cm laterally
     // Both kept and pruned samples in numbers, so that the budget split is exercised.
     ASSERT_GT(cs_.ConstrainedCount(), 1000);
     ASSERT_LT(cs_.ConstrainedCount(), 11000);
@@ -169,7 +140,7 @@ TEST_F(SpaceViewTest, DeterministicAndExploredOnlyWorks) {
 TEST_F(SpaceViewTest, RejectsABadLimitAndAForeignConstrainedSpace) {
   EXPECT_EQ(MakeSpaceView(space_, &cs_, 0).status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(MakeSpaceView(space_, &cs_, kMaxSpaceViewLimit + 1).status().code(), absl::StatusCode::kInvalidArgument);
-  const LimbSpace other = Synthetic(10, 10, 3);
+  const LimbSpace other = SyntheticSpace({.counts = {10, 10}, .seed = 3});
   EXPECT_EQ(MakeSpaceView(other, &cs_, 100).status().code(), absl::StatusCode::kFailedPrecondition);
 }
 

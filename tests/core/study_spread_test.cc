@@ -10,15 +10,10 @@
 
 #include "absl/strings/str_split.h"
 #include "core/study_stats.h"
+#include "tests/core/text_count.h"
 
 namespace gaga {
 namespace {
-
-int Count(const std::string& text, const std::string& what) {
-  int n = 0;
-  for (size_t at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;
-  return n;
-}
 
 // Independent: the piecewise-linear curve through (k / (n - 1), x_(k)),
 // evaluated by walking its segments (an insertion sort, no library sort).
@@ -114,10 +109,10 @@ TEST(StudySpreadTest, SpreadCsvHasFailedAndPercentileColumns) {
 TEST(StudySpreadTest, SpreadSvgDrawsTheBandForEveryPoint) {
   const std::string svg = StudySvg(SpreadTable());
   // gait_found at both points, fitness at the one point that has it.
-  EXPECT_EQ(Count(svg, "class=\"p05-p95\""), 3);
+  EXPECT_EQ(CountOccurrences(svg, "class=\"p05-p95\""), 3);
   StudyTable plain = SpreadTable();
   plain.spread = false;
-  EXPECT_EQ(Count(StudySvg(plain), "class=\"p05-p95\""), 0);
+  EXPECT_EQ(CountOccurrences(StudySvg(plain), "class=\"p05-p95\""), 0);
 }
 
 }  // namespace

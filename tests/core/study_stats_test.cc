@@ -6,14 +6,10 @@
 
 #include <gtest/gtest.h>
 
+#include "tests/core/text_count.h"
+
 namespace gaga {
 namespace {
-
-int Count(const std::string& text, const std::string& what) {
-  int n = 0;
-  for (size_t at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;
-  return n;
-}
 
 TEST(StudyStatsTest, MeanAndSampleStandardDeviation) {
   const std::vector<double> v = {2, 4, 4, 4, 5, 5, 7, 9};
@@ -88,17 +84,17 @@ TEST(StudyStatsTest, TheSvgHasAPanelPerMetricWithAnErrorBarPerPoint) {
   const StudyTable t = Table();
   const std::string svg = StudySvg(t);
   EXPECT_EQ(svg.rfind("<svg", 0), 0u);
-  EXPECT_EQ(Count(svg, "class=\"panel\""), 3);
+  EXPECT_EQ(CountOccurrences(svg, "class=\"panel\""), 3);
   // fitness: 2 points with values, yaw: 1, zeta: 1.
-  EXPECT_EQ(Count(svg, "class=\"errbar\""), 4);
-  EXPECT_EQ(Count(svg, "class=\"mean\""), 4);
+  EXPECT_EQ(CountOccurrences(svg, "class=\"errbar\""), 4);
+  EXPECT_EQ(CountOccurrences(svg, "class=\"mean\""), 4);
   EXPECT_NE(svg.find("observables.yaw_deg (deg)"), std::string::npos);
   // The SD bar of fitness at 0 spans 2 +- 1.414: its pixel length is positive.
   std::smatch m;
   ASSERT_TRUE(std::regex_search(svg, m, std::regex("class=\"errbar\" x1=\"[0-9.]+\" x2=\"[0-9.]+\" y1=\"([0-9.]+)\" y2=\"([0-9.]+)\"")));
   EXPECT_GT(std::stod(m[1]) - std::stod(m[2]), 10.0);
   const std::string only = StudySvg(t, {"fitness"});
-  EXPECT_EQ(Count(only, "class=\"panel\""), 1);
+  EXPECT_EQ(CountOccurrences(only, "class=\"panel\""), 1);
 }
 
 TEST(StudyStatsTest, SeriesPerCombinationOfTheOtherAxes) {
@@ -115,7 +111,7 @@ TEST(StudyStatsTest, SeriesPerCombinationOfTheOtherAxes) {
   const std::string svg = StudySvg(BuildStudyTable("t", {"quad.ipsilateral_phase", "model"}, points, {}, {}));
   EXPECT_NE(svg.find("model=dog"), std::string::npos);
   EXPECT_NE(svg.find("model=apatosaurus"), std::string::npos);
-  EXPECT_EQ(Count(svg, "<polyline"), 2);  // one line per model
+  EXPECT_EQ(CountOccurrences(svg, "<polyline"), 2);  // one line per model
 }
 
 }  // namespace
