@@ -1,4 +1,4 @@
-// The issue-6 job options on real models: JSON -> core translation and its
+// The §12 job options on real models: JSON -> core translation and its
 // field violations, cache keys, a removed FDOF through the job runner, the
 // ankle-height helper on the dog and the Tyrannosaurus, and refinement
 // through RunRefineStage.
@@ -10,15 +10,12 @@
 #include "core/stage_keys.h"
 #include "server/run/job_runner.h"
 #include "storage/stage_cache.h"
+#include "tests/server/violated_fields.h"
 
 namespace gaga {
 namespace {
 
-std::vector<std::string> Fields(const absl::Status& s) {
-  std::vector<std::string> out;
-  for (const auto& v : ViolationsFromStatus(s)) out.push_back(v.field());
-  return out;
-}
+using testing::ViolatedFields;
 
 absl::StatusOr<ResolvedJob> Resolve(const std::string& json) {
   absl::StatusOr<v1::JobSpec> spec = ParseJobSpecJson(json);
@@ -41,7 +38,7 @@ TEST(JobOptions, BadOptionsAreFieldViolations) {
       "refine": {"resolution_deg": 0, "translational_resolution_cm": 5000}})");
   ASSERT_FALSE(job.ok());
   EXPECT_EQ(job.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_EQ(Fields(job.status()),
+  EXPECT_EQ(ViolatedFields(job.status()),
             (std::vector<std::string>{"scale[0].factor", "scale[1].factor", "scale[2].factors", "scale[3].joint",
                                       "scale[4].factor", "scale[5].limb", "ankle_height.factor",
                                       "ankle_height.tolerance_cm", "remove_fdofs[0]", "refine.resolution_deg",
@@ -52,11 +49,11 @@ TEST(JobOptions, NamesAreCheckedAgainstTheModel) {
   absl::StatusOr<ResolvedJob> job = Resolve(R"({"model": "tyrannosaurus", "scale": [{"joint": "elbow", "factor": 2}],
       "remove_fdofs": ["knee_flexion_extension", "fore.elbow_flexion_extension"], "refine": {"fdofs": ["tail"]}})");
   ASSERT_FALSE(job.ok());
-  EXPECT_EQ(Fields(job.status()), (std::vector<std::string>{"scale[0].joint", "remove_fdofs[1]"}));
+  EXPECT_EQ(ViolatedFields(job.status()), (std::vector<std::string>{"scale[0].joint", "remove_fdofs[1]"}));
   job = Resolve(R"({"model": "tyrannosaurus", "refine": {"fdofs": ["knee_flexion_extension", "tail"]}})");
-  EXPECT_EQ(Fields(job.status()), (std::vector<std::string>{"refine.fdofs[1]"}));
+  EXPECT_EQ(ViolatedFields(job.status()), (std::vector<std::string>{"refine.fdofs[1]"}));
   job = Resolve(R"({"model": "apatosaurus", "quad": {}, "refine": {}})");
-  EXPECT_EQ(Fields(job.status()), (std::vector<std::string>{"refine"}));
+  EXPECT_EQ(ViolatedFields(job.status()), (std::vector<std::string>{"refine"}));
 }
 
 TEST(JobOptions, ScalingByOneKeepsTheCacheKeyAndScalingChangesIt) {
@@ -117,7 +114,7 @@ TEST(JobOptions, TheAnkleHelperKeepsTheHipHeightOfTheDogAndTheTyrannosaurus) {
   // The Apatosaurus hindlimb ends at the ankle: nothing distal to scale.
   absl::StatusOr<ResolvedJob> apato = Resolve(R"({"model": "apatosaurus", "ankle_height": {"factor": 2}})");
   ASSERT_FALSE(apato.ok());
-  EXPECT_EQ(Fields(apato.status()), std::vector<std::string>{"ankle_height.joint"});
+  EXPECT_EQ(ViolatedFields(apato.status()), std::vector<std::string>{"ankle_height.joint"});
 }
 
 TEST(JobOptions, RefineStageNeverLowersTheFitnessAndReportsEveryStep) {

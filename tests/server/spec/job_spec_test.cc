@@ -4,15 +4,12 @@
 #include <gtest/gtest.h>
 
 #include "absl/strings/str_cat.h"
+#include "tests/server/violated_fields.h"
 
 namespace gaga {
 namespace {
 
-std::vector<std::string> Fields(const absl::Status& s) {
-  std::vector<std::string> out;
-  for (const auto& v : ViolationsFromStatus(s)) out.push_back(v.field());
-  return out;
-}
+using testing::ViolatedFields;
 
 TEST(JobSpec, DefaultsApplyToOmittedFields) {
   auto spec = ParseJobSpecJson(R"({"model": "dog"})");
@@ -41,22 +38,22 @@ TEST(JobSpec, OptimizerPatienceAndReportOptimum) {
   const absl::Status bad = ResolveJobSpec(*ParseJobSpecJson(R"({"model": "dog", "ga": {"optimizer": "annealing",
       "stop_after_stale_iterations": 20000000}})"), false).status();
   EXPECT_EQ(bad.code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_EQ(Fields(bad), (std::vector<std::string>{"ga.optimizer", "ga.stop_after_stale_iterations"}));
+  EXPECT_EQ(ViolatedFields(bad), (std::vector<std::string>{"ga.optimizer", "ga.stop_after_stale_iterations"}));
   const absl::Status quad =
       ResolveJobSpec(*ParseJobSpecJson(R"({"model": "dog", "quad": {}, "ga": {"optimizer": "exact"}})"), false).status();
-  EXPECT_EQ(Fields(quad), std::vector<std::string>{"ga.optimizer"});
+  EXPECT_EQ(ViolatedFields(quad), std::vector<std::string>{"ga.optimizer"});
 }
 
 TEST(JobSpec, MalformedJsonIsInvalidArgument) {
   auto spec = ParseJobSpecJson(R"({"model": "dog",)");
   EXPECT_EQ(spec.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_EQ(Fields(spec.status()).size(), 1u);
+  EXPECT_EQ(ViolatedFields(spec.status()).size(), 1u);
 }
 
 TEST(JobSpec, UnknownFieldIsNamed) {
   auto spec = ParseJobSpecJson(R"({"model": "dog", "explroe": {}})");
   EXPECT_EQ(spec.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_EQ(Fields(spec.status()), std::vector<std::string>{"explroe"});
+  EXPECT_EQ(ViolatedFields(spec.status()), std::vector<std::string>{"explroe"});
 }
 
 TEST(JobSpec, WrongTypeIsInvalidArgument) {
@@ -71,7 +68,7 @@ TEST(JobSpec, OutOfRangeAndBadEnumsAreAllReported) {
   ASSERT_TRUE(spec.ok());
   const absl::Status s = ResolveJobSpec(*spec, false).status();
   EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_EQ(Fields(s), (std::vector<std::string>{"limb", "explore.angular_resolution_deg", "explore.sampling_rule"}));
+  EXPECT_EQ(ViolatedFields(s), (std::vector<std::string>{"limb", "explore.angular_resolution_deg", "explore.sampling_rule"}));
 }
 
 TEST(JobSpec, UnknownModelIsNotFoundAndBipedHasNoFore) {
@@ -79,12 +76,12 @@ TEST(JobSpec, UnknownModelIsNotFoundAndBipedHasNoFore) {
   EXPECT_EQ(ResolveJobSpec(*spec, false).status().code(), absl::StatusCode::kNotFound);
   auto fore = ParseJobSpecJson(R"({"model": "tyrannosaurus", "limb": "fore"})");
   const absl::Status s = ResolveJobSpec(*fore, false).status();
-  EXPECT_EQ(Fields(s), std::vector<std::string>{"limb"});
+  EXPECT_EQ(ViolatedFields(s), std::vector<std::string>{"limb"});
 }
 
 TEST(JobSpec, ModelPathsOnlyWhenAllowed) {
   auto spec = ParseJobSpecJson(R"({"model": "/etc/passwd"})");
-  EXPECT_EQ(Fields(ResolveJobSpec(*spec, false).status()), std::vector<std::string>{"model"});
+  EXPECT_EQ(ViolatedFields(ResolveJobSpec(*spec, false).status()), std::vector<std::string>{"model"});
   auto ok = ParseJobSpecJson(std::string(R"({"model": ")") + GAGA_SOURCE_DIR + R"(/models/dog.textproto"})");
   EXPECT_TRUE(ResolveJobSpec(*ok, true).ok());
 }
@@ -103,7 +100,7 @@ constexpr uint64_t kGiB = uint64_t{1} << 30;
 // estimate in the message.
 void ExpectRefused(const absl::Status& s, const std::string& field, const std::string& word) {
   EXPECT_EQ(s.code(), absl::StatusCode::kResourceExhausted) << s;
-  EXPECT_EQ(Fields(s), std::vector<std::string>{field}) << s;
+  EXPECT_EQ(ViolatedFields(s), std::vector<std::string>{field}) << s;
   EXPECT_NE(s.message().find(word), std::string::npos) << s;
   EXPECT_NE(s.message().find("samples"), std::string::npos) << s;
 }
@@ -131,7 +128,7 @@ TEST(JobLimits, TheMemoryLimitRefusesWhatExceedsIt) {
   EXPECT_TRUE(ResolveUnder(small + R"("ga": {"population": 1000}})", {64 << 20}).ok());
   const absl::Status ga = ResolveUnder(small + R"("ga": {"population": 1000000}})", {16 << 20});
   EXPECT_EQ(ga.code(), absl::StatusCode::kResourceExhausted) << ga;
-  EXPECT_EQ(Fields(ga), std::vector<std::string>{"ga.population"}) << ga;
+  EXPECT_EQ(ViolatedFields(ga), std::vector<std::string>{"ga.population"}) << ga;
   EXPECT_NE(ga.message().find("1e+06 candidates"), std::string::npos) << ga;
 }
 

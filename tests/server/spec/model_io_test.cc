@@ -1,7 +1,12 @@
 // Model file diagnostics: each broken model names file, line, field and reason.
 #include "server/spec/model_io.h"
 
+#include <ostream>
+#include <string>
+
 #include <gtest/gtest.h>
+
+#include "tests/server/source_file.h"
 
 namespace gaga {
 namespace {
@@ -35,12 +40,7 @@ hind {
 }
 )pb";
 
-std::string Replace(std::string s, const std::string& from, const std::string& to) {
-  const size_t at = s.find(from);
-  EXPECT_NE(at, std::string::npos) << from;
-  if (at != std::string::npos) s.replace(at, from.size(), to);
-  return s;
-}
+using testing::ReplaceFirst;
 
 ModelDiagnostic Only(const ParsedModel& p) {
   EXPECT_EQ(p.errors.size(), 1u);
@@ -65,14 +65,52 @@ TEST(ModelIo, GoodModelParsesInTextAndJson) {
   EXPECT_EQ(j.model->hind.joints[0].fdofs[0].max.r_deg[0], 20);
 }
 
-TEST(ModelIo, UnknownFieldNamesLineAndField) {
-  const std::string text = Replace(kGood, "    name: \"knee\"\n", "    name: \"knee\"\n    stiffness: 3\n");
+// One edit of kGood (its first occurrence of `from` becomes `to`) and the one
+// diagnostic it must give: file, line, field and a part of the reason.
+struct BrokenModel {
+  const char* name;
+  const char* from;
+  const char* to;
+  int line;
+  const char* field;
+  const char* reason;
+};
+void PrintTo(const BrokenModel& c, std::ostream* os) { *os << c.name; }
+
+const BrokenModel kBrokenModels[] = {
+    {"UnknownFieldNamesLineAndField", "    name: \"knee\"\n", "    name: \"knee\"\n    stiffness: 3\n", 16,
+     "stiffness", "unknown field"},
+    {"MissingKeyframe", "      min { r_deg: [-30, 0, 0] t_cm: [0, 0, 0] }\n", "", 17,  // the fdofs block
+     "hind.joints[1].fdofs[0]", "missing keyframe 'min'"},
+    {"MinEqualToMaxOnEveryComponent", "max { r_deg: [30, 0, 0] t_cm: [0, 0, 0] }",
+     "max { r_deg: [-30, 0, 0] t_cm: [0, 0, 0] }", 21, "hind.joints[1].fdofs[0].max", "min equals max"},
+    {"NanAngle", "min { r_deg: [-20, 0, 0]", "min { r_deg: [nan, 0, 0]", 9, "hind.joints[0].fdofs[0].min.r_deg[0]",
+     "finite"},
+    {"OutOfRangeAngle", "base { r_deg: [0, 0, 0] t_cm: [0, 0, 41] }", "base { r_deg: [0, 200, 0] t_cm: [0, 0, 41] }",
+     16, "hind.joints[1].base.r_deg[1]", "outside [-180, 180]"},
+    {"DuplicateJointNames", "name: \"knee\"", "name: \"hip\"", 15, "hind.joints[1].name",
+     "duplicate joint name 'hip'"},
+    {"NeutralsThatDifferWithinAJoint", "      max { r_deg: [20, 0, 0] t_cm: [0, 0, 0] }\n    }\n",
+     "      max { r_deg: [20, 0, 0] t_cm: [0, 0, 0] }\n    }\n    fdofs {\n      name: \"hip_abd\"\n"
+     "      min { r_deg: [0, -8, 0] }\n      neutral { r_deg: [-12, 0, 0] }\n"
+     "      max { r_deg: [0, 8, 0] }\n    }\n",
+     16, "hind.joints[0].fdofs[1].neutral", "must coincide"},
+};
+
+class ModelIoBroken : public ::testing::TestWithParam<BrokenModel> {};
+
+TEST_P(ModelIoBroken, OneDiagnosticNamesFileLineFieldAndReason) {
+  const BrokenModel& c = GetParam();
+  const std::string text = ReplaceFirst(kGood, c.from, c.to);
   const ModelDiagnostic d = Only(ParseModel(text, "toy.textproto", ModelFormat::kTextProto));
   EXPECT_EQ(d.file, "toy.textproto");
-  EXPECT_EQ(d.line, 16);
-  EXPECT_EQ(d.field, "stiffness");
-  EXPECT_NE(d.reason.find("unknown field"), std::string::npos);
+  EXPECT_EQ(d.line, c.line);
+  EXPECT_EQ(d.field, c.field);
+  EXPECT_NE(d.reason.find(c.reason), std::string::npos) << d.reason;
 }
+
+INSTANTIATE_TEST_SUITE_P(ModelIo, ModelIoBroken, ::testing::ValuesIn(kBrokenModels),
+                         [](const ::testing::TestParamInfo<BrokenModel>& info) { return info.param.name; });
 
 TEST(ModelIo, UnknownFieldInJson) {
   const ModelDiagnostic d = Only(ParseModel(R"({"name": "toy", "colour": "red"})", "toy.json", ModelFormat::kJson));
@@ -92,47 +130,6 @@ TEST(ModelIo, JsonThatIsNotStrictNamesLineColumnAndReason) {
   EXPECT_FALSE(comma.reason.empty());
 }
 
-TEST(ModelIo, MissingKeyframe) {
-  const std::string text = Replace(kGood, "      min { r_deg: [-30, 0, 0] t_cm: [0, 0, 0] }\n", "");
-  const ModelDiagnostic d = Only(ParseModel(text, "toy.textproto", ModelFormat::kTextProto));
-  EXPECT_EQ(d.field, "hind.joints[1].fdofs[0]");
-  EXPECT_EQ(d.line, 17);  // the fdofs block
-  EXPECT_NE(d.reason.find("missing keyframe 'min'"), std::string::npos);
-}
-
-TEST(ModelIo, MinEqualToMaxOnEveryComponent) {
-  const std::string text =
-      Replace(kGood, "max { r_deg: [30, 0, 0] t_cm: [0, 0, 0] }", "max { r_deg: [-30, 0, 0] t_cm: [0, 0, 0] }");
-  const ModelDiagnostic d = Only(ParseModel(text, "toy.textproto", ModelFormat::kTextProto));
-  EXPECT_EQ(d.field, "hind.joints[1].fdofs[0].max");
-  EXPECT_EQ(d.line, 21);
-  EXPECT_NE(d.reason.find("min equals max"), std::string::npos);
-}
-
-TEST(ModelIo, NanAngle) {
-  const std::string text = Replace(kGood, "min { r_deg: [-20, 0, 0]", "min { r_deg: [nan, 0, 0]");
-  const ModelDiagnostic d = Only(ParseModel(text, "toy.textproto", ModelFormat::kTextProto));
-  EXPECT_EQ(d.field, "hind.joints[0].fdofs[0].min.r_deg[0]");
-  EXPECT_EQ(d.line, 9);
-  EXPECT_NE(d.reason.find("finite"), std::string::npos);
-}
-
-TEST(ModelIo, OutOfRangeAngle) {
-  const std::string text = Replace(kGood, "base { r_deg: [0, 0, 0] t_cm: [0, 0, 41] }", "base { r_deg: [0, 200, 0] t_cm: [0, 0, 41] }");
-  const ModelDiagnostic d = Only(ParseModel(text, "toy.textproto", ModelFormat::kTextProto));
-  EXPECT_EQ(d.field, "hind.joints[1].base.r_deg[1]");
-  EXPECT_EQ(d.line, 16);
-  EXPECT_NE(d.reason.find("outside [-180, 180]"), std::string::npos);
-}
-
-TEST(ModelIo, DuplicateJointNames) {
-  const std::string text = Replace(kGood, "name: \"knee\"", "name: \"hip\"");
-  const ModelDiagnostic d = Only(ParseModel(text, "toy.textproto", ModelFormat::kTextProto));
-  EXPECT_EQ(d.field, "hind.joints[1].name");
-  EXPECT_EQ(d.line, 15);
-  EXPECT_NE(d.reason.find("duplicate joint name 'hip'"), std::string::npos);
-}
-
 TEST(ModelIo, EmptyLimb) {
   const std::string text = "name: \"toy\"\nhind {\n  root: \"sacrum\"\n  default_step_length_hip_heights: 0.5\n}\n";
   const ParsedModel p = ParseModel(text, "toy.textproto", ModelFormat::kTextProto);
@@ -142,19 +139,8 @@ TEST(ModelIo, EmptyLimb) {
   EXPECT_NE(p.errors[0].reason.find("no joints"), std::string::npos);
 }
 
-TEST(ModelIo, NeutralsThatDifferWithinAJoint) {
-  std::string text = Replace(kGood, "      max { r_deg: [20, 0, 0] t_cm: [0, 0, 0] }\n    }\n",
-                             "      max { r_deg: [20, 0, 0] t_cm: [0, 0, 0] }\n    }\n    fdofs {\n      name: \"hip_abd\"\n"
-                             "      min { r_deg: [0, -8, 0] }\n      neutral { r_deg: [-12, 0, 0] }\n"
-                             "      max { r_deg: [0, 8, 0] }\n    }\n");
-  const ModelDiagnostic d = Only(ParseModel(text, "toy.textproto", ModelFormat::kTextProto));
-  EXPECT_EQ(d.field, "hind.joints[0].fdofs[1].neutral");
-  EXPECT_EQ(d.line, 16);
-  EXPECT_NE(d.reason.find("must coincide"), std::string::npos);
-}
-
 TEST(ModelIo, WrongVectorLengthAndSyntaxError) {
-  const std::string text = Replace(kGood, "t_cm: [0, 0, 41]", "t_cm: [0, 41]");
+  const std::string text = ReplaceFirst(kGood, "t_cm: [0, 0, 41]", "t_cm: [0, 41]");
   const ModelDiagnostic d = Only(ParseModel(text, "toy.textproto", ModelFormat::kTextProto));
   EXPECT_EQ(d.field, "hind.joints[1].base.t_cm");
   EXPECT_NE(d.reason.find("exactly 3"), std::string::npos);
@@ -165,8 +151,8 @@ TEST(ModelIo, WrongVectorLengthAndSyntaxError) {
 }
 
 TEST(ModelIo, AllErrorsAreReportedTogether) {
-  std::string text = Replace(kGood, "name: \"knee\"", "name: \"hip\"");
-  text = Replace(text, "max { r_deg: [30, 0, 0] t_cm: [0, 0, 0] }", "max { r_deg: [-30, 0, 0] t_cm: [0, 0, 0] }");
+  std::string text = ReplaceFirst(kGood, "name: \"knee\"", "name: \"hip\"");
+  text = ReplaceFirst(text, "max { r_deg: [30, 0, 0] t_cm: [0, 0, 0] }", "max { r_deg: [-30, 0, 0] t_cm: [0, 0, 0] }");
   const ParsedModel p = ParseModel(text, "toy.textproto", ModelFormat::kTextProto);
   EXPECT_EQ(p.errors.size(), 2u);
   const absl::Status s = DiagnosticsToStatus(p.errors);

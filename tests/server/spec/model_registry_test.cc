@@ -12,16 +12,12 @@
 #include "google/protobuf/util/json_util.h"
 #include "server/spec/job_spec.h"
 #include "storage/stage_cache.h"
+#include "tests/server/source_file.h"
 
 namespace gaga {
 namespace {
 
-std::string ReadSource(const std::string& rel) {
-  std::ifstream in(std::string(GAGA_SOURCE_DIR) + "/" + rel);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
+using testing::ReadSource;
 
 class ModelRegistryTest : public ::testing::Test {
  protected:
