@@ -13,6 +13,7 @@
 
 #include <gtest/gtest.h>
 
+#include "tests/storage/sqlite_file.h"
 #include "tests/storage/temp_db.h"
 
 namespace gaga {
@@ -61,18 +62,12 @@ TEST(JobStore, AWriteWaitsForAnotherConnectionsLongTransaction) {
 // one, a run handed back takes one off, never below 0; it survives reopening.
 TEST(JobStore, AnOlderFileGainsTheAttemptCountThatStartsAndReturnsKeep) {
   const TempDbFile db("gaga_job_store_attempts");
-  {
-    sqlite3* old = nullptr;
-    ASSERT_EQ(sqlite3_open(db.path().c_str(), &old), SQLITE_OK);
-    ASSERT_EQ(sqlite3_exec(old,
-                           "CREATE TABLE jobs (id TEXT PRIMARY KEY, seq INTEGER NOT NULL UNIQUE, request_id TEXT UNIQUE,"
-                           " state INTEGER NOT NULL, model TEXT NOT NULL, priority INTEGER NOT NULL, job BLOB NOT NULL,"
-                           " result BLOB);"
-                           "INSERT INTO jobs VALUES('old', 1, NULL, 2, 'dog', 0, 'bytes', NULL);",
-                           nullptr, nullptr, nullptr),
-              SQLITE_OK);
-    sqlite3_close(old);
-  }
+  ASSERT_EQ(ExecSqlOnFile(db.path(),
+                          "CREATE TABLE jobs (id TEXT PRIMARY KEY, seq INTEGER NOT NULL UNIQUE, request_id TEXT UNIQUE,"
+                          " state INTEGER NOT NULL, model TEXT NOT NULL, priority INTEGER NOT NULL, job BLOB NOT NULL,"
+                          " result BLOB);"
+                          "INSERT INTO jobs VALUES('old', 1, NULL, 2, 'dog', 0, 'bytes', NULL);"),
+            SQLITE_OK);
   {
     auto store = JobStore::Open(db.path());
     ASSERT_TRUE(store.ok()) << store.status();

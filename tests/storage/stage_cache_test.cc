@@ -6,7 +6,6 @@
 #include <sqlite3.h>
 
 #include <algorithm>
-#include <filesystem>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -17,24 +16,15 @@
 #include "server/spec/job_spec.h"
 #include "server/spec/model_io.h"
 #include "storage/space_codec.h"
+#include "tests/storage/sqlite_file.h"
+#include "tests/storage/temp_db.h"
 
 namespace gaga {
 namespace {
 
-class TempDb {
- public:
-  TempDb() {
-    dir_ = std::filesystem::temp_directory_path() /
-           ("gaga_cache_test_" + std::to_string(::getpid()) + "_" + std::to_string(counter_++));
-    std::filesystem::create_directories(dir_);
-  }
-  ~TempDb() { std::filesystem::remove_all(dir_); }
-  std::string path() const { return (dir_ / "cache.db").string(); }
-
- private:
-  static inline int counter_ = 0;
-  std::filesystem::path dir_;
-};
+constexpr char kDbStem[] = "gaga_stage_cache_test";
+// A cap on the cached bytes that two 100,000-byte blobs fit under, and not three.
+constexpr int64_t kCapBytes = 250000;
 
 std::string Blob(size_t n, uint64_t seed) {
   std::mt19937_64 rng(seed);
@@ -53,7 +43,7 @@ int64_t PragmaInt(sqlite3* db, const char* sql) {
 }
 
 TEST(StageCache, RoundTripCountsHitsAndMissesAndUsesLargeBlobSettings) {
-  TempDb tmp;
+  const TempDbFile tmp(kDbStem);
   auto cache = StageCache::Open(tmp.path());
   ASSERT_TRUE(cache.ok()) << cache.status();
   EXPECT_EQ(PragmaInt((*cache)->db(), "PRAGMA page_size"), 16384);
@@ -86,7 +76,7 @@ TEST(StageCache, RoundTripCountsHitsAndMissesAndUsesLargeBlobSettings) {
 }
 
 TEST(StageCache, ACorruptedBlobIsDetectedDroppedAndReportedAsAMiss) {
-  TempDb tmp;
+  const TempDbFile tmp(kDbStem);
   auto cache = *StageCache::Open(tmp.path());
   ASSERT_TRUE(cache->Put("explore", "k", "", Blob(50000, 2)).ok());
   ASSERT_TRUE(cache->Put("organize", "child", "k", Blob(1000, 3)).ok());
@@ -105,7 +95,7 @@ TEST(StageCache, ACorruptedBlobIsDetectedDroppedAndReportedAsAMiss) {
 // Blobs larger than a part span several rows and come back whole; a part
 // lost or cut short is caught like a bad checksum.
 TEST(StageCache, ABlobLargerThanAPartIsStoredInPartsAndReadBackWhole) {
-  TempDb tmp;
+  const TempDbFile tmp(kDbStem);
   CacheOptions opts;
   opts.part_bytes = 1000;
   auto cache = *StageCache::Open(tmp.path(), opts);
@@ -151,20 +141,14 @@ TEST(StageCache, ABlobLargerThanAPartIsStoredInPartsAndReadBackWhole) {
 // A file of the layout before parts (one stage_data row per blob) opens with
 // its entries dropped, and then works.
 TEST(StageCache, AFileOfTheOneRowLayoutOpensWithItsEntriesDropped) {
-  TempDb tmp;
-  {
-    sqlite3* db = nullptr;
-    ASSERT_EQ(sqlite3_open(tmp.path().c_str(), &db), SQLITE_OK);
-    ASSERT_EQ(sqlite3_exec(db,
-                           "CREATE TABLE stage_blobs (key TEXT PRIMARY KEY, stage TEXT NOT NULL, parent TEXT, "
-                           "bytes INTEGER NOT NULL, sha256 TEXT NOT NULL, last_used INTEGER NOT NULL);"
-                           "CREATE TABLE stage_data (key TEXT PRIMARY KEY, data BLOB NOT NULL);"
-                           "INSERT INTO stage_blobs VALUES('old', 'explore', NULL, 3, 'x', 1);"
-                           "INSERT INTO stage_data VALUES('old', x'010203');",
-                           nullptr, nullptr, nullptr),
-              SQLITE_OK);
-    sqlite3_close(db);
-  }
+  const TempDbFile tmp(kDbStem);
+  ASSERT_EQ(ExecSqlOnFile(tmp.path(),
+                          "CREATE TABLE stage_blobs (key TEXT PRIMARY KEY, stage TEXT NOT NULL, parent TEXT, "
+                          "bytes INTEGER NOT NULL, sha256 TEXT NOT NULL, last_used INTEGER NOT NULL);"
+                          "CREATE TABLE stage_data (key TEXT PRIMARY KEY, data BLOB NOT NULL);"
+                          "INSERT INTO stage_blobs VALUES('old', 'explore', NULL, 3, 'x', 1);"
+                          "INSERT INTO stage_data VALUES('old', x'010203');"),
+            SQLITE_OK);
   auto cache = StageCache::Open(tmp.path());
   ASSERT_TRUE(cache.ok()) << cache.status();
   EXPECT_EQ(PragmaInt((*cache)->db(), "SELECT COUNT(*) FROM sqlite_master WHERE name = 'stage_data'"), 0);
@@ -174,10 +158,8 @@ TEST(StageCache, AFileOfTheOneRowLayoutOpensWithItsEntriesDropped) {
 }
 
 TEST(StageCache, LeastRecentlyUsedEntriesAreEvictedUnderTheCap) {
-  TempDb tmp;
-  CacheOptions opts;
-  opts.max_bytes = 250000;
-  auto cache = *StageCache::Open(tmp.path(), opts);
+  const TempDbFile tmp(kDbStem);
+  auto cache = *StageCache::Open(tmp.path(), {.max_bytes = kCapBytes});
   ASSERT_TRUE(cache->Put("explore", "a", "", Blob(100000, 1)).ok());
   ASSERT_TRUE(cache->Put("explore", "b", "", Blob(100000, 2)).ok());
   ASSERT_TRUE((*cache->Get("explore", "a")).has_value());  // a is now more recent than b
@@ -185,11 +167,11 @@ TEST(StageCache, LeastRecentlyUsedEntriesAreEvictedUnderTheCap) {
   EXPECT_TRUE((*cache->Get("explore", "a")).has_value());
   EXPECT_FALSE((*cache->Get("explore", "b")).has_value());
   EXPECT_TRUE((*cache->Get("explore", "c")).has_value());
-  EXPECT_LE((*cache->Stats())["explore"].bytes, opts.max_bytes);
+  EXPECT_LE((*cache->Stats())["explore"].bytes, kCapBytes);
 }
 
 TEST(StageCache, ABlobOverTheLimitIsRefusedAndChangesNothing) {
-  TempDb tmp;
+  const TempDbFile tmp(kDbStem);
   CacheOptions opts;
   opts.max_blob_bytes = 5000;
   auto cache = *StageCache::Open(tmp.path(), opts);
@@ -208,10 +190,8 @@ TEST(StageCache, ABlobOverTheLimitIsRefusedAndChangesNothing) {
 }
 
 TEST(StageCache, AnEntryWhoseParentIsEvictedIsNeverServed) {
-  TempDb tmp;
-  CacheOptions opts;
-  opts.max_bytes = 250000;
-  auto cache = *StageCache::Open(tmp.path(), opts);
+  const TempDbFile tmp(kDbStem);
+  auto cache = *StageCache::Open(tmp.path(), {.max_bytes = kCapBytes});
   ASSERT_TRUE(cache->Put("explore", "e1", "", Blob(100000, 1)).ok());
   ASSERT_TRUE(cache->Put("organize", "o1", "e1", Blob(10000, 2)).ok());
   ASSERT_TRUE((*cache->Get("organize", "o1")).has_value());  // o1 recent, e1 old
@@ -221,6 +201,23 @@ TEST(StageCache, AnEntryWhoseParentIsEvictedIsNeverServed) {
   EXPECT_FALSE((*cache->Get("organize", "o1")).has_value());
   // A put naming a missing parent is refused rather than stored orphaned.
   EXPECT_FALSE(cache->Put("organize", "o2", "nope", Blob(10, 5)).ok());
+}
+
+// A decoded explored space against the one encoded.
+void ExpectSameSpace(const LimbSpace& back, const LimbSpace& sent) {
+  EXPECT_EQ(back.positions_cm, sent.positions_cm);
+  EXPECT_EQ(back.angles_rad, sent.angles_rad);
+  EXPECT_EQ(back.grid.values, sent.grid.values);
+  EXPECT_EQ(back.hip_height_cm, sent.hip_height_cm);
+}
+
+// A decoded constrained space's pairs, back flags and slices against the
+// ones encoded.
+void ExpectSamePairs(const ConstrainedSpace& back, const ConstrainedSpace& sent) {
+  EXPECT_EQ(back.samples, sent.samples);
+  EXPECT_EQ(back.siblings, sent.siblings);
+  EXPECT_EQ(back.back, sent.back);
+  EXPECT_EQ(back.slice_items, sent.slice_items);
 }
 
 TEST(SpaceCodec, ExploredAndConstrainedSpacesRoundTripAndTruncationIsDataLoss) {
@@ -234,14 +231,8 @@ TEST(SpaceCodec, ExploredAndConstrainedSpacesRoundTripAndTruncationIsDataLoss) {
   ConstrainedSpace cs2;
   ASSERT_TRUE(DecodeLimbSpace(a, &space2).ok());
   ASSERT_TRUE(DecodeConstrainedSpace(b, &cs2).ok());
-  EXPECT_EQ(space2.positions_cm, space.positions_cm);
-  EXPECT_EQ(space2.angles_rad, space.angles_rad);
-  EXPECT_EQ(space2.grid.values, space.grid.values);
-  EXPECT_EQ(space2.hip_height_cm, space.hip_height_cm);
-  EXPECT_EQ(cs2.samples, cs.samples);
-  EXPECT_EQ(cs2.siblings, cs.siblings);
-  EXPECT_EQ(cs2.back, cs.back);
-  EXPECT_EQ(cs2.slice_items, cs.slice_items);
+  ExpectSameSpace(space2, space);
+  ExpectSamePairs(cs2, cs);
   EXPECT_EQ(cs2.grid.nz, cs.grid.nz);
   EXPECT_EQ(EncodeConstrainedSpace(cs2), b);
   EXPECT_EQ(DecodeLimbSpace(a.substr(0, a.size() - 7), &space2).code(), absl::StatusCode::kDataLoss);
@@ -291,7 +282,7 @@ bool Cached(const v1::JobResult& r, const std::string& stage) {
 }
 
 TEST(StageCache, GaOnlyChangesReuseBothSpacesAndOrganizeChangesReuseTheExploredOne) {
-  TempDb tmp;
+  const TempDbFile tmp(kDbStem);
   auto cache = *StageCache::Open(tmp.path());
   const std::string base = R"({"model": "apatosaurus", "explore": {"angular_resolution_deg": 6},
                               "ga": {"population": 100, "iterations": 50, "seed": 1}})";
