@@ -25,6 +25,8 @@
 #include <sstream>
 #include <string>
 
+#include "tests/server/http_client.h"
+
 namespace gaga::testing {
 
 struct RawReply {
@@ -47,7 +49,7 @@ inline RawReply RawRequest(int port, const std::string& request,
   parser.body_limit(512u << 20);
   RawReply out;
   stream.expires_after(timeout);
-  const net::ip::tcp::endpoint endpoint(net::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port));
+  const net::ip::tcp::endpoint endpoint = LoopbackEndpoint(port);
   stream.async_connect(endpoint, [&](beast::error_code ec) {
     if (ec) {
       out.error = "connect: " + ec.message();
