@@ -1,8 +1,8 @@
-// A small synthetic quadruped for the trunk and quadrupedal tests: a dog-like
-// hindlimb and forelimb written out inline (bones along local z, standing
-// from SolveStandingOrientation, small base rotations so that the joints turn
-// about several axes) and a short trunk, explored and organized at a coarse
-// resolution by the real pipeline stages.
+// A small synthetic quadruped for the trunk and quadrupedal tests: the
+// dog-like hindlimb of tests/core/dog_limb.h and a forelimb written out inline
+// (bones along local z, standing from SolveStandingOrientation, small base
+// rotations so that the joints turn about several axes) and a short trunk,
+// explored and organized at a coarse resolution by the real pipeline stages.
 #ifndef GAGA_TESTS_CORE_QUAD_FIXTURE_H_
 #define GAGA_TESTS_CORE_QUAD_FIXTURE_H_
 
@@ -10,25 +10,18 @@
 
 #include "core/kinematics.h"
 #include "core/pipeline.h"
+#include "tests/core/dog_limb.h"
 
 namespace gaga::testing_quad {
 
+// The dog-like hindlimb of tests/core/dog_limb.h with base rotations at the
+// knee, ankle and pes.
 inline Limb SyntheticHindlimb() {
-  Limb limb;
-  limb.root = "pelvis";
-  Joint hip{"hip", {{0, 0, 0}, {-8, -9, -8}}, {}};
-  hip.fdofs.push_back({"hip_flex", {{-25, 0, 0}, {}}, {{-12, 0, 0}, {}}, {{20, 0, 0}, {}}});
-  hip.fdofs.push_back({"hip_abd", {{-12, -8, 0}, {}}, {{-12, 0, 0}, {}}, {{-12, 8, 0}, {}}});
-  Joint knee{"knee", {{0, 4, 3}, {0, 0, 41}}, {}};
-  knee.fdofs.push_back({"knee_flex", {{-20, 0, 0}, {}}, {}, {{20, 0, 0}, {}}});
-  Joint ankle{"ankle", {{0, -4, 0}, {0, 0, 47}}, {}};
-  ankle.fdofs.push_back({"ankle_flex", {{-20, 0, 0}, {}}, {}, {{15, 0, 0}, {}}});
-  Joint pes{"pes", {{2, 0, -5}, {0, 0, 23}}, {}};
-  pes.fdofs.push_back({"pes_flex", {{-20, 0, 0}, {}}, {}, {{20, 0, 0}, {}}});
-  limb.joints = {hip, knee, ankle, pes};
-  limb.default_step_length_hip_heights = 0.48;
-  limb.world_from_root_r_deg = *SolveStandingOrientation(limb, {-1, 0, 0});
-  return limb;
+  return DogLikeHindlimb([](Limb& limb) {
+    limb.joints[1].base.r_deg = {0, 4, 3};
+    limb.joints[2].base.r_deg = {0, -4, 0};
+    limb.joints[3].base.r_deg = {2, 0, -5};
+  });
 }
 
 inline Limb SyntheticForelimb() {
