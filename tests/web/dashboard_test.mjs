@@ -153,25 +153,32 @@ function assertTermsAddUp(values, label) {
   assert.ok(Math.abs(sum - total) <= 0.002 * Math.max(1, Math.abs(total)) + 0.01, `${label}: the terms add up to ${sum}, the total is ${total}`);
 }
 
-// Pixel statistics of a WebGL canvas (drawn with preserveDrawingBuffer).
+// In the page: pixel statistics of a WebGL canvas (drawn with
+// preserveDrawingBuffer) copied onto a 2D canvas: its size, the fraction of
+// pixels that differ from the top-left (background) one, and the number of
+// colours at 4 bits a channel; all 0 while the canvas is missing or empty.
+function pixelStats(sel) {
+  const src = document.querySelector(sel);
+  if (!src || !src.width) return { width: 0, height: 0, differ: 0, colours: 0 };
+  const c = document.createElement('canvas');
+  c.width = src.width;
+  c.height = src.height;
+  const g = c.getContext('2d');
+  g.drawImage(src, 0, 0);
+  const d = g.getImageData(0, 0, c.width, c.height).data;
+  const bg = [d[0], d[1], d[2]];
+  let differ = 0;
+  const colours = new Set();
+  for (let i = 0; i < d.length; i += 4) {
+    if (Math.abs(d[i] - bg[0]) + Math.abs(d[i + 1] - bg[1]) + Math.abs(d[i + 2] - bg[2]) > 30) differ++;
+    colours.add(((d[i] >> 4) << 8) | ((d[i + 1] >> 4) << 4) | (d[i + 2] >> 4));
+  }
+  return { width: c.width, height: c.height, differ: differ / (d.length / 4), colours: colours.size };
+}
+
+// Pixel statistics of a WebGL canvas (pixelStats).
 async function canvasStats(selector) {
-  return page.evaluate((sel) => {
-    const src = document.querySelector(sel);
-    const c = document.createElement('canvas');
-    c.width = src.width;
-    c.height = src.height;
-    const g = c.getContext('2d');
-    g.drawImage(src, 0, 0);
-    const d = g.getImageData(0, 0, c.width, c.height).data;
-    const bg = [d[0], d[1], d[2]];
-    let differ = 0;
-    const colours = new Set();
-    for (let i = 0; i < d.length; i += 4) {
-      if (Math.abs(d[i] - bg[0]) + Math.abs(d[i + 1] - bg[1]) + Math.abs(d[i + 2] - bg[2]) > 30) differ++;
-      colours.add(((d[i] >> 4) << 8) | ((d[i + 1] >> 4) << 4) | (d[i + 2] >> 4));
-    }
-    return { width: c.width, height: c.height, differ: differ / (d.length / 4), colours: colours.size };
-  }, selector);
+  return page.evaluate(pixelStats, selector);
 }
 
 // Opens a view afresh (a reload when the page is already at that URL).
@@ -187,19 +194,7 @@ async function animationFrames(n) {
 
 // Waits until a WebGL canvas shows more than its background.
 async function canvasDrawn(selector) {
-  await page.waitForFunction((sel) => {
-    const src = document.querySelector(sel);
-    if (!src || !src.width) return false;
-    const c = document.createElement('canvas');
-    c.width = src.width;
-    c.height = src.height;
-    const g = c.getContext('2d');
-    g.drawImage(src, 0, 0);
-    const d = g.getImageData(0, 0, c.width, c.height).data;
-    let differ = 0;
-    for (let i = 0; i < d.length; i += 4) if (Math.abs(d[i] - d[0]) + Math.abs(d[i + 1] - d[1]) + Math.abs(d[i + 2] - d[2]) > 30) differ++;
-    return differ / (d.length / 4) > 0.01;
-  }, selector, { timeout: 20000 });
+  await page.waitForFunction(`(${pixelStats})(${JSON.stringify(selector)}).differ > 0.01`, null, { timeout: 20000 });
 }
 
 async function go(hash) {
