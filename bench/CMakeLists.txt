@@ -34,3 +34,6 @@ target_compile_options(exact_bench PRIVATE -O3)
 add_executable(gap_table gap_table.cc)
 target_link_libraries(gap_table PRIVATE gaga_run gaga_warnings)
 target_compile_options(gap_table PRIVATE -O3)
+# The trunk constraint alone for a quadruped: timings and a digest of what it keeps.
+add_executable(trunk_bench trunk_bench.cc)
+target_link_libraries(trunk_bench PRIVATE gaga_run gaga_warnings)

@@ -16,7 +16,28 @@ namespace gaga {
 using internal::ParallelFor;
 
 namespace {
+
 constexpr double kCellRadii = 1.0;
+
+// Sizes a dense 5-D grid over [lo, hi] (x, y, forward x, forward y, up x) with
+// cells kCellRadii radii wide (r along x and y, a along the axis components),
+// coarsened by 1.25 while it has more than max_cells cells. An empty set
+// (empty) gets one cell. Writes min, cell and n; returns the cell count.
+int64_t SizeGrid(const double lo[5], const double hi[5], bool empty, double r, double a, int64_t max_cells,
+                 double min[5], double cell[5], int64_t n[5], double cell_radii = kCellRadii) {
+  for (int k = 0; k < 5; ++k) cell[k] = std::max(cell_radii * (k < 2 ? r : a), 1e-9);
+  for (int round = 0;; ++round) {
+    int64_t cells = 1;
+    for (int k = 0; k < 5; ++k) {
+      min[k] = empty ? 0 : lo[k];
+      n[k] = empty ? 1 : static_cast<int64_t>(std::floor((hi[k] - lo[k]) / cell[k])) + 1;
+      cells *= n[k];
+    }
+    if (cells <= max_cells || round > 40) return cells;
+    for (int k = 0; k < 5; ++k) cell[k] *= 1.25;
+  }
+}
+
 }  // namespace
 
 namespace {
@@ -133,18 +154,7 @@ void PoseIndex::BuildFromPoses(const std::vector<Transform>& poses, const std::v
     raw.push_back(e);
   }
   // Cells kCellRadii radii wide, coarsened while the grid is too large.
-  int64_t cells = 1;
-  for (int k = 0; k < 5; ++k) cell_[k] = std::max(kCellRadii * (k < 2 ? r : a), 1e-9);
-  for (int round = 0;; ++round) {
-    cells = 1;
-    for (int k = 0; k < 5; ++k) {
-      min_[k] = raw.empty() ? 0 : lo[k];
-      n_[k] = raw.empty() ? 1 : static_cast<int64_t>(std::floor((hi[k] - lo[k]) / cell_[k])) + 1;
-      cells *= n_[k];
-    }
-    if (cells <= (int64_t{1} << 22) || round > 40) break;
-    for (int k = 0; k < 5; ++k) cell_[k] *= 1.25;
-  }
+  const int64_t cells = SizeGrid(lo, hi, raw.empty(), r, a, int64_t{1} << 22, min_, cell_, n_);
   auto cell_of = [&](const Entry& e) {
     int64_t c = 0;
     for (int k = 0; k < 5; ++k) {
@@ -177,62 +187,196 @@ void PoseIndex::BuildFromPoses(const std::vector<Transform>& poses, const std::v
 
 namespace {
 
-// The predictions X_h[k] * X_HF(order[s]) of a batch of trunk samples
-// s in [s0, s1) for every k, indexed as PoseIndex indexes samples (a dense
-// 5-D grid over x, y, forward x, forward y and up x, cells the match radii
-// wide), in 24-byte entries: the exact rule recomputes the product (the same
-// double operations as the caller's), so a batch of 4 M predictions takes
-// about 200 MB while it is built. AnyMatch is thread-safe after Build.
+// A prediction X_h[k] * X_HF(s) of the fore phase: kept hind sample k (into
+// the kept list), trunk sample s.
+struct Prediction {
+  uint32_t k, s;
+};
+
+// PoseIndex::QueryVector of a * b without the rest of the product: the same
+// double operations as Transform's operator* for these five components.
+inline void ProductKey(const Transform& a, const Transform& b, double q[5]) {
+  const Mat3& A = a.R;
+  const Mat3& B = b.R;
+  q[0] = A(0, 0) * b.p.x + A(0, 1) * b.p.y + A(0, 2) * b.p.z + a.p.x;
+  q[1] = A(1, 0) * b.p.x + A(1, 1) * b.p.y + A(1, 2) * b.p.z + a.p.y;
+  q[2] = A(0, 0) * B(0, 2) + A(0, 1) * B(1, 2) + A(0, 2) * B(2, 2);
+  q[3] = A(1, 0) * B(0, 2) + A(1, 1) * B(1, 2) + A(1, 2) * B(2, 2);
+  q[4] = A(0, 0) * B(0, 1) + A(0, 1) * B(1, 1) + A(0, 2) * B(2, 1);
+}
+
+// A dense 5-D bitmap over the query vectors (PoseIndex::QueryVector) of the
+// box [lo - rad, hi + rad]: after Mark and Dilate, Near(q) holds whenever some
+// marked point p has |p_k - q_k| <= rad_k on every axis, and fails for every q
+// farther than rad_k + one cell on some axis. With rad the (widened) box and
+// tolerance of the trunk rule it is a necessary condition of a match (each
+// axis component of a rotation within angle a moves by at most a), two
+// lookups cheaper than a grid query. Cells are rad / kNearSplit wide, coarser
+// while that makes more than kMaxNearCells cells. Near is thread-safe; the
+// rest is not.
+class NearMap {
+ public:
+  static constexpr int kNearSplit = 2;
+  static constexpr int64_t kMaxNearCells = int64_t{1} << 23;
+
+  // An empty box (empty) marks nothing: Near is always false.
+  void Init(const double lo[5], const double hi[5], const double rad[5], bool empty) {
+    bits_.clear();
+    if (empty) return;
+    double w[5];
+    for (int k = 0; k < 5; ++k) w[k] = std::max(rad[k] / kNearSplit, 1e-9);
+    int64_t cells = 0;
+    for (int round = 0;; ++round) {
+      cells = 1;
+      for (int k = 0; k < 5; ++k) {
+        // One spare cell beyond lo - rad and hi + rad on each side.
+        o_[k] = lo[k] - rad[k] - w[k];
+        inv_w_[k] = 1 / w[k];
+        n_[k] = static_cast<int64_t>(std::floor((hi[k] + rad[k] + w[k] - o_[k]) * inv_w_[k])) + 1;
+        // rad exceeds the rule's radius by far more than 1e-6 cells (its
+        // slack), so this keeps d >= ceil(radius / w) while rad / w just above
+        // an integer by round-off does not add a cell.
+        d_[k] = static_cast<int64_t>(std::ceil(rad[k] * inv_w_[k] - 1e-6));
+        cells *= n_[k];
+      }
+      if (cells <= kMaxNearCells || round > 60) break;
+      for (int k = 0; k < 5; ++k) w[k] *= 1.25;
+    }
+    for (int k = 0; k < 5; ++k) nd_[k] = static_cast<double>(n_[k]);
+    stride_[4] = 1;
+    for (int k = 3; k >= 0; --k) stride_[k] = stride_[k + 1] * n_[k + 1];
+    bits_.assign(cells, 0);
+  }
+  void Clear() { std::fill(bits_.begin(), bits_.end(), uint8_t{0}); }
+  // q within [lo - rad, hi + rad] of Init (others are ignored).
+  void Mark(const double q[5]) {
+    int64_t c;
+    if (CellOf(q, &c)) bits_[c] = 1;
+  }
+  // Marks every cell within d_k cells of a marked one along every axis (a
+  // separable max filter): a cell index differs by at most ceil(rad / w) from
+  // that of a point within rad.
+  void Dilate() {
+    if (bits_.empty()) return;
+    tmp_.resize(bits_.size());
+    for (int k = 0; k < 5; ++k) {
+      const int64_t n = n_[k], st = stride_[k], d = d_[k], outer = static_cast<int64_t>(bits_.size()) / (n * st);
+      for (int64_t o = 0; o < outer; ++o) {
+        for (int64_t in = 0; in < st; ++in) {
+          const int64_t base = o * n * st + in;
+          int64_t last = std::numeric_limits<int64_t>::min() / 2;
+          for (int64_t i = 0; i < n; ++i) {
+            if (bits_[base + i * st]) last = i;
+            tmp_[base + i * st] = i - last <= d;
+          }
+          last = std::numeric_limits<int64_t>::max() / 2;
+          for (int64_t i = n - 1; i >= 0; --i) {
+            if (bits_[base + i * st]) last = i;
+            if (last - i <= d) tmp_[base + i * st] = 1;
+          }
+        }
+      }
+      bits_.swap(tmp_);
+    }
+  }
+  int64_t cells() const { return static_cast<int64_t>(bits_.size()); }
+  // Near(q) for q = ProductKey(a, b), computing the components (the same
+  // expressions) one at a time and stopping at the first outside the map.
+  bool NearProduct(const Transform& a, const Transform& b) const {
+    if (bits_.empty()) return false;
+    const Mat3& A = a.R;
+    const Mat3& B = b.R;
+    int64_t cell = 0;
+    auto axis = [&](int k, double q) {
+      const double t = (q - o_[k]) * inv_w_[k];
+      if (!(t >= 0 && t < nd_[k])) return false;
+      cell += static_cast<int64_t>(t) * stride_[k];
+      return true;
+    };
+    return axis(2, A(0, 0) * B(0, 2) + A(0, 1) * B(1, 2) + A(0, 2) * B(2, 2)) &&
+           axis(0, A(0, 0) * b.p.x + A(0, 1) * b.p.y + A(0, 2) * b.p.z + a.p.x) &&
+           axis(3, A(1, 0) * B(0, 2) + A(1, 1) * B(1, 2) + A(1, 2) * B(2, 2)) &&
+           axis(1, A(1, 0) * b.p.x + A(1, 1) * b.p.y + A(1, 2) * b.p.z + a.p.y) &&
+           axis(4, A(0, 0) * B(0, 1) + A(0, 1) * B(1, 1) + A(0, 2) * B(2, 1)) && bits_[cell];
+  }
+  bool Near(const double q[5]) const {
+    int64_t c;
+    return CellOf(q, &c) && bits_[c];
+  }
+
+ private:
+  bool CellOf(const double q[5], int64_t* c) const {
+    if (bits_.empty()) return false;
+    int64_t cell = 0;
+    for (int k = 0; k < 5; ++k) {
+      const double t = (q[k] - o_[k]) * inv_w_[k];
+      if (!(t >= 0 && t < nd_[k])) return false;
+      cell += static_cast<int64_t>(t) * stride_[k];  // t >= 0: truncation is floor
+    }
+    *c = cell;
+    return true;
+  }
+  double o_[5] = {}, inv_w_[5] = {}, nd_[5] = {};
+  int64_t n_[5] = {}, d_[5] = {}, stride_[5] = {};
+  std::vector<uint8_t> bits_, tmp_;
+};
+
+// Poses indexed as PoseIndex indexes samples (a dense 5-D grid over x, y,
+// forward x, forward y and up x, cells the match radii wide), in 24-byte
+// entries: either given poses or the predictions X_h[k] * X_HF(s) of a list
+// of (k, s), which the exact rule recomputes (the same double operations as
+// the caller's). AnyMatch is thread-safe after Build.
 class PredictionGrid {
  public:
-  void Build(const std::vector<Transform>& X_h, const TrunkSpace& trunk, const std::vector<uint32_t>& order,
-             int64_t s0, int64_t s1, double box_cm, double tol_rad, int threads);
-  // Indexes the given poses instead (not copied: they must outlive the grid).
-  void BuildFromPoses(const std::vector<Transform>& poses, double box_cm, double tol_rad, int threads);
+  // Indexes the predictions (not copied: the vectors must outlive the grid).
+  void Build(const std::vector<Transform>& X_h, const TrunkSpace& trunk, const std::vector<Prediction>& predictions,
+             double box_cm, double tol_rad, int threads);
+  // Indexes the given poses instead (not copied: they must outlive the grid),
+  // with cells cell_radii radii wide.
+  void BuildFromPoses(const std::vector<Transform>& poses, double box_cm, double tol_rad, int threads,
+                      double cell_radii);
   // Whether some indexed pose matches X under the exact rule.
   bool AnyMatch(const Transform& X, double box_cm, double tol_rad, double min_trace) const;
 
  private:
   struct Entry {
     float v[5];     // x, y (cm), forward x, forward y, up x
-    uint32_t item;  // (s - s0) * X_h.size() + k, or the position into poses
+    uint32_t item;  // the position into predictions or poses
   };
-  Transform Prediction(uint32_t item) const {
+  Transform Pose(uint32_t item) const {
     if (poses_) return (*poses_)[item];
-    return (*X_h_)[item % nk_] * trunk_->X_HF[(*order_)[s0_ + item / nk_]];
+    const Prediction& p = (*predictions_)[item];
+    return (*X_h_)[p.k] * trunk_->X_HF[p.s];
   }
-  void Index(int64_t n, double box_cm, double tol_rad, int threads);
+  void Index(int64_t n, double box_cm, double tol_rad, int threads, double cell_radii);
   const std::vector<Transform>* poses_ = nullptr;
   const std::vector<Transform>* X_h_ = nullptr;
   const TrunkSpace* trunk_ = nullptr;
-  const std::vector<uint32_t>* order_ = nullptr;
-  int64_t s0_ = 0;
-  uint32_t nk_ = 1;
+  const std::vector<Prediction>* predictions_ = nullptr;
   double min_[5] = {}, cell_[5] = {1, 1, 1, 1, 1};
   int64_t n_[5] = {1, 1, 1, 1, 1};
-  std::vector<Entry> entries_;        // grouped by cell
+  std::vector<Entry> raw_, entries_;  // raw_: scratch of Index, kept for the next batch
+  std::vector<uint32_t> cell_of_;     // scratch of Index
   std::vector<uint32_t> cell_start_;  // (cells + 1) CSR offsets into entries_
 };
 
 void PredictionGrid::Build(const std::vector<Transform>& X_h, const TrunkSpace& trunk,
-                           const std::vector<uint32_t>& order, int64_t s0, int64_t s1, double box_cm, double tol_rad,
-                           int threads) {
+                           const std::vector<Prediction>& predictions, double box_cm, double tol_rad, int threads) {
   poses_ = nullptr;
   X_h_ = &X_h;
   trunk_ = &trunk;
-  order_ = &order;
-  s0_ = s0;
-  nk_ = static_cast<uint32_t>(std::max<size_t>(1, X_h.size()));
-  Index(static_cast<int64_t>(X_h.size()) * (s1 - s0), box_cm, tol_rad, threads);
+  predictions_ = &predictions;
+  Index(static_cast<int64_t>(predictions.size()), box_cm, tol_rad, threads, kCellRadii);
 }
 
-void PredictionGrid::BuildFromPoses(const std::vector<Transform>& poses, double box_cm, double tol_rad, int threads) {
+void PredictionGrid::BuildFromPoses(const std::vector<Transform>& poses, double box_cm, double tol_rad, int threads,
+                                    double cell_radii) {
   poses_ = &poses;
-  Index(static_cast<int64_t>(poses.size()), box_cm, tol_rad, threads);
+  Index(static_cast<int64_t>(poses.size()), box_cm, tol_rad, threads, cell_radii);
 }
 
-void PredictionGrid::Index(int64_t n, double box_cm, double tol_rad, int threads) {
-  std::vector<Entry> raw(n);
+void PredictionGrid::Index(int64_t n, double box_cm, double tol_rad, int threads, double cell_radii) {
+  raw_.resize(n);
   const StageControl none;
   std::atomic<bool> stop{false};
   double lo[5], hi[5];
@@ -242,16 +386,16 @@ void PredictionGrid::Index(int64_t n, double box_cm, double tol_rad, int threads
     float l[5], h[5];
     for (int k = 0; k < 5; ++k) l[k] = std::numeric_limits<float>::max(), h[k] = -std::numeric_limits<float>::max();
     for (int64_t u = begin; u < end; ++u) {
-      const Transform X = Prediction(static_cast<uint32_t>(u));
+      const Transform X = Pose(static_cast<uint32_t>(u));
       double q[5], Rq[9];
       PoseIndex::QueryVector(X, q, Rq);
       for (int k = 0; k < 5; ++k) {
         const float v = static_cast<float>(q[k]);
-        raw[u].v[k] = v;
+        raw_[u].v[k] = v;
         l[k] = std::min(l[k], v);
         h[k] = std::max(h[k], v);
       }
-      raw[u].item = static_cast<uint32_t>(u);
+      raw_[u].item = static_cast<uint32_t>(u);
     }
     std::lock_guard lock(mu);
     for (int k = 0; k < 5; ++k) {
@@ -263,36 +407,25 @@ void PredictionGrid::Index(int64_t n, double box_cm, double tol_rad, int threads
   // grid has more cells than 2^20 (its offsets then stay in cache while the
   // entries are sorted into it; a query tests more entries instead).
   const double r = box_cm + 2e-3, a = tol_rad + 2e-5;
-  for (int k = 0; k < 5; ++k) cell_[k] = std::max(kCellRadii * (k < 2 ? r : a), 1e-9);
-  int64_t cells = 1;
-  for (int round = 0;; ++round) {
-    cells = 1;
-    for (int k = 0; k < 5; ++k) {
-      min_[k] = raw.empty() ? 0 : lo[k];
-      n_[k] = raw.empty() ? 1 : static_cast<int64_t>(std::floor((hi[k] - lo[k]) / cell_[k])) + 1;
-      cells *= n_[k];
-    }
-    if (cells <= (int64_t{1} << 20) || round > 40) break;
-    for (int k = 0; k < 5; ++k) cell_[k] *= 1.25;
-  }
-  std::vector<uint32_t> cell_of(n);
+  const int64_t cells = SizeGrid(lo, hi, raw_.empty(), r, a, int64_t{1} << 20, min_, cell_, n_, cell_radii);
+  cell_of_.resize(n);
   ParallelFor(threads, n, 4096, none, &stop, [&](int64_t begin, int64_t end) {
     for (int64_t u = begin; u < end; ++u) {
       int64_t c = 0;
       for (int k = 0; k < 5; ++k) {
         const int64_t i =
-            std::clamp<int64_t>(static_cast<int64_t>(std::floor((raw[u].v[k] - min_[k]) / cell_[k])), 0, n_[k] - 1);
+            std::clamp<int64_t>(static_cast<int64_t>(std::floor((raw_[u].v[k] - min_[k]) / cell_[k])), 0, n_[k] - 1);
         c = c * n_[k] + i;
       }
-      cell_of[u] = static_cast<uint32_t>(c);
+      cell_of_[u] = static_cast<uint32_t>(c);
     }
   });
   cell_start_.assign(cells + 1, 0);
-  for (int64_t u = 0; u < n; ++u) ++cell_start_[cell_of[u] + 1];
+  for (int64_t u = 0; u < n; ++u) ++cell_start_[cell_of_[u] + 1];
   std::partial_sum(cell_start_.begin(), cell_start_.end(), cell_start_.begin());
   entries_.resize(n);
   std::vector<uint32_t> fill(cell_start_.begin(), cell_start_.end() - 1);
-  for (int64_t u = 0; u < n; ++u) entries_[fill[cell_of[u]]++] = raw[u];
+  for (int64_t u = 0; u < n; ++u) entries_[fill[cell_of_[u]]++] = raw_[u];
 }
 
 bool PredictionGrid::AnyMatch(const Transform& X, double box_cm, double tol_rad, double min_trace) const {
@@ -312,17 +445,34 @@ bool PredictionGrid::AnyMatch(const Transform& X, double box_cm, double tol_rad,
     if (lo[k] > hi[k]) return false;
   }
   // qlo/qhi are rounded outwards enough: the float error of a component is far below the slack.
+  auto scan = [&](uint32_t begin, uint32_t end) {
+    for (uint32_t j = begin; j < end; ++j) {
+      const Entry& e = entries_[j];
+      bool in = true;
+      for (int k = 0; k < 5; ++k) in &= (e.v[k] >= qlo[k]) & (e.v[k] <= qhi[k]);
+      if (in && TrunkPosesMatch(Pose(e.item), X, box_cm, min_trace)) return true;
+    }
+    return false;
+  };
+  // The query's own cell first (in dense data a match is most likely
+  // there), then the others.
+  int64_t own[5];
+  for (int k = 0; k < 5; ++k) {
+    own[k] = std::clamp<int64_t>(static_cast<int64_t>(std::floor((q[k] - min_[k]) / cell_[k])), lo[k], hi[k]);
+  }
+  const int64_t own_cell = (((own[0] * n_[1] + own[1]) * n_[2] + own[2]) * n_[3] + own[3]) * n_[4] + own[4];
+  if (scan(cell_start_[own_cell], cell_start_[own_cell + 1])) return true;
   for (int64_t c0 = lo[0]; c0 <= hi[0]; ++c0)
     for (int64_t c1 = lo[1]; c1 <= hi[1]; ++c1)
       for (int64_t c2 = lo[2]; c2 <= hi[2]; ++c2)
         for (int64_t c3 = lo[3]; c3 <= hi[3]; ++c3) {
           const int64_t base = (((c0 * n_[1] + c1) * n_[2] + c2) * n_[3] + c3) * n_[4];
-          const uint32_t begin = cell_start_[base + lo[4]], end = cell_start_[base + hi[4] + 1];
-          for (uint32_t j = begin; j < end; ++j) {
-            const Entry& e = entries_[j];
-            bool in = true;
-            for (int k = 0; k < 5; ++k) in &= (e.v[k] >= qlo[k]) & (e.v[k] <= qhi[k]);
-            if (in && TrunkPosesMatch(Prediction(e.item), X, box_cm, min_trace)) return true;
+          if (base + own[4] == own_cell) {
+            if (scan(cell_start_[base + lo[4]], cell_start_[own_cell]) ||
+                scan(cell_start_[own_cell + 1], cell_start_[base + hi[4] + 1]))
+              return true;
+          } else if (scan(cell_start_[base + lo[4]], cell_start_[base + hi[4] + 1])) {
+            return true;
           }
         }
   return false;
@@ -409,12 +559,34 @@ absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace&
   if (threads <= 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   const double tol = match.tolerance_rad, box = match.box_cm, min_trace = match.MinTrace();
   const int64_t nh = hind_cs.ConstrainedCount(), nf = fore_cs.ConstrainedCount();
-  std::vector<uint32_t> all_f(nf);
-  std::iota(all_f.begin(), all_f.end(), 0u);
+  const int64_t nt = trunk.size();
   std::vector<Transform> X_f(nf);
   for (int64_t i = 0; i < nf; ++i) X_f[i] = BodyPose(fore, fore_cs, fore_cs.samples[i]);
   PredictionGrid fore_index;
-  fore_index.BuildFromPoses(X_f, box, tol, threads);
+  // Half-radius cells: queries meet 3 or 4 cells per axis but test several
+  // times fewer entries of this dense set (measured faster; the batches of
+  // predictions below keep whole-radius cells).
+  fore_index.BuildFromPoses(X_f, box, tol, threads, 0.5);
+  // Which predictions can match at all: a NearMap over the fore samples with
+  // the radii of the index (widened for the float entries), and a second one
+  // over the same box for the predictions of each fore batch.
+  double lo[5], hi[5];
+  for (int k = 0; k < 5; ++k) lo[k] = 1e300, hi[k] = -1e300;
+  for (const Transform& X : X_f) {
+    double q[5], Rq[9];
+    PoseIndex::QueryVector(X, q, Rq);
+    for (int k = 0; k < 5; ++k) lo[k] = std::min(lo[k], q[k]), hi[k] = std::max(hi[k], q[k]);
+  }
+  const double near_rad[5] = {box + 2e-3, box + 2e-3, tol + 2e-5, tol + 2e-5, tol + 2e-5};
+  NearMap near_fore, near_predicted;
+  near_fore.Init(lo, hi, near_rad, nf == 0);
+  near_predicted.Init(lo, hi, near_rad, nf == 0);
+  for (const Transform& X : X_f) {
+    double q[5], Rq[9];
+    PoseIndex::QueryVector(X, q, Rq);
+    near_fore.Mark(q);
+  }
+  near_fore.Dilate();
 
   std::atomic<bool> cancelled{false};
   std::atomic<int64_t> done{0};
@@ -424,8 +596,9 @@ absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace&
     if (control.on_progress) control.on_progress(std::min(1.0, static_cast<double>(d) / total_work));
   };
   // Hind: the first trunk sample (least bent first) whose prediction matches
-  // a fore sample keeps the hind sample.
-  std::vector<uint32_t> order(trunk.size());
+  // a fore sample keeps the hind sample; predictions not near any fore sample
+  // skip the index.
+  std::vector<uint32_t> order(nt);
   std::iota(order.begin(), order.end(), 0u);
   auto bend = [&](uint32_t s) {
     return std::fabs(trunk.ml_value[s / trunk.dv_samples]) + std::fabs(trunk.dv_value[s % trunk.dv_samples]);
@@ -435,16 +608,28 @@ absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace&
   // Per hind sample up to trunk.size() (40,401) queries: the flag is polled
   // per sample, not only per chunk.
   ParallelFor(threads, nh, 64, control, &cancelled, [&](int64_t begin, int64_t end) {
+    constexpr uint32_t kNone = ~uint32_t{0};
+    uint32_t last = kNone;
     for (int64_t i = begin; i < end; ++i) {
       if (control.IsCancelled()) {
         cancelled = true;
         return;
       }
       const Transform X_h = BodyPose(hind, hind_cs, hind_cs.samples[i]);
+      auto matches = [&](uint32_t s) {
+        return near_fore.NearProduct(X_h, trunk.X_HF[s]) &&
+               fore_index.AnyMatch(X_h * trunk.X_HF[s], box, tol, min_trace);
+      };
+      // Neighbouring samples tend to match through the same trunk sample:
+      // the last one that kept a sample of this chunk goes first.
+      if (last != kNone && matches(last)) {
+        keep_h[i] = 1;
+        continue;
+      }
       for (uint32_t s : order) {
-        const Transform X = X_h * trunk.X_HF[s];
-        if (fore_index.AnyMatch(X, box, tol, min_trace)) {
+        if (s != last && matches(s)) {
           keep_h[i] = 1;
+          last = s;
           break;
         }
       }
@@ -453,10 +638,11 @@ absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace&
   });
   if (cancelled || control.IsCancelled()) return absl::CancelledError("trunk constraint cancelled");
   // Fore: a fore sample is kept when some kept hind sample's prediction
-  // matches it (the rule is a symmetric distance). The predictions go in
-  // batches of trunk samples (least bent first), each batch indexed once; every
-  // fore sample not yet reached looks itself up there, stopping at its first
-  // match, so later batches see only the samples earlier ones missed.
+  // matches it (the rule is a symmetric distance). Only the predictions near
+  // some fore sample are indexed, in batches of whole kept hind samples; every
+  // fore sample not yet reached and near some prediction of the batch looks
+  // itself up there, stopping at its first match, so later batches see only
+  // the samples earlier ones missed.
   const double hind_seconds = seconds_since(t_start);
   const auto t_fore = std::chrono::steady_clock::now();
   std::vector<uint32_t> kept_h;
@@ -465,19 +651,40 @@ absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace&
   std::vector<Transform> X_h(kept_h.size());
   for (size_t k = 0; k < kept_h.size(); ++k) X_h[k] = BodyPose(hind, hind_cs, hind_cs.samples[kept_h[k]]);
   std::vector<uint8_t> keep_f(nf, 0);
-  std::vector<uint32_t> open(all_f);
+  std::vector<uint32_t> open(nf), still;
+  std::iota(open.begin(), open.end(), 0u);
+  std::vector<uint8_t> hit;
   const int64_t nk = static_cast<int64_t>(kept_h.size());
-  const int64_t per_batch =
-      nk == 0 ? trunk.size() : std::clamp<int64_t>(max_batch_predictions / nk, 1, std::max(1, trunk.size()));
+  // Entries are addressed by uint32.
+  const int64_t limit = std::min<int64_t>(max_batch_predictions, int64_t{1} << 31);
+  const int64_t block = std::clamp<int64_t>(limit / std::max<int64_t>(1, nt), 1, std::max<int64_t>(1, nk));
+  constexpr int64_t kChunk = 64;  // kept hind samples per task
+  std::vector<std::vector<Prediction>> part((block + kChunk - 1) / kChunk);
+  std::vector<Prediction> batch;
   PredictionGrid grid;
-  for (int64_t s0 = 0; s0 < trunk.size() && !open.empty() && nk > 0 && !cancelled; s0 += per_batch) {
-    const int64_t s1 = std::min<int64_t>(trunk.size(), s0 + per_batch);
-    grid.Build(X_h, trunk, order, s0, s1, box, tol, threads);
-    std::vector<uint8_t> hit(open.size(), 0);
+  auto flush = [&] {
+    if (batch.empty() || open.empty()) return;
+    grid.Build(X_h, trunk, batch, box, tol, threads);
+    // The map costs a pass over its cells: worth it only for large batches.
+    const bool filter = static_cast<int64_t>(batch.size()) * 8 >= near_predicted.cells();
+    if (filter) {
+      near_predicted.Clear();
+      for (const Prediction& p : batch) {
+        double q[5];
+        ProductKey(X_h[p.k], trunk.X_HF[p.s], q);
+        near_predicted.Mark(q);
+      }
+      near_predicted.Dilate();
+    }
+    hit.assign(open.size(), 0);
     ParallelFor(threads, static_cast<int64_t>(open.size()), 256, control, &cancelled, [&](int64_t begin, int64_t end) {
-      for (int64_t i = begin; i < end; ++i) hit[i] = grid.AnyMatch(X_f[open[i]], box, tol, min_trace);
+      for (int64_t i = begin; i < end; ++i) {
+        double q[5], Rq[9];
+        PoseIndex::QueryVector(X_f[open[i]], q, Rq);
+        hit[i] = (!filter || near_predicted.Near(q)) && grid.AnyMatch(X_f[open[i]], box, tol, min_trace);
+      }
     });
-    std::vector<uint32_t> still;
+    still.clear();
     for (size_t i = 0; i < open.size(); ++i) {
       if (hit[i]) {
         keep_f[open[i]] = 1;
@@ -487,7 +694,28 @@ absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace&
     }
     progress(static_cast<int64_t>(open.size() - still.size()));
     open.swap(still);
+    batch.clear();
+  };
+  for (int64_t k0 = 0; k0 < nk && !open.empty() && !cancelled; k0 += block) {
+    const int64_t k1 = std::min(nk, k0 + block);
+    ParallelFor(threads, k1 - k0, kChunk, control, &cancelled, [&](int64_t begin, int64_t end) {
+      std::vector<Prediction>& out = part[begin / kChunk];
+      out.clear();
+      for (int64_t k = k0 + begin; k < k0 + end; ++k) {
+        for (int64_t s = 0; s < nt; ++s) {
+          if (near_fore.NearProduct(X_h[k], trunk.X_HF[s]))
+            out.push_back({static_cast<uint32_t>(k), static_cast<uint32_t>(s)});
+        }
+      }
+    });
+    if (cancelled) break;
+    const int64_t chunks = (k1 - k0 + kChunk - 1) / kChunk;
+    size_t m = 0;
+    for (int64_t c = 0; c < chunks; ++c) m += part[c].size();
+    if (!batch.empty() && static_cast<int64_t>(batch.size() + m) > limit) flush();
+    for (int64_t c = 0; c < chunks; ++c) batch.insert(batch.end(), part[c].begin(), part[c].end());
   }
+  if (!cancelled) flush();
   if (!cancelled) progress(static_cast<int64_t>(open.size()));  // the fore samples no prediction reaches
   if (cancelled || control.IsCancelled()) return absl::CancelledError("trunk constraint cancelled");
   TrunkConstraintStats st;
