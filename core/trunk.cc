@@ -321,6 +321,69 @@ class NearMap {
   std::vector<uint8_t> bits_, tmp_;
 };
 
+// The trunk samples in blocks of up to kBlockSide x kBlockSide neighbours of
+// the (mediolateral, dorsoventral) grid, blocks ordered by their centre's
+// bend (least bent first) and members within a block likewise. For any hind
+// pose X_h and member s of block b, the query vector of X_h * X_HF(s) is
+// within reach_cm (x, y) and reach_axis (the axis components) of that of
+// X_h * X_HF(center[b]): R_h is a rotation, so it moves x and y by at most
+// |p_s - p_c| and each axis component by at most |R_s e - R_c e|.
+struct TrunkBlocks {
+  static constexpr int kBlockSide = 3;
+  std::vector<uint32_t> center;       // (blocks) trunk sample
+  std::vector<uint32_t> start;        // (blocks + 1) CSR offsets into members
+  std::vector<uint32_t> members;      // trunk samples
+  double reach_cm = 0, reach_axis = 0;
+
+  explicit TrunkBlocks(const TrunkSpace& trunk) {
+    auto bend = [&](uint32_t s) {
+      return std::fabs(trunk.ml_value[s / trunk.dv_samples]) + std::fabs(trunk.dv_value[s % trunk.dv_samples]);
+    };
+    auto by_bend = [&](uint32_t a, uint32_t b) { return bend(a) < bend(b) || (bend(a) == bend(b) && a < b); };
+    const int nb_ml = (trunk.ml_samples + kBlockSide - 1) / kBlockSide;
+    const int nb_dv = (trunk.dv_samples + kBlockSide - 1) / kBlockSide;
+    std::vector<std::vector<uint32_t>> blocks;
+    for (int bi = 0; bi < nb_ml; ++bi) {
+      for (int bj = 0; bj < nb_dv; ++bj) {
+        std::vector<uint32_t> m;
+        for (int i = bi * kBlockSide; i < std::min(trunk.ml_samples, (bi + 1) * kBlockSide); ++i)
+          for (int j = bj * kBlockSide; j < std::min(trunk.dv_samples, (bj + 1) * kBlockSide); ++j)
+            m.push_back(static_cast<uint32_t>(i * trunk.dv_samples + j));
+        std::sort(m.begin(), m.end(), by_bend);
+        const int ci = std::min(trunk.ml_samples - 1, bi * kBlockSide + kBlockSide / 2);
+        const int cj = std::min(trunk.dv_samples - 1, bj * kBlockSide + kBlockSide / 2);
+        const uint32_t c = static_cast<uint32_t>(ci * trunk.dv_samples + cj);
+        const Transform& C = trunk.X_HF[c];
+        for (uint32_t s : m) {
+          const Transform& S = trunk.X_HF[s];
+          reach_cm = std::max(reach_cm, Norm(S.p - C.p));
+          const Vec3 dz{S.R(0, 2) - C.R(0, 2), S.R(1, 2) - C.R(1, 2), S.R(2, 2) - C.R(2, 2)};
+          const Vec3 dy{S.R(0, 1) - C.R(0, 1), S.R(1, 1) - C.R(1, 1), S.R(2, 1) - C.R(2, 1)};
+          reach_axis = std::max({reach_axis, Norm(dz), Norm(dy)});
+        }
+        blocks.push_back(std::move(m));
+        center.push_back(c);
+      }
+    }
+    // Round-off of the bounds and of R_h's orthonormality.
+    reach_cm = reach_cm * (1 + 1e-9) + 1e-9;
+    reach_axis = reach_axis * (1 + 1e-9) + 1e-9;
+    std::vector<uint32_t> block_order(blocks.size());
+    std::iota(block_order.begin(), block_order.end(), 0u);
+    std::stable_sort(block_order.begin(), block_order.end(),
+                     [&](uint32_t a, uint32_t b) { return by_bend(center[a], center[b]); });
+    std::vector<uint32_t> sorted_center;
+    start.push_back(0);
+    for (uint32_t b : block_order) {
+      sorted_center.push_back(center[b]);
+      members.insert(members.end(), blocks[b].begin(), blocks[b].end());
+      start.push_back(static_cast<uint32_t>(members.size()));
+    }
+    center.swap(sorted_center);
+  }
+  size_t size() const { return center.size(); }
+};
+
 // Poses indexed as PoseIndex indexes samples (a dense 5-D grid over x, y,
 // forward x, forward y and up x, cells the match radii wide), in 24-byte
 // entries: either given poses or the predictions X_h[k] * X_HF(s) of a list
@@ -587,6 +650,20 @@ absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace&
     near_fore.Mark(q);
   }
   near_fore.Dilate();
+  // The same for whole blocks of trunk samples: radii widened by the blocks'
+  // reach, queried with the block centre's prediction.
+  const TrunkBlocks blocks(trunk);
+  const double block_rad[5] = {near_rad[0] + blocks.reach_cm, near_rad[1] + blocks.reach_cm,
+                               near_rad[2] + blocks.reach_axis, near_rad[3] + blocks.reach_axis,
+                               near_rad[4] + blocks.reach_axis};
+  NearMap near_block;
+  near_block.Init(lo, hi, block_rad, nf == 0);
+  for (const Transform& X : X_f) {
+    double q[5], Rq[9];
+    PoseIndex::QueryVector(X, q, Rq);
+    near_block.Mark(q);
+  }
+  near_block.Dilate();
 
   std::atomic<bool> cancelled{false};
   std::atomic<int64_t> done{0};
@@ -595,15 +672,9 @@ absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace&
     const int64_t d = done.fetch_add(n) + n;
     if (control.on_progress) control.on_progress(std::min(1.0, static_cast<double>(d) / total_work));
   };
-  // Hind: the first trunk sample (least bent first) whose prediction matches
-  // a fore sample keeps the hind sample; predictions not near any fore sample
-  // skip the index.
-  std::vector<uint32_t> order(nt);
-  std::iota(order.begin(), order.end(), 0u);
-  auto bend = [&](uint32_t s) {
-    return std::fabs(trunk.ml_value[s / trunk.dv_samples]) + std::fabs(trunk.dv_value[s % trunk.dv_samples]);
-  };
-  std::stable_sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) { return bend(a) < bend(b); });
+  // Hind: the first trunk sample (blocks least bent first) whose prediction
+  // matches a fore sample keeps the hind sample; blocks and predictions not
+  // near any fore sample skip the index.
   std::vector<uint8_t> keep_h(nh, 0);
   // Per hind sample up to trunk.size() (40,401) queries: the flag is polled
   // per sample, not only per chunk.
@@ -626,11 +697,15 @@ absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace&
         keep_h[i] = 1;
         continue;
       }
-      for (uint32_t s : order) {
-        if (s != last && matches(s)) {
-          keep_h[i] = 1;
-          last = s;
-          break;
+      for (size_t b = 0; b < blocks.size() && !keep_h[i]; ++b) {
+        if (!near_block.NearProduct(X_h, trunk.X_HF[blocks.center[b]])) continue;
+        for (uint32_t m = blocks.start[b]; m < blocks.start[b + 1]; ++m) {
+          const uint32_t s = blocks.members[m];
+          if (s != last && matches(s)) {
+            keep_h[i] = 1;
+            last = s;
+            break;
+          }
         }
       }
     }
@@ -702,9 +777,13 @@ absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace&
       std::vector<Prediction>& out = part[begin / kChunk];
       out.clear();
       for (int64_t k = k0 + begin; k < k0 + end; ++k) {
-        for (int64_t s = 0; s < nt; ++s) {
-          if (near_fore.NearProduct(X_h[k], trunk.X_HF[s]))
-            out.push_back({static_cast<uint32_t>(k), static_cast<uint32_t>(s)});
+        for (size_t b = 0; b < blocks.size(); ++b) {
+          if (!near_block.NearProduct(X_h[k], trunk.X_HF[blocks.center[b]])) continue;
+          for (uint32_t m = blocks.start[b]; m < blocks.start[b + 1]; ++m) {
+            const uint32_t s = blocks.members[m];
+            if (near_fore.NearProduct(X_h[k], trunk.X_HF[s]))
+              out.push_back({static_cast<uint32_t>(k), s});
+          }
         }
       }
     });

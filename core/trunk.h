@@ -161,8 +161,9 @@ struct TrunkConstraintStats {
   double hind_seconds = 0, fore_seconds = 0;  // wall-clock time of the two phases (for benchmarks)
 };
 
-// Predictions (kept hind samples x trunk samples) indexed at once by the fore
-// phase of ApplyTrunkConstraint: a batch of 4 M takes about 200 MB while built.
+// Predictions (kept hind sample, trunk sample) indexed at once by the fore
+// phase of ApplyTrunkConstraint (only those near some fore sample count): a
+// batch of 4 M takes about 200 MB while built.
 inline constexpr int64_t kTrunkPredictionBatch = int64_t{1} << 22;
 
 // Keeps the hind samples h for which some trunk sample s and fore sample f
@@ -172,11 +173,18 @@ inline constexpr int64_t kTrunkPredictionBatch = int64_t{1} << 22;
 // Fails with FAILED_PRECONDITION naming quad.trunk_tolerance_deg when either
 // space, or its back data, becomes empty; CANCELLED on cancel.
 //
-// The fore phase indexes the kept hind samples' predictions in batches of
-// whole trunk samples, at most kTrunkPredictionBatch predictions a batch (or
-// one trunk sample when that is more) and looks each fore sample not yet
-// reached up in every batch in turn; the result does not depend on the batch
-// size.
+// Both phases first test a prediction, and a whole 3 x 3 block of trunk
+// samples, against dense bitmaps of the cells near the fore samples (exact
+// necessary conditions, so nothing that matches is skipped) and only then
+// query a grid of poses with the exact rule. The hind phase stops at a hind
+// sample's first match. The fore phase indexes, of the kept hind samples'
+// predictions, those near some fore sample, in batches of whole kept hind
+// samples, at most kTrunkPredictionBatch predictions a batch (or one hind
+// sample's when that is more), and looks each fore sample not yet reached up
+// in every batch in turn; the result depends neither on the batch size nor on
+// the thread count. Memory: about 150 bytes per fore sample (pose and
+// index), 96 per kept hind sample, 60 per indexed prediction and three
+// bitmaps of at most 8 MB each (twice that once dilated).
 absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace& hind_cs, const LimbSpace& fore,
                                   const ConstrainedSpace& fore_cs, const TrunkSpace& trunk, const TrunkMatch& match,
                                   int threads, const StageControl& control, ConstrainedSpace* hind_out,

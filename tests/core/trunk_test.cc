@@ -650,13 +650,16 @@ class TrunkConstraintTest : public ::testing::Test {
     EXPECT_EQ(h1.grid.box_cm, hcs.grid.box_cm);
     EXPECT_EQ(f1.timing.stride_cm, fcs.timing.stride_cm);
     EXPECT_EQ(h1.explored_count, hcs.explored_count);
-    // Same result on two threads.
-    s = ApplyTrunkConstraint(q_->hind, hcs, q_->fore, fcs, trunk, m, 2, {}, &h2, &f2, &st2, batch);
-    EXPECT_TRUE(s.ok()) << s;
-    ExpectSameSpace(h1, h2);
-    ExpectSameSpace(f1, f2);
-    EXPECT_EQ(st2.hind_after, st1.hind_after);
-    EXPECT_EQ(st2.fore_after, st1.fore_after);
+    // Same result on two and three threads.
+    for (int threads : {2, 3}) {
+      SCOPED_TRACE(::testing::Message() << threads << " threads");
+      s = ApplyTrunkConstraint(q_->hind, hcs, q_->fore, fcs, trunk, m, threads, {}, &h2, &f2, &st2, batch);
+      EXPECT_TRUE(s.ok()) << s;
+      ExpectSameSpace(h1, h2);
+      ExpectSameSpace(f1, f2);
+      EXPECT_EQ(st2.hind_after, st1.hind_after);
+      EXPECT_EQ(st2.fore_after, st1.fore_after);
+    }
     return want_h;
   }
 };
@@ -702,6 +705,25 @@ TEST_F(TrunkConstraintTest, AnyPredictionBatchMatchesTheBruteForcePairing) {
   EXPECT_EQ(ApplyTrunkConstraint(q_->hind, q_->hind_cs, q_->fore, q_->fore_cs, trunk, m, 1, {}, &h, &f, nullptr, 0)
                 .code(),
             absl::StatusCode::kInvalidArgument);
+}
+
+// Trunk grids whose sides are not multiples of the constraint's 3 x 3 blocks
+// of trunk samples (partial blocks at the edges, a single row or column), with
+// batches from one kept hind sample's predictions to all at once.
+TEST_F(TrunkConstraintTest, UnevenTrunkGridsMatchTheBruteForcePairing) {
+  ASSERT_TRUE(q_->ok);
+  const TrunkMatch m{2 * kDegToRad, 1.5};
+  const int64_t nh = static_cast<int64_t>(q_->hind_cs.samples.size());
+  for (const TrunkSamplingParams& p : {TrunkSamplingParams{1, 11}, TrunkSamplingParams{11, 1},
+                                       TrunkSamplingParams{4, 8}, TrunkSamplingParams{13, 5}}) {
+    TrunkSpace trunk;
+    ASSERT_TRUE(RunExploreTrunkStage(q_->model, q_->hind, q_->fore, p, &trunk).ok());
+    for (int64_t batch : {int64_t{1}, 3 * nh, kTrunkPredictionBatch}) {
+      SCOPED_TRACE(::testing::Message() << "trunk " << p.mediolateral_samples << " x " << p.dorsoventral_samples
+                                        << ", batch bound " << batch);
+      CheckAgainstBruteForce(q_->hind_cs, q_->fore_cs, trunk, m, batch);
+    }
+  }
 }
 
 TEST_F(TrunkConstraintTest, CancellationReturnsCancelled) {
