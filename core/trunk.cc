@@ -217,7 +217,7 @@ inline void ProductKey(const Transform& a, const Transform& b, double q[5]) {
 class NearMap {
  public:
   static constexpr int kNearSplit = 2;
-  static constexpr int64_t kMaxNearCells = int64_t{1} << 23;
+  static constexpr int64_t kMaxNearCells = int64_t{1} << 21;
 
   // An empty box (empty) marks nothing: Near is always false.
   void Init(const double lo[5], const double hi[5], const double rad[5], bool empty) {

@@ -184,7 +184,7 @@ inline constexpr int64_t kTrunkPredictionBatch = int64_t{1} << 22;
 // in every batch in turn; the result depends neither on the batch size nor on
 // the thread count. Memory: about 150 bytes per fore sample (pose and
 // index), 96 per kept hind sample, 60 per indexed prediction and three
-// bitmaps of at most 8 MB each (twice that once dilated).
+// bitmaps of at most 2 MB each (twice that once dilated).
 absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace& hind_cs, const LimbSpace& fore,
                                   const ConstrainedSpace& fore_cs, const TrunkSpace& trunk, const TrunkMatch& match,
                                   int threads, const StageControl& control, ConstrainedSpace* hind_out,
