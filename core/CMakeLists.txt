@@ -11,6 +11,7 @@ add_library(gaga_core
   organize.cc
   ga.cc
   exact.cc
+  exact_quad.cc
   animate.cc
   pipeline.cc
   export.cc
