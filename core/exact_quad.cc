@@ -1,6 +1,8 @@
 #include "core/exact_quad.h"
 
 #include <algorithm>
+#include <chrono>
+#include <string>
 #include <numeric>
 #include <utility>
 #include <vector>
@@ -254,11 +256,13 @@ absl::StatusOr<QuadOptimum> SolveQuadExact(const QuadProblem& problem, const Lim
   std::vector<HindStream::Item> batch;
   double next_bound = 0;  // the hind PairError of the first pair not visited (inf: none left)
   bool limited = false;
+  // Batches grow from 16 hind pairs: the answer is often among the first few.
+  int batch_size = std::min(16, exact.batch);
   while (true) {
     if (control.IsCancelled()) return absl::CancelledError("find quad path: cancelled");
     batch.clear();
     HindStream::Item it;
-    while (static_cast<int>(batch.size()) < exact.batch && search.MayImprove(stream.Floor()) && stream.Next(&it)) {
+    while (static_cast<int>(batch.size()) < batch_size && search.MayImprove(stream.Floor()) && stream.Next(&it)) {
       batch.push_back(it);
     }
     if (batch.empty()) {
@@ -266,6 +270,7 @@ absl::StatusOr<QuadOptimum> SolveQuadExact(const QuadProblem& problem, const Lim
       break;
     }
     search.PrepareLists(batch);
+    batch_size = std::min(exact.batch, 2 * batch_size);
     if (control.IsCancelled()) return absl::CancelledError("find quad path: cancelled");
     size_t done = 0;
     for (; done < batch.size(); ++done) {
@@ -299,6 +304,114 @@ absl::StatusOr<QuadOptimum> SolveQuadExact(const QuadProblem& problem, const Lim
   }
   out.bound_fitness = out.fitness;
   if (!out.complete) out.bound_fitness = std::max(out.fitness, 1.0 / (1.0 + search.Bound(next_bound)));
+  return out;
+}
+
+QuadProblemParams QuadProblemParamsFor(const LimbSpace& hind, const ConstrainedSpace& hind_cs, const LimbSpace& fore,
+                                       const ConstrainedSpace& fore_cs, const QuadSpec& spec, int threads,
+                                       const StageControl& control) {
+  QuadProblemParams p;
+  p.weights = spec.find_path.weights;
+  p.hind_target_height_cm = spec.find_path.target_height_cm.value_or(hind.hip_height_cm);
+  p.fore_target_height_cm = spec.fore_target_height_cm.value_or(fore.hip_height_cm);
+  p.ipsilateral_phase = spec.ipsilateral_phase;
+  p.pose_grid = spec.pose_grid;
+  p.match = ResolveTrunkMatch(spec, hind_cs, fore_cs);
+  p.threads = threads;
+  p.cancelled = control.cancelled;
+  return p;
+}
+
+namespace {
+
+// SolveQuadExact on a fresh problem of the spec, starting from (and storing
+// back) the cached lists; the problem's list counts for the result.
+struct SpecSolve {
+  QuadOptimum opt;
+  int bits = 0;
+  size_t memoised_lists = 0, reused_lists = 0;
+  double seconds = 0;
+  ErrorTerms hind_terms, fore_terms;  // of the best candidate (when found)
+};
+absl::StatusOr<SpecSolve> SolveForSpec(const LimbSpace& hind, const ConstrainedSpace& hind_cs, const LimbSpace& fore,
+                                       const ConstrainedSpace& fore_cs, const TrunkSpace& trunk, const QuadSpec& spec,
+                                       int threads, const StageControl& control, QuadListCache* list_cache,
+                                       const std::string& list_key, int64_t max_hind_pairs) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const QuadProblemParams p = QuadProblemParamsFor(hind, hind_cs, fore, fore_cs, spec, threads, control);
+  absl::StatusOr<QuadProblem> problem = QuadProblem::Build(hind, hind_cs, fore, fore_cs, trunk, p);
+  if (!problem.ok()) return problem.status();
+  if (list_cache) {
+    // A snapshot of another shape (a key collision) is simply not used.
+    if (auto lists = list_cache->Get(list_key)) (void)problem->ImportLists(*lists);
+  }
+  QuadExactParams ep;
+  ep.max_hind_pairs = max_hind_pairs;
+  absl::StatusOr<QuadOptimum> opt = SolveQuadExact(*problem, hind, hind_cs, fore, fore_cs, p, ep, control);
+  if (!opt.ok()) return opt.status();
+  SpecSolve out;
+  out.opt = *std::move(opt);
+  out.bits = problem->bits();
+  if (out.opt.found) {
+    out.hind_terms = problem->HindTerms(out.opt.best.hind);
+    out.fore_terms = problem->ForeTerms(out.opt.best.fore);
+  }
+  out.reused_lists = problem->ImportedLists();
+  out.memoised_lists = problem->MemoisedLists() - out.reused_lists;
+  if (list_cache && out.memoised_lists > 0) list_cache->Put(list_key, problem->ExportLists());
+  out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return out;
+}
+
+OptimumReport ReportOf(const SpecSolve& s) {
+  OptimumReport r;
+  r.computed = s.opt.bound_fitness > 0;
+  r.bound = !s.opt.complete;
+  r.fitness = s.opt.bound_fitness;
+  r.seconds = s.seconds;
+  r.pairs = s.opt.hind_pairs;
+  r.pairs_scored = s.opt.hind_pairs_visited;
+  return r;
+}
+
+}  // namespace
+
+absl::StatusOr<OptimumReport> QuadOptimumReport(const LimbSpace& hind, const ConstrainedSpace& hind_cs,
+                                                const LimbSpace& fore, const ConstrainedSpace& fore_cs,
+                                                const TrunkSpace& trunk, const QuadSpec& spec, int threads,
+                                                const StageControl& control, QuadListCache* list_cache,
+                                                const std::string& list_key, int64_t max_hind_pairs) {
+  absl::StatusOr<SpecSolve> s =
+      SolveForSpec(hind, hind_cs, fore, fore_cs, trunk, spec, threads, control, list_cache, list_key, max_hind_pairs);
+  if (!s.ok()) return s.status();
+  return ReportOf(*s);
+}
+
+absl::StatusOr<QuadPathResult> RunExactQuadPathStage(const LimbSpace& hind, const ConstrainedSpace& hind_cs,
+                                                     const LimbSpace& fore, const ConstrainedSpace& fore_cs,
+                                                     const TrunkSpace& trunk, const QuadSpec& spec, int threads,
+                                                     const StageControl& control, QuadListCache* list_cache,
+                                                     const std::string& list_key, OptimumReport* optimum) {
+  absl::StatusOr<SpecSolve> s =
+      SolveForSpec(hind, hind_cs, fore, fore_cs, trunk, spec, threads, control, list_cache, list_key, 0);
+  if (!s.ok()) return s.status();
+  if (!s->opt.found) {
+    return absl::FailedPreconditionError(
+        "find quad path: no candidate satisfies the trunk constraint at the ipsilateral phase; raise "
+        "quad.trunk_tolerance_deg or change quad.ipsilateral_phase");
+  }
+  QuadPathResult out;
+  out.ga.best = s->opt.candidate;
+  out.ga.best_fitness = s->opt.fitness;
+  out.ga.evaluations = out.ga.fitness_computed = s->opt.fore_pairs_scored;
+  out.ga.stop = SearchStop::kExact;
+  out.best = s->opt.best;
+  out.bits = s->bits;
+  out.memoised_lists = s->memoised_lists;
+  out.reused_lists = s->reused_lists;
+  out.hind_terms = s->hind_terms;
+  out.fore_terms = s->fore_terms;
+  if (optimum) *optimum = ReportOf(*s);
   return out;
 }
 

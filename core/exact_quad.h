@@ -16,8 +16,8 @@
 //     pairs skipped once their body errors alone cannot beat the best so far;
 //   - the search stops at the first hind pair whose error plus the fore floor
 //     cannot beat the best so far: every later one cannot either.
-// The lists of a batch of hind pairs are computed together through
-// QuadProblem::Prepare, on the problem's threads (the result does not depend
+// The lists of a batch of hind pairs (16 at first, doubling) are computed
+// together through QuadProblem::Prepare, on the problem's threads (the result does not depend
 // on them). A candidate's fitness is computed as QuadProblem::Fitness does
 // (the hind and fore ErrorTerms totals), so `fitness` is the largest Fitness
 // over every candidate, bit for bit; the bounds (the BipedProblem sums) are
@@ -42,6 +42,7 @@
 #include "absl/status/statusor.h"
 #include "core/explore.h"
 #include "core/organize.h"
+#include "core/pipeline.h"
 #include "core/quad.h"
 
 namespace gaga {
@@ -49,7 +50,8 @@ namespace gaga {
 struct QuadExactParams {
   // Stop after this many hind pairs (0: no limit, the search is exact).
   int64_t max_hind_pairs = 0;
-  // Hind pairs whose fore lists are computed together (Prepare), at least 1.
+  // The most hind pairs whose fore lists are computed together (Prepare), at
+  // least 1; batches start at 16 (or this) and double up to it.
   int batch = 512;
 };
 
@@ -82,6 +84,46 @@ absl::StatusOr<QuadOptimum> SolveQuadExact(const QuadProblem& problem, const Lim
                                            const ConstrainedSpace& hind_cs, const LimbSpace& fore,
                                            const ConstrainedSpace& fore_cs, const QuadProblemParams& params,
                                            const QuadExactParams& exact = {}, const StageControl& control = {});
+
+// ---- As pipeline stages (core/pipeline.h), on a spec's trunk-constrained
+// spaces. With `list_cache`, the search starts from the fore lists stored under
+// `list_key` (RunFindQuadPathStage's key: a GA run of the same job stores its
+// lists there) and stores its own back; the result is the same without it.
+
+// The hind pairs a GA run's reported optimum may visit (a few seconds of
+// fore lists at most) before it reports the proven bound reached instead.
+inline constexpr int64_t kQuadOptimumMaxHindPairs = 20000;
+
+// Find Quad Path's problem parameters for a spec, as RunFindQuadPathStage
+// sets them.
+QuadProblemParams QuadProblemParamsFor(const LimbSpace& hind, const ConstrainedSpace& hind_cs, const LimbSpace& fore,
+                                       const ConstrainedSpace& fore_cs, const QuadSpec& spec, int threads,
+                                       const StageControl& control);
+
+// The optimum a quadrupedal GA run is measured against: SolveQuadExact with
+// at most max_hind_pairs (0: no limit); `fitness` is the exact optimum
+// (bound false) when the search completes, else the proven upper bound it
+// reached (bound true, at most QuadFitnessBound's). computed is false only
+// when no candidate has a fitness above 0. pairs: hind pairs in the space;
+// pairs_scored: hind pairs visited.
+absl::StatusOr<OptimumReport> QuadOptimumReport(const LimbSpace& hind, const ConstrainedSpace& hind_cs,
+                                                const LimbSpace& fore, const ConstrainedSpace& fore_cs,
+                                                const TrunkSpace& trunk, const QuadSpec& spec, int threads,
+                                                const StageControl& control, QuadListCache* list_cache = nullptr,
+                                                const std::string& list_key = "",
+                                                int64_t max_hind_pairs = kQuadOptimumMaxHindPairs);
+
+// Find Quad Path with the exact optimizer (ga.optimizer "exact"; no limit):
+// ga holds the optimum (best, best_fitness; stop = kExact, evaluations = the
+// fore pairs scored, no iterations or trace) and `optimum` (when not null)
+// its report (the same fitness, bound false). FAILED_PRECONDITION, as
+// FindQuadPath, when no candidate satisfies the trunk constraint.
+absl::StatusOr<QuadPathResult> RunExactQuadPathStage(const LimbSpace& hind, const ConstrainedSpace& hind_cs,
+                                                     const LimbSpace& fore, const ConstrainedSpace& fore_cs,
+                                                     const TrunkSpace& trunk, const QuadSpec& spec, int threads,
+                                                     const StageControl& control, QuadListCache* list_cache = nullptr,
+                                                     const std::string& list_key = "",
+                                                     OptimumReport* optimum = nullptr);
 
 }  // namespace gaga
 

@@ -262,5 +262,56 @@ TEST(SolveQuadExact, RefusesAProblemOfOtherSpacesAndHonoursCancel) {
   EXPECT_EQ(r.status().code(), absl::StatusCode::kCancelled);
 }
 
+// ---- As stages: ga.optimizer "exact" and the optimum a GA run reports
+
+TEST(RunExactQuadPathStage, IsTheOptimumAndTheGaReportsItsGapToIt) {
+  const Fixture& f = FixtureAt(10, 1, 0.3);
+  QuadSpec spec = f.q.spec;
+  spec.ipsilateral_phase = 0.3;
+  spec.pose_grid = 0;
+  spec.find_path.weights = {1, 1, 1, 0.1, 0.1, 20};
+  const QuadProblemParams pp = QuadProblemParamsFor(f.q.hind, f.hind_cs, f.q.fore, f.fore_cs, spec, 1, {});
+  EXPECT_EQ(pp.match.box_cm, f.match.box_cm);
+  EXPECT_EQ(pp.match.tolerance_rad, f.match.tolerance_rad);
+  absl::StatusOr<QuadProblem> problem = QuadProblem::Build(f.q.hind, f.hind_cs, f.q.fore, f.fore_cs, f.trunk, pp);
+  ASSERT_TRUE(problem.ok());
+  const Brute brute = BruteForce(*problem, HindBits(f, pp), f.q.fore, f.fore_cs);
+
+  QuadListCache lists;
+  OptimumReport report;
+  absl::StatusOr<QuadPathResult> exact = RunExactQuadPathStage(f.q.hind, f.hind_cs, f.q.fore, f.fore_cs, f.trunk, spec,
+                                                               2, {}, &lists, "key", &report);
+  ASSERT_TRUE(exact.ok()) << exact.status();
+  EXPECT_EQ(exact->ga.best_fitness, brute.fitness);
+  EXPECT_EQ(exact->ga.stop, SearchStop::kExact);
+  EXPECT_EQ(problem->Fitness(exact->ga.best), brute.fitness);
+  EXPECT_EQ(exact->bits, problem->bits());
+  EXPECT_GT(exact->memoised_lists, 0u);
+  EXPECT_NEAR(1.0 / (1.0 + exact->hind_terms.Total() + exact->fore_terms.Total()), brute.fitness, 0.0);
+  EXPECT_TRUE(report.computed);
+  EXPECT_FALSE(report.bound);
+  EXPECT_EQ(report.fitness, brute.fitness);
+  EXPECT_GT(report.seconds, 0.0);
+
+  // A GA run's report: the exact optimum, from the cached lists (the same
+  // fitness), or at a hind-pair limit of 1 a proven bound above it.
+  absl::StatusOr<OptimumReport> again =
+      QuadOptimumReport(f.q.hind, f.hind_cs, f.q.fore, f.fore_cs, f.trunk, spec, 1, {}, &lists, "key");
+  ASSERT_TRUE(again.ok()) << again.status();
+  EXPECT_FALSE(again->bound);
+  EXPECT_EQ(again->fitness, brute.fitness);
+  EXPECT_GT(again->pairs_scored, 1);
+  absl::StatusOr<OptimumReport> limited =
+      QuadOptimumReport(f.q.hind, f.hind_cs, f.q.fore, f.fore_cs, f.trunk, spec, 1, {}, nullptr, "", 1);
+  ASSERT_TRUE(limited.ok());
+  EXPECT_TRUE(limited->computed);
+  EXPECT_TRUE(limited->bound);
+  EXPECT_GT(limited->fitness, brute.fitness);
+  EXPECT_EQ(limited->pairs_scored, 1);
+  absl::StatusOr<OptimumReport> bipedal = QuadFitnessBound(f.q.hind, f.hind_cs, f.q.fore, f.fore_cs, spec);
+  ASSERT_TRUE(bipedal.ok());
+  EXPECT_LE(limited->fitness, bipedal->fitness);
+}
+
 }  // namespace
 }  // namespace gaga
