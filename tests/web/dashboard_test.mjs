@@ -571,6 +571,63 @@ describe('dashboard', { concurrency: false }, () => {
     assert.match(await page.textContent('#study-error'), /study table: no swept field/);
   });
 
+  journey('shows the optimum the GA is measured against, its gap to it and the optimum\'s time in the gait summary', [], async () => {
+    await waitJob(smallJobId, ['SUCCEEDED']);
+    const g = (await api('GET', `/v1/jobs/${smallJobId}/result`)).gait;
+    assert.ok(g.optimum_fitness > 0 && !g.optimum_is_bound && g.optimum_seconds > 0, JSON.stringify(g).slice(0, 400));
+    await go(`#/jobs/${smallJobId}`);
+    await page.waitForSelector('#gait-optimum');
+    const optimum = await page.textContent('#gait-optimum');
+    const shown = Number(optimum.match(/^[\d.e+-]+/)[0]);
+    assert.ok(Math.abs(shown - g.optimum_fitness) <= 0.01 * g.optimum_fitness, `${optimum} is not the optimum ${g.optimum_fitness}`);
+    assert.match(optimum, /fitness: the best over every candidate/);
+    assert.match(await page.textContent('#gait-optimum-seconds'), /found in [\d.e+-]+ s$/);
+    const gap = await page.textContent('#gait-gap');
+    if (g.optimality_gap === 0) {
+      assert.match(gap, /the gait is the optimum/);
+    } else {
+      const pct = Number(gap.match(/= ([\d.]+) % below the optimum$/)?.[1]);
+      assert.ok(Math.abs(pct - 100 * g.optimality_gap_relative) < 0.006, `${gap} against ${g.optimality_gap_relative}`);
+    }
+    assert.equal(await page.textContent('#gait-search'), `GA, all ${Number(g.iterations_run).toLocaleString('en-US')} iterations`);
+    await page.locator('#gait-summary').scrollIntoViewIfNeeded();
+    await shot('gait-optimum');
+  });
+
+  journey('a study table with the optimum: its fitness spread, optimum and gap per point, with units', [], async () => {
+    const fixture = path.join(here, 'fixtures', 'study_optimum.json');
+    const table = JSON.parse(fs.readFileSync(fixture, 'utf8'));
+    await go('#/study');
+    await page.setInputFiles('#study-file', fixture);
+    await page.waitForSelector('#study-optimum tbody tr');
+    assert.deepEqual(await page.$$eval('#study-optimum thead th', (t) => t.map((x) => x.textContent)),
+      ['quad.ipsilateral_phase', 'n', 'best fitness', 'optimum fitness', 'gap (fitness)', 'gap (% of the optimum)']);
+    assert.equal(await page.locator('#study-optimum tbody tr').count(), table.rows.length);
+    // Each cell is M +- SD [min, max] of its metric (the relative gap in per cent).
+    const numbers = (t) => (t.match(/-?[\d.]+(e[+-]?\d+)?/g) || []).map(Number);
+    for (const [i, row] of table.rows.entries()) {
+      for (const [metric, scale] of [['fitness', 1], ['optimality_gap', 1], ['optimality_gap_relative', 100]]) {
+        const cell = await page.textContent(`#study-optimum tbody tr:nth-child(${i + 1}) td[data-metric="${metric}"]`);
+        const m = row.metrics[metric];
+        const want = [m.mean, m.sd, m.min, m.max].map((x) => scale * x);
+        const got = numbers(cell);
+        assert.equal(got.length, 4, `${metric}: ${cell}`);
+        got.forEach((x, k) => assert.ok(Math.abs(x - want[k]) <= 0.006 * Math.abs(want[k]) + 1e-12, `${metric} row ${i}: ${cell} against ${want}`));
+        if (scale === 100) assert.match(cell, /^[\d.]+ % \u00b1 [\d.]+ % \[[\d.]+ %, [\d.]+ %\]$/);
+      }
+    }
+    // The panels name the optimum metrics in words.
+    const titles = await page.$$eval('#study-panels .panel h3', (t) => t.map((x) => x.textContent));
+    assert.deepEqual(titles, ['fitness', 'optimum fitness (exact, or a proven bound)', 'optimality gap (fitness below the optimum)',
+      'relative optimality gap (fraction of the optimum)']);
+    await page.locator('#study-optimum').scrollIntoViewIfNeeded();
+    await shot('study-optimum');
+    // A table without the optimum metrics has no such table.
+    await page.setInputFiles('#study-file', path.join(here, 'fixtures', 'study_table.json'));
+    await page.waitForFunction(() => document.querySelectorAll('#study-panels .panel').length === 3);
+    assert.equal(await page.locator('#study-optimum').count(), 0);
+  });
+
   journey('shows the field message from the server for invalid input', [refused(400)], async () => {
     await go('#/submit');
     await page.selectOption('#f-model', 'tyrannosaurus');
@@ -659,8 +716,8 @@ describe('dashboard', { concurrency: false }, () => {
           filled.push(`${s.key}.${f.name}`);
         }
       }
-      // The exact optimum is for bipedal jobs only: the quad form does not offer it.
-      assert.equal((await offered('#f-ga-optimizer')).includes('exact'), kind !== 'quad', `${kind}: ga.optimizer offers ${await offered('#f-ga-optimizer')}`);
+      // The exact optimum is offered for every kind (quadrupeds: core/exact_quad.h).
+      assert.ok((await offered('#f-ga-optimizer')).includes('exact'), `${kind}: ga.optimizer offers ${await offered('#f-ga-optimizer')}`);
       if (kind === 'study') {
         await page.fill('#f-sweep-values', '0.5, 0.9');
         await page.fill('#f-repeats', '1');
@@ -878,6 +935,11 @@ describe('dashboard', { concurrency: false }, () => {
     await go(`#/jobs/${id}`);
     await page.waitForSelector('#gait-summary');
     assert.match(await page.textContent('#gait-summary'), /Combined fitness[\s\S]*hind[\s\S]*fore error[\s\S]*Fore gait fitness/);
+    // The combined fitness against the quadrupedal optimum (exact, or a proven bound beyond the search's limit).
+    const g = result.gait;
+    assert.ok(g.optimum_fitness >= g.fitness && g.optimum_fitness > 0, JSON.stringify(g).slice(0, 400));
+    assert.match(await page.textContent('#gait-summary'), g.optimum_is_bound ? /Optimum \(upper bound\)[\s\S]*below the bound/
+      : /Optimum[\s\S]*best over every candidate[\s\S]*Optimality gap/);
     await page.click('#tab-plots');
     await page.waitForSelector('#combined-fitness');
     // The combined fitness explained from the two totals: 1 / (1 + e_hind + e_fore).

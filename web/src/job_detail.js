@@ -11,6 +11,7 @@
 import { ApiError, get, jobsApi, send } from './api.js';
 import { FINISHED, clear, h, isStudy, jobKind, num, pageParam, seconds, stateBadge, time } from './dom.js';
 import { progressCell, updateProgress } from './jobs.js';
+import { optimumRows } from './optimum.js';
 
 const TABS = [
   ['summary', 'Summary'],
@@ -298,6 +299,7 @@ export async function renderJob(id, initialTab) {
         fore ? [h('dt', {}, 'Fore gait fitness'), h('dd', {}, num(fore.fitness, 5))] : null,
         h('dt', {}, 'Candidate bits'), h('dd', {}, String(g.candidate_bits || '')),
         h('dt', {}, 'Best at iteration'), h('dd', {}, String(g.best_iteration || 0)),
+        optimumRows(g),
         h('dt', {}, 'Max stance slip'), h('dd', {}, `${num(g.max_stance_slip_cm)} cm`),
         h('dt', {}, 'Mid-swing IK shortfall'), h('dd', {}, `${num(g.mid_swing_ik_error_cm)} cm`))));
     }

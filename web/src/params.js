@@ -28,7 +28,7 @@ export const BIPED_SECTIONS = [
     { name: 'seed', label: 'Random seed', def: '1', range: 'integer >= 0', type: 'int' },
     { name: 'target_height_cm', label: 'Target root height H', unit: 'cm', def: 'the hip height', range: '(0, 100000]', type: 'number' },
     { name: 'best_selection', label: 'Best selection (hill climbing)', def: 'off', type: 'bool' },
-    { name: 'optimizer', label: 'Search', def: 'ga', type: 'select', options: ['ga', 'exact'], bipedOnly: ['exact'] },
+    { name: 'optimizer', label: 'Search', def: 'ga', type: 'select', options: ['ga', 'exact'] },
     { name: 'stop_after_stale_iterations', label: 'Patience (stop after stale iterations)', unit: 'iterations', def: '0', range: '[0, 10000000]', type: 'int' },
     { name: 'report_optimum', label: 'Report the optimum and the GA\'s gap', def: 'on', type: 'bool' },
   ] },

@@ -13,6 +13,7 @@
 // "point"; "m"/"M" for "mean" and "SD" for "sd"; and a columnar form
 // {"columns": ["ga.x", "n", "fitness_mean", "fitness_sd", ...], "rows": [[...], ...]}.
 import { download, h, s } from './dom.js';
+import { optimumTable } from './optimum.js';
 import { chart, extent } from './svg_chart.js';
 
 const SERIES = ['#c0392b', '#2e6fd8', '#27ae60', '#8e44ad', '#d35400', '#16a2b8', '#7f8c8d'];
@@ -52,6 +53,8 @@ export function normaliseStudy(input) {
       for (const [name, v] of Object.entries(r.metrics || {})) {
         if (v === null || typeof v !== 'object') fail(`metric "${name}" must be an object with mean and sd`);
         metrics[name] = { mean: Number(v.mean ?? v.m ?? v.M), sd: Number(v.sd ?? v.SD ?? 0) };
+        // The spread, when the table has it (the server's MetricStats).
+        for (const k of ['min', 'max', 'p05', 'p95']) if (v[k] !== undefined) metrics[name][k] = Number(v[k]);
       }
       rows.push({ point, n: r.n ?? r.count, metrics });
     }
@@ -115,6 +118,9 @@ export function metricLabel(metric, units = {}) {
   else if ((q = m.match(/^excursion\.(.+?)_(deg|cm)$/))) text = `${q[1]} excursion`;
   else if ((q = m.match(/^trunk\.(\w+)$/)) && TRUNK[q[1]]) text = TRUNK[q[1]];
   else if (m === 'quad.ipsilateral_phase') text = 'ipsilateral phase (stride fraction)';
+  else if (m === 'optimum_fitness') return `${pair}optimum fitness (exact, or a proven bound)`;
+  else if (m === 'optimality_gap') return `${pair}optimality gap (fitness below the optimum)`;
+  else if (m === 'optimality_gap_relative') return `${pair}relative optimality gap (fraction of the optimum)`;
   else if ((q = m.match(/^refine\.(\w+)$/))) text = `refinement: ${q[1].replace(/_/g, ' ')}`;
   else return withUnit(metric);
   return withUnit(`${pair}${text}`);
@@ -159,6 +165,8 @@ export function renderStudy(container, table, fileStem = 'study') {
       h('span', {}, h('span', { class: 'swatch', style: `background:${SERIES[i % SERIES.length]}` }), g))), panels);
   }
   if (table.rows.some((r) => r.childIds && r.childIds.length)) container.insertBefore(childrenTable(table), panels);
+  const optimum = optimumTable(table);
+  if (optimum) container.insertBefore(optimum, panels);
   const out = [];
   for (const metric of table.metrics) {
     const pts = table.rows.filter((r) => r.metrics[metric] && Number.isFinite(r.metrics[metric].mean));
