@@ -6,6 +6,7 @@
 #include <thread>
 
 #include "absl/strings/str_cat.h"
+#include "core/exact_quad.h"
 #include "core/export.h"
 #include "core/gltf.h"
 #include "core/opensim.h"
@@ -85,6 +86,7 @@ void FillOptimum(const OptimumReport& opt, v1::GaitResult* g) {
   g->set_optimality_gap(opt.Gap(g->fitness()));
   g->set_optimality_gap_relative(opt.RelativeGap(g->fitness()));
   g->set_optimum_is_bound(opt.bound);
+  g->set_optimum_seconds(opt.seconds);
 }
 
 // One system's gait: the GA run (convergence, evaluations), its error terms
@@ -510,14 +512,18 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
   const std::string list_key = StageKey(CanonicalQuadListInputs(
       q.trunk_constraint_key, spec, spec.find_path.target_height_cm.value_or(hind.hip_height_cm),
       spec.fore_target_height_cm.value_or(fore.hip_height_cm)));
-  absl::StatusOr<QuadPathResult> path =
-      RunFindQuadPathStage(hind, pruned.hind, fore, pruned.fore, *q.trunk, spec, run.threads,
-                           run.Control("find_path"), options.quad_lists, list_key);
-  if (!path.ok()) return path.status();
   OptimumReport bound;
-  if (spec.find_path.report_optimum) {
-    absl::StatusOr<OptimumReport> b =
-        QuadFitnessBound(hind, pruned.hind, fore, pruned.fore, spec, run.Control("find_path"));
+  const bool exact = spec.find_path.optimizer == Optimizer::kExact;
+  absl::StatusOr<QuadPathResult> path =
+      exact ? RunExactQuadPathStage(hind, pruned.hind, fore, pruned.fore, *q.trunk, spec, run.threads,
+                                    run.Control("find_path"), options.quad_lists, list_key, &bound)
+            : RunFindQuadPathStage(hind, pruned.hind, fore, pruned.fore, *q.trunk, spec, run.threads,
+                                   run.Control("find_path"), options.quad_lists, list_key);
+  if (!path.ok()) return path.status();
+  if (!exact && spec.find_path.report_optimum) {
+    absl::StatusOr<OptimumReport> b = QuadOptimumReport(hind, pruned.hind, fore, pruned.fore, *q.trunk, spec,
+                                                        run.threads, run.Control("find_path"), options.quad_lists,
+                                                        list_key);
     if (!b.ok()) return b.status();
     bound = *b;
   }

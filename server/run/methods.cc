@@ -97,8 +97,12 @@ std::string Ga(const v1::JobSpec& spec, const std::string& seeds) {
   if (g.has_target_height_cm()) absl::StrAppend(&s, " with a target root height of ", N(g.target_height_cm()), " cm");
   absl::StrAppend(&s, "; ", seeds, ".");
   if (g.optimizer() == "exact") {
-    absl::StrAppend(&s, " Instead of running the genetic algorithm, the key poses were the exact optimum over every "
-                        "candidate pair, found by branch and bound.");
+    absl::StrAppend(&s, spec.has_quad()
+                            ? " Instead of running the genetic algorithm, the key poses were the exact optimum over "
+                              "every candidate (hind pairs in ascending error, bounded below by the fore pair's "
+                              "bipedal optimum; branch and bound)."
+                            : " Instead of running the genetic algorithm, the key poses were the exact optimum over "
+                              "every candidate pair, found by branch and bound.");
     return s;
   }
   if (g.stop_after_stale_iterations() > 0) {
@@ -107,8 +111,9 @@ std::string Ga(const v1::JobSpec& spec, const std::string& seeds) {
   }
   if (!g.has_report_optimum() || g.report_optimum()) {
     absl::StrAppend(&s, spec.has_quad()
-                            ? " The gait's fitness was compared with an upper bound on every candidate's fitness (the "
-                              "hind and fore pairs' exact optima combined), reported as the optimality gap."
+                            ? " The gait's fitness was compared with the exact optimum over every candidate (by "
+                              "branch and bound over the hind pairs; where that search reached its limit of hind "
+                              "pairs, with the proven upper bound it had reached), reported as the optimality gap."
                             : " The gait's fitness was compared with the exact optimum over every candidate pair "
                               "(by branch and bound), reported as the optimality gap.");
   }

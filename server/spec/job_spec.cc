@@ -214,10 +214,6 @@ void ResolveQuad(const v1::JobSpec& spec, ResolvedJob* job, std::vector<v1::Fiel
   ResolveOrganize(q.hind(), "quad.hind", &qs.hind_organize, v);
   ResolveOrganize(q.fore(), "quad.fore", &qs.fore_organize, v);
   qs.find_path = job->biped.find_path;
-  if (qs.find_path.optimizer == Optimizer::kExact) {
-    v->push_back(Violation("ga.optimizer", "\"exact\" is for bipedal jobs; a quadrupedal job's result reports its gap "
-                                           "to a proven bound (gait.optimum_fitness)"));
-  }
   qs.animate = job->biped.animate;
   if (q.has_ipsilateral_phase()) {
     if (!(q.ipsilateral_phase() >= 0 && q.ipsilateral_phase() < 1)) {

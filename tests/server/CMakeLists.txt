@@ -14,6 +14,7 @@ gaga_server_test(spec model_registry_test)
 gaga_server_test(run single_flight_test)
 gaga_server_test(run job_runner_test)
 gaga_server_test(run memory_cache_test)
+gaga_server_test(run optimum_result_test)
 
 add_executable(service_test api/service_test.cc)
 target_link_libraries(service_test PRIVATE gaga_api GTest::gtest_main gaga_warnings)

@@ -37,14 +37,16 @@ TEST(JobSpec, OptimizerPatienceAndReportOptimum) {
   EXPECT_EQ(job->biped.find_path.optimizer, Optimizer::kExact);
   EXPECT_FALSE(job->biped.find_path.report_optimum);
   EXPECT_EQ(job->biped.find_path.ga.stop_after_stale_iterations, 200);
-  // Errors name the field: an unknown optimizer, a huge patience, "exact" for a quadruped.
+  // Errors name the field: an unknown optimizer, a huge patience.
   const absl::Status bad = ResolveJobSpec(*ParseJobSpecJson(R"({"model": "dog", "ga": {"optimizer": "annealing",
       "stop_after_stale_iterations": 20000000}})"), false).status();
   EXPECT_EQ(bad.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(Fields(bad), (std::vector<std::string>{"ga.optimizer", "ga.stop_after_stale_iterations"}));
-  const absl::Status quad =
-      ResolveJobSpec(*ParseJobSpecJson(R"({"model": "dog", "quad": {}, "ga": {"optimizer": "exact"}})"), false).status();
-  EXPECT_EQ(Fields(quad), std::vector<std::string>{"ga.optimizer"});
+  // "exact" for a quadruped too (core/exact_quad.h).
+  absl::StatusOr<ResolvedJob> quad =
+      ResolveJobSpec(*ParseJobSpecJson(R"({"model": "dog", "quad": {}, "ga": {"optimizer": "exact"}})"), false);
+  ASSERT_TRUE(quad.ok()) << quad.status();
+  EXPECT_EQ(quad->quad.find_path.optimizer, Optimizer::kExact);
 }
 
 TEST(JobSpec, MalformedJsonIsInvalidArgument) {
