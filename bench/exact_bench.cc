@@ -5,17 +5,80 @@
 // exits 1 (the GA may only fall short).
 //
 // Usage: exact_bench [model [hind|fore]] (default: tyrannosaurus hind).
+//
+// exact_bench quad model [max_hind_pairs]: the quadrupedal job at the
+// defaults (2 threads): the exact optimum of Find Quad Path (core/exact_quad.h,
+// on a fresh problem, so its fore lists are its own cost) against one GA run
+// (a fresh problem too) and the proven bound of the two bipedal optima
+// (QuadFitnessBound). Exits 1 if the GA beats a complete exact search or the
+// exact search beats the bound.
 #include <algorithm>
 #include <bit>
 #include <cstdio>
+#include <cstdlib>
 #include <string>
 
 #include "bench/bench_util.h"
+#include "bench/quad_spaces.h"
 #include "core/exact.h"
+#include "core/exact_quad.h"
 #include "core/pipeline.h"
 
+namespace {
+
+using namespace gaga;
+
+int QuadBench(const std::string& name, int64_t max_hind_pairs) {
+  const int threads = 2;
+  absl::StatusOr<Model> model = bench::LoadQuadrupedOrExit(name);
+  QuadSpec spec;
+  bench::QuadSpaces q;
+  const double t_spaces0 = bench::Now();
+  bench::CheckOrExit(bench::BuildQuadSpaces(*model, spec, threads, &q));
+  const double t_spaces = bench::Now() - t_spaces0;
+  const QuadProblemParams params = bench::QuadParamsFor(q, spec, threads);
+  absl::StatusOr<QuadProblem> problem = QuadProblem::Build(q.hind, q.hind_tc, q.fore, q.fore_tc, q.trunk, params);
+  bench::CheckOrExit(problem.status());
+  QuadExactParams ep;
+  ep.max_hind_pairs = max_hind_pairs;
+  const double t0 = bench::Now();
+  absl::StatusOr<QuadOptimum> opt = SolveQuadExact(*problem, q.hind, q.hind_tc, q.fore, q.fore_tc, params, ep);
+  const double t_exact = bench::Now() - t0;
+  bench::CheckOrExit(opt.status());
+  const double t1 = bench::Now();
+  absl::StatusOr<QuadPathResult> ga = RunFindQuadPathStage(q.hind, q.hind_tc, q.fore, q.fore_tc, q.trunk, spec, threads, {});
+  const double t_ga = bench::Now() - t1;
+  bench::CheckOrExit(ga.status());
+  absl::StatusOr<OptimumReport> bound = QuadFitnessBound(q.hind, q.hind_tc, q.fore, q.fore_tc, spec);
+  bench::CheckOrExit(bound.status());
+  std::printf("Exact Find Quad Path: %s, default spec (%d-bit candidates, %lld hind pairs), %d threads; spaces %.1f s\n",
+              name.c_str(), problem->bits(), static_cast<long long>(opt->hind_pairs), threads, t_spaces);
+  std::printf("  exact:      %.3f s, %s; %lld hind pairs visited (%.3g%%), %lld fore pairs scored, %zu fore lists; "
+              "best %.9g (hind error %.6g + fore %.6g, fore floor %.6g), bound %.9g\n",
+              t_exact, opt->complete ? "complete (the optimum)" : "stopped at the limit (a bound)",
+              static_cast<long long>(opt->hind_pairs_visited),
+              100.0 * static_cast<double>(opt->hind_pairs_visited) / static_cast<double>(std::max<int64_t>(1, opt->hind_pairs)),
+              static_cast<long long>(opt->fore_pairs_scored), opt->lists, opt->fitness, opt->hind_error, opt->fore_error,
+              opt->fore_floor, opt->bound_fitness);
+  std::printf("  one GA run: %.3f s, %zu fore lists; best %.9g (gap to the exact %s %.3g%%)\n", t_ga, ga->memoised_lists,
+              ga->ga.best_fitness, opt->complete ? "optimum" : "bound",
+              100 * (opt->bound_fitness - ga->ga.best_fitness) / opt->bound_fitness);
+  std::printf("  bipedal bound (QuadFitnessBound): %.9g, %.3f s; exact / GA time %.2fx\n", bound->fitness, bound->seconds,
+              t_exact / t_ga);
+  if ((opt->complete && ga->ga.best_fitness > opt->fitness) || opt->bound_fitness > bound->fitness ||
+      (opt->found && opt->fitness > opt->bound_fitness)) {
+    std::fprintf(stderr, "exact_bench: the exact quad optimum disagrees with the GA or the bound\n");
+    return 1;
+  }
+  return 0;
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
-  using namespace gaga;
+  if (argc > 2 && std::string(argv[1]) == "quad") {
+    return QuadBench(argv[2], argc > 3 ? std::atoll(argv[3]) : 0);
+  }
   const std::string name = argc > 1 ? argv[1] : "tyrannosaurus";
   const LimbKind kind = argc > 2 && std::string(argv[2]) == "fore" ? LimbKind::kFore : LimbKind::kHind;
   absl::StatusOr<Model> model = LoadModel(name);

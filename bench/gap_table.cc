@@ -6,7 +6,9 @@
 // Usage: gap_table [seeds (default 10)] [model ...] (default: dog, reptile,
 // apatosaurus, triceratops, tyrannosaurus). Prints one row per limb pair.
 // gap_table quad [seeds] [model ...]: the quadrupedal job instead (default
-// spec, 2 threads), against its proven bound (QuadFitnessBound).
+// spec, 2 threads), against the exact optimum of Find Quad Path
+// (core/exact_quad.h) or, when that search would visit more than
+// GAP_TABLE_MAX_HIND_PAIRS hind pairs (default 2,000,000), its proven bound.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -15,71 +17,103 @@
 #include <vector>
 
 #include "bench/bench_util.h"
+#include "bench/quad_spaces.h"
 #include "core/exact.h"
+#include "core/exact_quad.h"
 #include "core/pipeline.h"
 
 namespace {
 
 using namespace gaga;
 
-int QuadTable(int seeds, std::vector<std::string> models) {
+// M, SD (n - 1), min and max of a sample.
+struct Spread {
+  double m = 0, sd = 0, min = 0, max = 0;
+};
+Spread SpreadOf(const std::vector<double>& x) {
+  Spread s;
+  if (x.empty()) return s;
+  for (double v : x) s.m += v;
+  s.m /= static_cast<double>(x.size());
+  for (double v : x) s.sd += (v - s.m) * (v - s.m);
+  s.sd = x.size() > 1 ? std::sqrt(s.sd / static_cast<double>(x.size() - 1)) : 0;
+  s.min = *std::min_element(x.begin(), x.end());
+  s.max = *std::max_element(x.begin(), x.end());
+  return s;
+}
+
+// The quadrupedal job per model: the GA's best over the seeds against the
+// exact optimum (core/exact_quad.h) when its search completes within
+// max_hind_pairs, else against the best proven bound (the exact search's, at
+// most QuadFitnessBound's).
+int QuadTable(int seeds, std::vector<std::string> models, int64_t max_hind_pairs) {
   if (models.empty()) models = {"dog", "reptile", "apatosaurus", "triceratops"};
   const int threads = 2;
-  std::printf("Quadrupedal GA gap to the proven bound, default job spec, %d seeds, %d threads\n", seeds, threads);
-  std::printf("%-14s %12s %9s %12s %12s %10s %10s %8s\n", "model", "hind+fore", "bound_s", "bound", "ga_mean", "gap_M",
-              "gap_min", "ga_s");
+  std::printf("Quadrupedal GA gap to the exact optimum (or the proven bound), default job spec, %d seeds (1..%d), "
+              "%d threads\n",
+              seeds, seeds, threads);
+  std::printf("%-12s %10s %10s %10s %10s | %10s %10s %8s %9s %7s | %10s %7s %8s %8s %8s\n", "model", "ga_M", "ga_SD",
+              "ga_min", "ga_max", "biped_bnd", "optimum", "kind", "visited", "opt_s", "gap_M", "gap_SD", "gap_min",
+              "gap_max", "ga_s");
   for (const std::string& name : models) {
-    absl::StatusOr<Model> model = LoadModel(name);
-    if (!model.ok() || !model->IsQuadruped()) continue;
+    absl::StatusOr<Model> model = bench::LoadQuadrupedOrExit(name);
     QuadSpec spec;
-    LimbSpace hind, fore;
-    ConstrainedSpace hind_cs, fore_cs, hind_tc, fore_tc;
-    TrunkSpace trunk;
-    bench::CheckOrExit(RunExploreStage(model->hind, spec.sampling, threads, {}, &hind));
-    bench::CheckOrExit(RunExploreStage(*model->fore, spec.sampling, threads, {}, &fore));
-    absl::Status st = RunOrganizeStage(model->hind, hind, spec.hind_organize, threads, {}, &hind_cs);
-    absl::StatusOr<OrganizeParams> hp = ResolveOrganizeParams(model->hind, spec.sampling, spec.hind_organize);
-    if (st.ok()) st = hp.status();
-    if (st.ok()) st = RunOrganizeStage(*model->fore, fore, ResolveForeOrganizeSpec(spec, *hp), threads, {}, &fore_cs);
-    if (st.ok()) st = RunExploreTrunkStage(*model, hind, fore, spec.trunk_sampling, &trunk);
-    if (st.ok()) {
-      st = ApplyTrunkConstraint(hind, hind_cs, fore, fore_cs, trunk, ResolveTrunkMatch(spec, hind_cs, fore_cs), threads,
-                                {}, &hind_tc, &fore_tc, nullptr);
-    }
-    if (!st.ok()) {
-      std::printf("%-14s no gait at the defaults: %s\n", name.c_str(), std::string(st.message()).c_str());
+    bench::QuadSpaces q;
+    if (absl::Status st = bench::BuildQuadSpaces(*model, spec, threads, &q); !st.ok()) {
+      std::printf("%-12s no gait at the defaults: %s\n", name.c_str(), std::string(st.message()).c_str());
       continue;
     }
-    const double t0 = bench::Now();
-    absl::StatusOr<OptimumReport> bound = QuadFitnessBound(hind, hind_tc, fore, fore_tc, spec);
-    const double t_bound = bench::Now() - t0;
+    absl::StatusOr<OptimumReport> bound = QuadFitnessBound(q.hind, q.hind_tc, q.fore, q.fore_tc, spec);
     bench::CheckOrExit(bound.status());
+    // The GA runs share their fore lists (as a study's repeats do); the exact
+    // search then starts from them too (its time is measured on a fresh
+    // problem by exact_bench quad).
     QuadListCache lists;
-    double sum_fit = 0, sum_gap = 0, min_gap = 1, t_ga = 0;
+    std::vector<double> best, t_ga;
     for (int s = 1; s <= seeds; ++s) {
       QuadSpec run = spec;
       run.find_path.ga.seed = static_cast<uint64_t>(s);
       const double t1 = bench::Now();
-      absl::StatusOr<QuadPathResult> r = RunFindQuadPathStage(hind, hind_tc, fore, fore_tc, trunk, run, threads, {},
-                                                              &lists, "gap");
-      t_ga += bench::Now() - t1;
+      absl::StatusOr<QuadPathResult> r =
+          RunFindQuadPathStage(q.hind, q.hind_tc, q.fore, q.fore_tc, q.trunk, run, threads, {}, &lists, "gap");
+      t_ga.push_back(bench::Now() - t1);
       bench::CheckOrExit(r.status());
-      if (r->ga.best_fitness > bound->fitness) {
-        std::fprintf(stderr, "%s seed %d: the GA beat the bound\n", name.c_str(), s);
+      best.push_back(r->ga.best_fitness);
+    }
+    const QuadProblemParams params = bench::QuadParamsFor(q, spec, threads);
+    absl::StatusOr<QuadProblem> problem = QuadProblem::Build(q.hind, q.hind_tc, q.fore, q.fore_tc, q.trunk, params);
+    bench::CheckOrExit(problem.status());
+    if (auto l = lists.Get("gap")) bench::CheckOrExit(problem->ImportLists(*l));
+    QuadExactParams ep;
+    ep.max_hind_pairs = max_hind_pairs;
+    const double t0 = bench::Now();
+    absl::StatusOr<QuadOptimum> opt = SolveQuadExact(*problem, q.hind, q.hind_tc, q.fore, q.fore_tc, params, ep);
+    const double t_opt = bench::Now() - t0;
+    bench::CheckOrExit(opt.status());
+    const double ref = opt->bound_fitness;  // the optimum when complete
+    std::vector<double> gaps;
+    for (size_t i = 0; i < best.size(); ++i) {
+      if (best[i] > ref || ref > bound->fitness) {
+        std::fprintf(stderr, "%s seed %zu: the GA (%.17g) beat the optimum or bound (%.17g), or that the bipedal bound\n",
+                     name.c_str(), i + 1, best[i], ref);
         return 1;
       }
-      const double gap = bound->RelativeGap(r->ga.best_fitness);
-      sum_fit += r->ga.best_fitness;
-      sum_gap += gap;
-      min_gap = std::min(min_gap, gap);
+      gaps.push_back((ref - best[i]) / ref);
     }
-    std::printf("%-14s %12lld %9.3f %12.6g %12.6g %9.2f%% %9.2f%% %8.2f\n", name.c_str(),
-                static_cast<long long>(bound->pairs), t_bound, bound->fitness, sum_fit / seeds, 100 * sum_gap / seeds,
-                100 * min_gap, t_ga / seeds);
+    const Spread b = SpreadOf(best), g = SpreadOf(gaps), t = SpreadOf(t_ga);
+    std::printf("%-12s %10.6g %10.3g %10.6g %10.6g | %10.6g %10.6g %8s %9lld %7.2f | %9.2f%% %6.2f%% %7.2f%% %7.2f%% "
+                "%8.2f\n",
+                name.c_str(), b.m, b.sd, b.min, b.max, bound->fitness, ref, opt->complete ? "exact" : "bound",
+                static_cast<long long>(opt->hind_pairs_visited), t_opt, 100 * g.m, 100 * g.sd, 100 * g.min,
+                100 * g.max, t.m);
     std::fflush(stdout);
   }
-  std::printf("gap: (bound - GA best) / bound; the bound ignores the trunk, so a gap measures the GA and the trunk "
-              "constraint together\n");
+  std::printf("ga_*: the GA's best fitness over the seeds (M, SD, min, max); biped_bnd: the two bipedal optima's "
+              "bound (QuadFitnessBound, ignores the trunk); optimum: the exact optimum (kind exact) or, when the "
+              "search stopped at %lld hind pairs, the best proven bound (kind bound); visited: hind pairs it visited; "
+              "opt_s: its seconds on the GA runs' lists; gap: (optimum - GA best) / optimum; ga_s: mean seconds "
+              "of one GA run (shared lists)\n",
+              static_cast<long long>(max_hind_pairs));
   return 0;
 }
 
@@ -89,7 +123,8 @@ int main(int argc, char** argv) {
   if (argc > 1 && std::string(argv[1]) == "quad") {
     std::vector<std::string> models;
     for (int i = 3; i < argc; ++i) models.push_back(argv[i]);
-    return QuadTable(argc > 2 ? std::atoi(argv[2]) : 10, models);
+    const char* limit = std::getenv("GAP_TABLE_MAX_HIND_PAIRS");
+    return QuadTable(argc > 2 ? std::atoi(argv[2]) : 10, models, limit ? std::atoll(limit) : 2000000);
   }
   const int seeds = argc > 1 ? std::atoi(argv[1]) : 10;
   std::vector<std::string> models;
@@ -98,8 +133,9 @@ int main(int argc, char** argv) {
   const int threads = 2;
   std::printf("GA gap to the exact optimum, default job spec, %d seeds (1..%d), population 1000 x 10,000 iterations\n",
               seeds, seeds);
-  std::printf("%-14s %-5s %5s %12s %10s %9s %12s %12s %10s %10s %10s %7s %8s %8s\n", "model", "limb", "bits", "pairs",
-              "scored", "exact_s", "optimum", "ga_mean", "gap_M", "gap_SD", "gap_max", "at_opt", "ga_s", "ga/exact");
+  std::printf("%-13s %-4s %4s %11s %9s %8s %10s | %10s %9s %10s %10s | %8s %7s %8s %8s %6s %7s %7s\n", "model",
+              "limb", "bits", "pairs", "scored", "exact_s", "optimum", "ga_M", "ga_SD", "ga_min", "ga_max", "gap_M",
+              "gap_SD", "gap_min", "gap_max", "at_opt", "ga_s", "ga/ex");
   for (const std::string& name : models) {
     absl::StatusOr<Model> model = LoadModel(name);
     if (!model.ok()) {
@@ -125,8 +161,8 @@ int main(int argc, char** argv) {
       absl::StatusOr<BipedOptimum> opt = SolveBipedExact(*problem);
       const double t_exact = bench::Now() - t0;
       bench::CheckOrExit(opt.status());
-      std::vector<double> gaps;
-      double sum_fit = 0, t_ga = 0;
+      std::vector<double> gaps, best;
+      double t_ga = 0;
       int at_opt = 0;
       for (int s = 1; s <= seeds; ++s) {
         GaParams g = spec.find_path.ga;
@@ -141,23 +177,21 @@ int main(int argc, char** argv) {
           return 1;
         }
         gaps.push_back((opt->fitness - r->best_fitness) / opt->fitness);
-        sum_fit += r->best_fitness;
+        best.push_back(r->best_fitness);
         at_opt += r->best_fitness == opt->fitness;
       }
-      double m = 0, sd = 0;
-      for (double x : gaps) m += x;
-      m /= static_cast<double>(gaps.size());
-      for (double x : gaps) sd += (x - m) * (x - m);
-      sd = gaps.size() > 1 ? std::sqrt(sd / static_cast<double>(gaps.size() - 1)) : 0;
-      std::printf("%-14s %-5s %5d %12lld %10lld %9.4f %12.6g %12.6g %9.2f%% %9.2f%% %9.2f%% %4d/%-2d %8.3f %8.0f\n",
+      const Spread b = SpreadOf(best), g = SpreadOf(gaps);
+      std::printf("%-13s %-4s %4d %11lld %9lld %8.4f %10.6g | %10.6g %9.3g %10.6g %10.6g | %7.2f%% %6.2f%% %7.2f%% "
+                  "%7.2f%% %3d/%-2d %7.3f %7.0f\n",
                   name.c_str(), std::string(LimbKindName(kind)).c_str(), problem->bits(),
                   static_cast<long long>(opt->pairs), static_cast<long long>(opt->pairs_scored), t_exact, opt->fitness,
-                  sum_fit / seeds, 100 * m, 100 * sd, 100 * *std::max_element(gaps.begin(), gaps.end()), at_opt,
-                  seeds, t_ga / seeds, t_ga / seeds / t_exact);
+                  b.m, b.sd, b.min, b.max, 100 * g.m, 100 * g.sd, 100 * g.min, 100 * g.max, at_opt, seeds,
+                  t_ga / seeds, t_ga / seeds / t_exact);
       std::fflush(stdout);
     }
   }
-  std::printf("gap: (optimum - GA best) / optimum over the seeds; at_opt: seeds whose GA best equals the optimum; "
+  std::printf("ga_*: the GA's best fitness over the seeds (M, SD, min, max); gap: (optimum - GA best) / optimum "
+              "over the seeds; at_opt: seeds whose GA best equals the optimum; "
               "ga_s: mean seconds of one GA run (1 thread); exact_s: one exact solve (1 thread)\n");
   return 0;
 }

@@ -143,7 +143,17 @@ class QuadSearch {
   QuadSearch(const QuadProblem& q, const BipedProblem& hind, const BipedProblem& fore, const LimbSpace& fore_space,
              const ConstrainedSpace& fore_cs, double fore_floor)
       : q_(q), hind_(hind), fore_(fore), fore_space_(fore_space), fore_cs_(fore_cs), floor_(fore_floor),
-        bh_(hind.bits()), bf_(q.bits_fore_index()) {}
+        bh_(hind.bits()), bf_(q.bits_fore_index()) {
+    // Each fore slice's smallest body error: with body(fore RD), a bound on
+    // every fore pair through that slice's RLU list (a subset of the slice).
+    const size_t nz = fore_cs.slice_start.empty() ? 0 : fore_cs.slice_start.size() - 1;
+    slice_min_body_.assign(nz, std::numeric_limits<float>::infinity());
+    for (size_t z = 0; z < nz; ++z) {
+      for (uint32_t k = fore_cs.slice_start[z]; k < fore_cs.slice_start[z + 1]; ++k) {
+        slice_min_body_[z] = std::min(slice_min_body_[z], fore.SampleError(fore_cs.slice_items[k]));
+      }
+    }
+  }
 
   const Best& best() const { return best_; }
   int64_t fore_scored() const { return fore_scored_; }
@@ -159,11 +169,14 @@ class QuadSearch {
     q_.Prepare(pop_);  // the RD lists (and the RLU lists of each first fore RD)
     pop_.clear();
     for (const HindStream::Item& it : batch) {
+      if (!MayImprove(it.error)) break;  // nor the later ones (ascending)
       const uint64_t c = hind_.Encode(it.rd_index, it.k);
+      const double h = q_.HindTerms(it.pair).Total();
       const std::vector<uint32_t> rd = q_.ForeRdList(it.pair);
       seen_.clear();
       for (size_t i = 0; i < rd.size(); ++i) {
         const int slice = ForeRluSlice(rd[i]);
+        if (!SliceMayImprove(h, rd[i], slice)) continue;  // Visit skips it too
         if (std::find(seen_.begin(), seen_.end(), slice) != seen_.end()) continue;
         seen_.push_back(slice);
         pop_.push_back(c | (static_cast<uint64_t>(i) << bh_));
@@ -179,8 +192,9 @@ class QuadSearch {
     lists_.clear();
     for (size_t i = 0; i < rd.size(); ++i) {
       const float body_rd = fore_.SampleError(rd[i]);
-      if (h + static_cast<double>(body_rd) * kBoundScale > best_.error) continue;
-      const std::vector<uint32_t>& rlu = RluList(it.pair, ForeRluSlice(rd[i]));
+      const int slice = ForeRluSlice(rd[i]);
+      if (!SliceMayImprove(h, rd[i], slice)) continue;
+      const std::vector<uint32_t>& rlu = RluList(it.pair, slice);
       for (size_t j = 0; j < rlu.size(); ++j) {
         if (h + (static_cast<double>(body_rd) + fore_.SampleError(rlu[j])) * kBoundScale > best_.error) continue;
         const BipedProblem::Pair f{rd[i], rlu[j]};
@@ -198,6 +212,13 @@ class QuadSearch {
   }
 
  private:
+  // False when no fore pair of this fore RD and RLU slice can tie or beat
+  // the best with a hind pair of total h (or the slice is outside the space).
+  bool SliceMayImprove(double h, uint32_t fore_rd, int slice) const {
+    if (slice < 0 || static_cast<size_t>(slice) >= slice_min_body_.size()) return false;
+    const double body = static_cast<double>(fore_.SampleError(fore_rd)) + slice_min_body_[slice];
+    return !(h + body * kBoundScale > best_.error);
+  }
   int ForeRluSlice(uint32_t fore_rd) const {
     return fore_cs_.SliceOf(fore_space_, fore_cs_.samples[fore_rd]) + fore_cs_.dual_support_slices;
   }
@@ -222,6 +243,7 @@ class QuadSearch {
   std::vector<uint64_t> pop_;
   std::vector<int> seen_;
   std::vector<std::pair<int, std::vector<uint32_t>>> lists_;
+  std::vector<float> slice_min_body_;  // (fore slices)
 };
 
 }  // namespace

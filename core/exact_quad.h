@@ -12,8 +12,10 @@
 //     body error of their slice, each slice's RLUs in ascending body error,
 //     each pair's error computed once it may be next);
 //   - for each, its fore lists are fetched (QuadProblem::ForeRdList and
-//     ForeRluList, memoised by the problem) and its best fore pair found, fore
-//     pairs skipped once their body errors alone cannot beat the best so far;
+//     ForeRluList, memoised by the problem) and its best fore pair found; a
+//     fore RD whose body error plus the smallest body error of its RLU slice
+//     cannot beat the best so far is skipped before its RLU list is computed,
+//     and so is a fore pair whose two body errors cannot;
 //   - the search stops at the first hind pair whose error plus the fore floor
 //     cannot beat the best so far: every later one cannot either.
 // The lists of a batch of hind pairs (16 at first, doubling) are computed
