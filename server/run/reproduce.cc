@@ -100,6 +100,7 @@ void ClearSystem(v1::ExploreResult* e, v1::OrganizeResult* o, v1::GaitResult* g)
   e->clear_threads();
   o->clear_seconds();
   g->clear_find_path_seconds();
+  g->clear_optimum_seconds();
   g->clear_animate_seconds();
 }
 
@@ -171,6 +172,7 @@ absl::StatusOr<ReproductionPlan> PlanReproduction(const v1::JobResult& original,
 const std::vector<std::string>& RunVaryingFieldPaths() {
   static const std::vector<std::string> paths = {
       "explore.seconds", "explore.threads", "organize.seconds", "gait.find_path_seconds", "gait.animate_seconds",
+      "gait.optimum_seconds", "quad.fore_gait.optimum_seconds",
       "stages[].seconds", "stages[].cached", "quad.fore_explore.seconds", "quad.fore_explore.threads",
       "quad.fore_organize.seconds", "quad.fore_gait.find_path_seconds", "quad.fore_gait.animate_seconds",
       "quad.trunk.seconds", "quad.memoised_lists", "quad.reused_lists", "refine.seconds", "refine.steps[].seconds",

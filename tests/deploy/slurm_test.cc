@@ -33,6 +33,7 @@ void StripTimings(v1::JobResult* r) {
   r->mutable_explore()->clear_seconds();
   r->mutable_organize()->clear_seconds();
   r->mutable_gait()->clear_find_path_seconds();
+  r->mutable_gait()->clear_optimum_seconds();
   r->mutable_gait()->clear_animate_seconds();
   for (auto& s : *r->mutable_stages()) s.clear_seconds(), s.clear_cached();
   r->clear_provenance();  // when and where it ran (server/run/provenance.h)

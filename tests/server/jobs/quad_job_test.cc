@@ -222,6 +222,7 @@ TEST_F(QuadJobTest, ADogWalkSucceedsAndAPhaseChangeReusesEverySpace) {
   EXPECT_EQ(r3.gait().best_iteration(), r.gait().best_iteration());
   auto untimed = [](v1::GaitResult g) {
     g.clear_find_path_seconds();
+    g.clear_optimum_seconds();
     g.clear_animate_seconds();
     return g.SerializeAsString();
   };

@@ -55,6 +55,7 @@ v1::JobResult WithoutTimings(v1::JobResult r) {
   r.mutable_explore()->clear_threads();
   r.mutable_organize()->clear_seconds();
   r.mutable_gait()->clear_find_path_seconds();
+  r.mutable_gait()->clear_optimum_seconds();
   r.mutable_gait()->clear_animate_seconds();
   return r;
 }

@@ -46,6 +46,7 @@ void StripTimings(v1::JobResult* r, bool cached_too) {
   r->mutable_explore()->clear_threads();
   r->mutable_organize()->clear_seconds();
   r->mutable_gait()->clear_find_path_seconds();
+  r->mutable_gait()->clear_optimum_seconds();
   r->mutable_gait()->clear_animate_seconds();
   for (auto& s : *r->mutable_stages()) {
     s.clear_seconds();
