@@ -14,7 +14,7 @@
 namespace gaga {
 namespace {
 
-absl::StatusOr<JobOutput> Run(const std::string& json, MemoryCache* memory, QuadListCache* lists) {
+absl::StatusOr<JobOutput> RunSpec(const std::string& json, MemoryCache* memory, QuadListCache* lists) {
   absl::StatusOr<v1::JobSpec> spec = ParseJobSpecJson(json);
   if (!spec.ok()) return spec.status();
   absl::StatusOr<ResolvedJob> job = ResolveJobSpec(*spec, false);
@@ -28,7 +28,7 @@ absl::StatusOr<JobOutput> Run(const std::string& json, MemoryCache* memory, Quad
 
 TEST(OptimumResult, ABipedalJobReportsTheOptimumAndItsTime) {
   MemoryCache memory(1 << 30);
-  absl::StatusOr<JobOutput> out = Run(
+  absl::StatusOr<JobOutput> out = RunSpec(
       R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 8}, "ga": {"population": 100,
           "iterations": 50}})", &memory, nullptr);
   ASSERT_TRUE(out.ok()) << out.status();
@@ -45,7 +45,7 @@ TEST(OptimumResult, AQuadrupedalGaJobIsMeasuredAgainstTheExactOptimumTheExactOpt
   QuadListCache lists;
   const std::string base = R"({"model": "apatosaurus", "explore": {"angular_resolution_deg": 10}, "quad": {},
       "animate": {"frames_per_cycle": 30}, )";
-  absl::StatusOr<JobOutput> ga = Run(base + R"("ga": {"population": 100, "iterations": 40, "seed": 2}})", &memory, &lists);
+  absl::StatusOr<JobOutput> ga = RunSpec(base + R"("ga": {"population": 100, "iterations": 40, "seed": 2}})", &memory, &lists);
   ASSERT_TRUE(ga.ok()) << ga.status();
   const v1::GaitResult& g = ga->result.gait();
   ASSERT_GT(g.optimum_fitness(), 0.0);
@@ -57,7 +57,7 @@ TEST(OptimumResult, AQuadrupedalGaJobIsMeasuredAgainstTheExactOptimumTheExactOpt
   // The fore gait reports the same optimum (the fitness is the combined one).
   EXPECT_EQ(ga->result.quad().fore_gait().optimum_fitness(), g.optimum_fitness());
 
-  absl::StatusOr<JobOutput> exact = Run(base + R"("ga": {"optimizer": "exact"}})", &memory, &lists);
+  absl::StatusOr<JobOutput> exact = RunSpec(base + R"("ga": {"optimizer": "exact"}})", &memory, &lists);
   ASSERT_TRUE(exact.ok()) << exact.status();
   const v1::GaitResult& e = exact->result.gait();
   EXPECT_EQ(e.stop_reason(), "exact");
@@ -71,7 +71,7 @@ TEST(OptimumResult, AQuadrupedalGaJobIsMeasuredAgainstTheExactOptimumTheExactOpt
 
   // Without reporting the optimum, none is set.
   absl::StatusOr<JobOutput> off =
-      Run(base + R"("ga": {"population": 100, "iterations": 40, "seed": 2, "report_optimum": false}})", &memory, &lists);
+      RunSpec(base + R"("ga": {"population": 100, "iterations": 40, "seed": 2, "report_optimum": false}})", &memory, &lists);
   ASSERT_TRUE(off.ok()) << off.status();
   EXPECT_EQ(off->result.gait().optimum_fitness(), 0.0);
   EXPECT_EQ(off->result.gait().optimum_seconds(), 0.0);
