@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
+#include "core/ga_ranges.h"
 
 namespace gaga {
 
@@ -125,14 +126,13 @@ int64_t ApplyTournament(std::span<const uint64_t> pop, std::span<const double> f
 }
 
 absl::Status ValidateGaParams(const GaParams& p, int bits) {
-  if (p.population < 2 || p.population > 1000000) return absl::InvalidArgumentError("ga.population: must be in [2, 1000000]");
-  if (p.iterations < 1 || p.iterations > 10000000) return absl::InvalidArgumentError("ga.iterations: must be in [1, 10000000]");
-  if (!(p.crossover >= 0 && p.crossover <= 1)) return absl::InvalidArgumentError("ga.crossover: must be in [0, 1]");
-  if (!(p.tournament >= 0 && p.tournament <= 1)) return absl::InvalidArgumentError("ga.tournament_probability: must be in [0, 1]");
-  if (!(p.mutation >= 0 && p.mutation <= 64)) return absl::InvalidArgumentError("ga.mutation: must be in [0, 64]");
-  if (p.stop_after_stale_iterations < 0 || p.stop_after_stale_iterations > 10000000) {
-    return absl::InvalidArgumentError("ga.stop_after_stale_iterations: must be in [0, 10000000]");
-  }
+  auto out_of = [](const ParamRange& r) { return absl::InvalidArgumentError(r.OutOfRange(kGaPrefix)); };
+  if (!kGaPopulation.Contains(p.population)) return out_of(kGaPopulation);
+  if (!kGaIterations.Contains(p.iterations)) return out_of(kGaIterations);
+  if (!kGaCrossover.Contains(p.crossover)) return out_of(kGaCrossover);
+  if (!kGaTournamentProbability.Contains(p.tournament)) return out_of(kGaTournamentProbability);
+  if (!kGaMutation.Contains(p.mutation)) return out_of(kGaMutation);
+  if (!kGaStopAfterStaleIterations.Contains(p.stop_after_stale_iterations)) return out_of(kGaStopAfterStaleIterations);
   if (bits < 1 || bits > 64) {
     return absl::FailedPreconditionError(absl::StrCat("find path: a candidate needs ", bits,
                                                       " bits; the search space must need 1..64 bits"));

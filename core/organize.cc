@@ -48,10 +48,6 @@ int ConstrainedSpace::SliceOf(const LimbSpace& space, uint32_t sample) const {
   return grid.Coord(2, space.positions_cm[3 * static_cast<size_t>(sample) + 2]);
 }
 
-std::string OrganizeRange::Interval() const {
-  return absl::StrCat(lo_closed ? "[" : "(", lo, ", ", hi, hi_closed ? "]" : ")");
-}
-
 double MirroredRmsOffset(const float* a, const float* b) {
   const double dp = a[0] - b[0], dy = a[1] + b[1], dr = a[2] + b[2];
   return std::sqrt((dp * dp + dy * dy + dr * dr) / 3.0);

@@ -12,6 +12,7 @@
 #include "absl/status/status.h"
 #include "core/explore.h"
 #include "core/math.h"
+#include "core/param_range.h"
 
 namespace gaga {
 
@@ -39,18 +40,7 @@ inline constexpr int64_t kMaxBoxes = int64_t{1} << 24;
 // parameters against it, and the job spec's validation maps it onto the
 // spec's fields (server/spec/job_spec.cc). `name` is the parameter's name in
 // OrganizeParams and in the spec's organize messages.
-struct OrganizeRange {
-  const char* name;
-  double lo, hi;
-  bool lo_closed, hi_closed;
-  const char* why = "";  // appended to OrganizeSpace's message
-
-  bool Contains(double v) const {  // false for NaN
-    return (lo_closed ? v >= lo : v > lo) && (hi_closed ? v <= hi : v < hi);
-  }
-  // "(0.5, 1)", "[2, 1000]", ...
-  std::string Interval() const;
-};
+using OrganizeRange = ParamRange;  // core/param_range.h
 inline constexpr OrganizeRange kOrganizeDutyFactor{"duty_factor", 0.5, 1.0, false, false, " for a walk"};
 inline constexpr OrganizeRange kOrganizeToleranceDeg{"tolerance_deg", 0, 45, false, true};
 inline constexpr OrganizeRange kOrganizeBoxCount{"box_count", 2, 1000, true, true};

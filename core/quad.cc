@@ -10,6 +10,7 @@
 #include "absl/strings/str_cat.h"
 #include "core/ga_impl.h"
 #include "core/parallel.h"
+#include "core/quad_ranges.h"
 
 namespace gaga {
 namespace {
@@ -98,11 +99,14 @@ Transform HindBodyPoseAt(const LimbSpace& hind, const ConstrainedSpace& cs, Bipe
 absl::StatusOr<QuadProblem> QuadProblem::Build(const LimbSpace& hind, const ConstrainedSpace& hind_cs,
                                                const LimbSpace& fore, const ConstrainedSpace& fore_cs,
                                                const TrunkSpace& trunk, const QuadProblemParams& params) {
-  if (!(params.ipsilateral_phase >= 0 && params.ipsilateral_phase < 1)) {
-    return absl::InvalidArgumentError("quad.ipsilateral_phase: must be in [0, 1)");
+  if (!kQuadIpsilateralPhase.Contains(params.ipsilateral_phase)) {
+    return absl::InvalidArgumentError(kQuadIpsilateralPhase.OutOfRange(kQuadPrefix));
   }
-  if (!(params.match.tolerance_rad > 0) || !(params.match.box_cm > 0)) {
-    return absl::InvalidArgumentError("quad.trunk_tolerance_deg: must be > 0");
+  // The resolved rule: its lower ends only (core/quad_ranges.h).
+  if (!kQuadTrunkToleranceDeg.AboveLow(params.match.tolerance_rad * kRadToDeg) ||
+      !kQuadTrunkBoxCm.AboveLow(params.match.box_cm)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(kQuadPrefix, kQuadTrunkToleranceDeg.name, ": must be > ", kQuadTrunkToleranceDeg.lo));
   }
   if (trunk.size() < 1) return absl::InvalidArgumentError("quad.trunk_samples: the trunk space is empty");
   absl::StatusOr<BipedProblem> h = BipedProblem::Build(hind, hind_cs, params.weights, params.hind_target_height_cm);
@@ -127,9 +131,7 @@ absl::StatusOr<QuadProblem> QuadProblem::Build(const LimbSpace& hind, const Cons
   q.rd_dep_rlu_ = at_rd.rlu;
   q.rlu_dep_rd_ = at_rlu.rd;
   q.rlu_dep_rlu_ = at_rlu.rlu;
-  if (!(params.pose_grid >= 0 && params.pose_grid <= 1)) {
-    return absl::InvalidArgumentError("quad.pose_grid: must be in [0, 1]");
-  }
+  if (!kQuadPoseGrid.Contains(params.pose_grid)) return absl::InvalidArgumentError(kQuadPoseGrid.OutOfRange(kQuadPrefix));
   q.rd_on_grid_ = params.pose_grid > 0 && q.rd_dep_rd_ && q.rd_dep_rlu_;
   q.rlu_on_grid_ = params.pose_grid > 0 && q.rlu_dep_rd_ && q.rlu_dep_rlu_;
   if (q.rd_on_grid_ || q.rlu_on_grid_) {
@@ -622,7 +624,7 @@ absl::StatusOr<QuadAnimation> AnimateQuadGait(const Limb& hind_right, const Limb
   if (hind_params.frames_per_cycle != fore_params.frames_per_cycle) {
     return absl::InvalidArgumentError("animate.frames_per_cycle: the hind and fore systems need the same frame count");
   }
-  if (!(p >= 0 && p < 1)) return absl::InvalidArgumentError("quad.ipsilateral_phase: must be in [0, 1)");
+  if (!kQuadIpsilateralPhase.Contains(p)) return absl::InvalidArgumentError(kQuadIpsilateralPhase.OutOfRange(kQuadPrefix));
   absl::StatusOr<GaitAnimation> h = AnimateBipedGait(hind_right, hind, hind_cs, best.hind, hind_params);
   if (!h.ok()) return h.status();
   absl::StatusOr<GaitAnimation> f = AnimateBipedGait(fore_right, fore, fore_cs, best.fore, fore_params);

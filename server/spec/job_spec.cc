@@ -12,6 +12,8 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "google/protobuf/util/json_util.h"
+#include "core/ga_ranges.h"
+#include "core/quad_ranges.h"
 #include "core/rom_perturb.h"
 #include "server/spec/job_options.h"
 #include "server/spec/json_strict.h"
@@ -63,10 +65,11 @@ void CheckClosed(bool has, double value, double lo, double hi, bool open, const 
   }
 }
 
-// An organize parameter against its range as core states it (core/organize.h),
-// under the spec field `prefix` + the parameter's name.
-void CheckOrganizeRange(bool has, double value, const OrganizeRange& range, const std::string& prefix,
-                        std::vector<v1::FieldViolation>* out) {
+// A parameter against its range as core states it (core/param_range.h:
+// organize.h, ga_ranges.h, quad_ranges.h), under the spec field `prefix` +
+// the parameter's name.
+void CheckParam(bool has, double value, const ParamRange& range, const std::string& prefix,
+                std::vector<v1::FieldViolation>* out) {
   if (!has || (std::isfinite(value) && range.Contains(value))) return;
   out->push_back(Violation(prefix + range.name, absl::StrCat("must be in ", range.Interval(), ", got ", value)));
 }
@@ -82,12 +85,12 @@ void ResolveOrganize(const v1::OrganizeParams& o, const std::string& prefix, Org
                      std::vector<v1::FieldViolation>* v) {
   OrganizeSpec& os = *out;
   const std::string p = prefix + ".";
-  CheckOrganizeRange(o.has_duty_factor(), o.duty_factor(), kOrganizeDutyFactor, p, v);
-  CheckOrganizeRange(o.has_tolerance_deg(), o.tolerance_deg(), kOrganizeToleranceDeg, p, v);
+  CheckParam(o.has_duty_factor(), o.duty_factor(), kOrganizeDutyFactor, p, v);
+  CheckParam(o.has_tolerance_deg(), o.tolerance_deg(), kOrganizeToleranceDeg, p, v);
   CheckRange(o.has_step_length_hip_heights(), o.step_length_hip_heights(), 0, 10, p + "step_length_hip_heights", v);
   CheckRange(o.has_step_length_cm(), o.step_length_cm(), 0, 10000, p + "step_length_cm", v);
   CheckClosed(o.has_step_width_cm(), o.step_width_cm(), 0, 10000, false, p + "step_width_cm", v);
-  CheckOrganizeRange(o.has_box_count(), o.box_count(), kOrganizeBoxCount, p, v);
+  CheckParam(o.has_box_count(), o.box_count(), kOrganizeBoxCount, p, v);
   Set(o.has_duty_factor(), o.duty_factor(), &os.duty_factor);
   if (o.has_tolerance_deg()) os.tolerance_deg = o.tolerance_deg();
   if (o.has_step_length_hip_heights()) os.step_length_hip_heights = o.step_length_hip_heights();
@@ -101,12 +104,12 @@ void ResolveBiped(const v1::JobSpec& spec, ResolvedJob* job, std::vector<v1::Fie
 
   const v1::GaParams& g = spec.ga();
   GaParams& gp = job->biped.find_path.ga;
-  CheckClosed(g.has_population(), g.population(), 2, 1000000, false, "ga.population", v);
-  CheckClosed(g.has_iterations(), g.iterations(), 1, 10000000, false, "ga.iterations", v);
-  CheckClosed(g.has_crossover(), g.crossover(), 0, 1, false, "ga.crossover", v);
-  CheckClosed(g.has_mutation(), g.mutation(), 0, 64, false, "ga.mutation", v);
-  CheckClosed(g.has_tournament_probability(), g.tournament_probability(), 0, 1, false, "ga.tournament_probability", v);
-  CheckRange(g.has_target_height_cm(), g.target_height_cm(), 0, 100000, "ga.target_height_cm", v);
+  CheckParam(g.has_population(), g.population(), kGaPopulation, kGaPrefix, v);
+  CheckParam(g.has_iterations(), g.iterations(), kGaIterations, kGaPrefix, v);
+  CheckParam(g.has_crossover(), g.crossover(), kGaCrossover, kGaPrefix, v);
+  CheckParam(g.has_mutation(), g.mutation(), kGaMutation, kGaPrefix, v);
+  CheckParam(g.has_tournament_probability(), g.tournament_probability(), kGaTournamentProbability, kGaPrefix, v);
+  CheckParam(g.has_target_height_cm(), g.target_height_cm(), kGaTargetHeightCm, kGaPrefix, v);
   Set(g.has_population(), static_cast<int>(g.population()), &gp.population);
   Set(g.has_iterations(), static_cast<int>(g.iterations()), &gp.iterations);
   Set(g.has_crossover(), g.crossover(), &gp.crossover);
@@ -122,9 +125,11 @@ void ResolveBiped(const v1::JobSpec& spec, ResolvedJob* job, std::vector<v1::Fie
       v->push_back(Violation("ga.optimizer", absl::StrCat("must be \"ga\" or \"exact\", got \"", g.optimizer(), "\"")));
     }
   }
-  CheckClosed(g.has_stop_after_stale_iterations(), g.stop_after_stale_iterations(), 0, 10000000, false,
-              "ga.stop_after_stale_iterations", v);
-  Set(g.has_stop_after_stale_iterations(), static_cast<int>(std::min<uint32_t>(g.stop_after_stale_iterations(), 10000000)),
+  CheckParam(g.has_stop_after_stale_iterations(), g.stop_after_stale_iterations(), kGaStopAfterStaleIterations,
+             kGaPrefix, v);
+  Set(g.has_stop_after_stale_iterations(),
+      static_cast<int>(std::min<uint32_t>(g.stop_after_stale_iterations(),
+                                          static_cast<uint32_t>(kGaStopAfterStaleIterations.hi))),
       &gp.stop_after_stale_iterations);
   Set(g.has_report_optimum(), g.report_optimum(), &job->biped.find_path.report_optimum);
   const v1::FitnessWeights& w = g.weights();
@@ -219,27 +224,23 @@ void ResolveQuad(const v1::JobSpec& spec, ResolvedJob* job, std::vector<v1::Fiel
                                            "to a proven bound (gait.optimum_fitness)"));
   }
   qs.animate = job->biped.animate;
-  if (q.has_ipsilateral_phase()) {
-    if (!(q.ipsilateral_phase() >= 0 && q.ipsilateral_phase() < 1)) {
-      v->push_back(Violation("quad.ipsilateral_phase", absl::StrCat("must be in [0, 1), got ", q.ipsilateral_phase())));
-    }
-    qs.ipsilateral_phase = q.ipsilateral_phase();
-  }
-  CheckRange(q.has_trunk_tolerance_deg(), q.trunk_tolerance_deg(), 0, 45, "quad.trunk_tolerance_deg", v);
+  CheckParam(q.has_ipsilateral_phase(), q.ipsilateral_phase(), kQuadIpsilateralPhase, kQuadPrefix, v);
+  if (q.has_ipsilateral_phase()) qs.ipsilateral_phase = q.ipsilateral_phase();
+  CheckParam(q.has_trunk_tolerance_deg(), q.trunk_tolerance_deg(), kQuadTrunkToleranceDeg, kQuadPrefix, v);
   if (q.has_trunk_tolerance_deg()) qs.trunk_tolerance_deg = q.trunk_tolerance_deg();
-  CheckRange(q.has_trunk_box_cm(), q.trunk_box_cm(), 0, 10000, "quad.trunk_box_cm", v);
+  CheckParam(q.has_trunk_box_cm(), q.trunk_box_cm(), kQuadTrunkBoxCm, kQuadPrefix, v);
   if (q.has_trunk_box_cm()) qs.trunk_box_cm = q.trunk_box_cm();
-  CheckClosed(q.has_trunk_mediolateral_samples(), q.trunk_mediolateral_samples(), 1, 201, false,
-              "quad.trunk_mediolateral_samples", v);
-  CheckClosed(q.has_trunk_dorsoventral_samples(), q.trunk_dorsoventral_samples(), 1, 201, false,
-              "quad.trunk_dorsoventral_samples", v);
+  CheckParam(q.has_trunk_mediolateral_samples(), q.trunk_mediolateral_samples(), kQuadTrunkMediolateralSamples,
+             kQuadPrefix, v);
+  CheckParam(q.has_trunk_dorsoventral_samples(), q.trunk_dorsoventral_samples(), kQuadTrunkDorsoventralSamples,
+             kQuadPrefix, v);
   Set(q.has_trunk_mediolateral_samples(), static_cast<int>(q.trunk_mediolateral_samples()),
       &qs.trunk_sampling.mediolateral_samples);
   Set(q.has_trunk_dorsoventral_samples(), static_cast<int>(q.trunk_dorsoventral_samples()),
       &qs.trunk_sampling.dorsoventral_samples);
-  CheckRange(q.has_fore_target_height_cm(), q.fore_target_height_cm(), 0, 100000, "quad.fore_target_height_cm", v);
+  CheckParam(q.has_fore_target_height_cm(), q.fore_target_height_cm(), kQuadForeTargetHeightCm, kQuadPrefix, v);
   if (q.has_fore_target_height_cm()) qs.fore_target_height_cm = q.fore_target_height_cm();
-  CheckClosed(q.has_pose_grid(), q.pose_grid(), 0, 1, false, "quad.pose_grid", v);
+  CheckParam(q.has_pose_grid(), q.pose_grid(), kQuadPoseGrid, kQuadPrefix, v);
   if (q.has_pose_grid()) qs.pose_grid = q.pose_grid();
 }
 

@@ -59,6 +59,8 @@ add_executable(slurm_commands_test slurm/slurm_commands_test.cc)
 target_link_libraries(slurm_commands_test PRIVATE gaga_slurm GTest::gtest_main gaga_warnings)
 gtest_discover_tests(slurm_commands_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS server)
 gaga_server_test(spec job_options_test)
+# Each GA and quad range stated once in core: core and the job spec agree at the boundaries.
+gaga_server_test(spec param_ranges_test)
 # Study jobs: planning and metrics, and a real server process (the CLI too).
 add_executable(study_test spec/study_test.cc)
 target_link_libraries(study_test PRIVATE gaga_run GTest::gtest_main Threads::Threads gaga_warnings)
