@@ -131,7 +131,9 @@ absl::StatusOr<QuadProblem> QuadProblem::Build(const LimbSpace& hind, const Cons
   q.rd_dep_rlu_ = at_rd.rlu;
   q.rlu_dep_rd_ = at_rlu.rd;
   q.rlu_dep_rlu_ = at_rlu.rlu;
-  if (!kQuadPoseGrid.Contains(params.pose_grid)) return absl::InvalidArgumentError(kQuadPoseGrid.OutOfRange(kQuadPrefix));
+  if (!kQuadPoseGrid.Contains(params.pose_grid)) {
+    return absl::InvalidArgumentError(kQuadPoseGrid.OutOfRange(kQuadPrefix));
+  }
   q.rd_on_grid_ = params.pose_grid > 0 && q.rd_dep_rd_ && q.rd_dep_rlu_;
   q.rlu_on_grid_ = params.pose_grid > 0 && q.rlu_dep_rd_ && q.rlu_dep_rlu_;
   if (q.rd_on_grid_ || q.rlu_on_grid_) {
@@ -624,7 +626,9 @@ absl::StatusOr<QuadAnimation> AnimateQuadGait(const Limb& hind_right, const Limb
   if (hind_params.frames_per_cycle != fore_params.frames_per_cycle) {
     return absl::InvalidArgumentError("animate.frames_per_cycle: the hind and fore systems need the same frame count");
   }
-  if (!kQuadIpsilateralPhase.Contains(p)) return absl::InvalidArgumentError(kQuadIpsilateralPhase.OutOfRange(kQuadPrefix));
+  if (!kQuadIpsilateralPhase.Contains(p)) {
+    return absl::InvalidArgumentError(kQuadIpsilateralPhase.OutOfRange(kQuadPrefix));
+  }
   absl::StatusOr<GaitAnimation> h = AnimateBipedGait(hind_right, hind, hind_cs, best.hind, hind_params);
   if (!h.ok()) return h.status();
   absl::StatusOr<GaitAnimation> f = AnimateBipedGait(fore_right, fore, fore_cs, best.fore, fore_params);

@@ -108,9 +108,17 @@ std::vector<Case> Cases() {
   auto ga = [](v1::JobSpec* s) { return s->mutable_ga(); };
   auto quad = [](v1::JobSpec* s) { return s->mutable_quad(); };
   return {
-      {&kGaPopulation, kGaPrefix, [=](v1::JobSpec* s, double v) { ga(s)->set_population(static_cast<int32_t>(v)); return true; },
+      {&kGaPopulation, kGaPrefix,
+       [=](v1::JobSpec* s, double v) {
+         ga(s)->set_population(static_cast<int32_t>(v));
+         return true;
+       },
        [](double v) { return Ga([v](GaParams* p) { p->population = static_cast<int>(v); }); }},
-      {&kGaIterations, kGaPrefix, [=](v1::JobSpec* s, double v) { ga(s)->set_iterations(static_cast<int32_t>(v)); return true; },
+      {&kGaIterations, kGaPrefix,
+       [=](v1::JobSpec* s, double v) {
+         ga(s)->set_iterations(static_cast<int32_t>(v));
+         return true;
+       },
        [](double v) { return Ga([v](GaParams* p) { p->iterations = static_cast<int>(v); }); }},
       {&kGaCrossover, kGaPrefix, [=](v1::JobSpec* s, double v) { ga(s)->set_crossover(v); return true; },
        [](double v) { return Ga([v](GaParams* p) { p->crossover = v; }); }},
