@@ -1,24 +1,10 @@
-// The wall clock as the server records it: milliseconds since the Unix epoch
-// (job and model timestamps, Slurm task times). Header-only, no dependencies;
-// thread-safe. storage/ sits below common/ and keeps its own.
+// The server's clock (NowMs: wall milliseconds since the Unix epoch;
+// SteadySeconds: the monotonic clock, for durations) for the layers above
+// storage/. It is storage/clock.h's, the one clock of the tree: storage/
+// sits below common/ and records times too. Header-only; thread-safe.
 #ifndef GAGA_COMMON_CLOCK_H_
 #define GAGA_COMMON_CLOCK_H_
 
-#include <chrono>
-#include <cstdint>
-
-namespace gaga {
-
-inline int64_t NowMs() {
-  return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
-
-// Seconds on the monotonic clock (for durations only, not a date).
-inline double SteadySeconds() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
-
-}  // namespace gaga
+#include "storage/clock.h"
 
 #endif  // GAGA_COMMON_CLOCK_H_

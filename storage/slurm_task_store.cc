@@ -2,20 +2,14 @@
 
 #include <sqlite3.h>
 
-#include <chrono>
-
 #include "absl/strings/str_cat.h"
+#include "storage/clock.h"
 #include "storage/sqlite_util.h"
 
 namespace gaga {
 namespace {
 
 using sqlite::Stmt;
-
-int64_t NowMs() {
-  return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
 
 }  // namespace
 
