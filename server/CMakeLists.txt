@@ -63,6 +63,7 @@ target_link_libraries(gaga_spec
 # One job through its stages, with the stage cache; provenance and reproduction.
 add_library(gaga_run
   run/job_runner.cc
+  run/cache_keys.cc
   run/single_flight.cc
   run/provenance.cc
   run/reproduce.cc

@@ -11,7 +11,7 @@
 #include "core/opensim.h"
 #include "core/pipeline.h"
 #include "core/quad_trackway.h"
-#include "core/stage_keys.h"
+#include "server/run/cache_keys.h"
 #include "server/spec/job_options.h"
 #include "server/run/provenance.h"
 #include "server/run/single_flight.h"
@@ -290,9 +290,6 @@ absl::StatusOr<StageOutput<T>> CachedStage(const RunOptions& o, const StageCodec
   return StageOutput<T>{std::move(fresh), cached};
 }
 
-// A stage cache key: the SHA-256 of the stage's canonical inputs (core/stage_keys.h).
-std::string StageKey(const std::string& canonical_inputs) { return Sha256Hex(canonical_inputs); }
-
 // About the memory an organized space holds (its arrays).
 size_t ConstrainedSpaceBytes(const ConstrainedSpace& cs) {
   return (cs.samples.size() + cs.siblings.size() + cs.back.size() + cs.slice_start.size() + cs.slice_items.size()) *
@@ -362,7 +359,7 @@ struct StageRun {
 absl::StatusOr<std::shared_ptr<const LimbSpace>> ExploreLimb(StageRun& run, const Limb& limb,
                                                              const SamplingParams& sampling, const char* stage,
                                                              v1::ExploreResult* e, std::string* key) {
-  *key = StageKey(CanonicalExploreInputs(limb, sampling));
+  *key = ExploreKey(limb, sampling);
   run.Begin(stage);
   absl::StatusOr<StageOutput<LimbSpace>> out =
       CachedStage<LimbSpace>(run.options, kExploreCodec, *key, "", [&](LimbSpace* space) {
@@ -382,7 +379,7 @@ absl::StatusOr<std::shared_ptr<const ConstrainedSpace>> OrganizeLimb(StageRun& r
                                                                      const std::string& explore_key,
                                                                      const char* stage, bool fore,
                                                                      v1::OrganizeResult* o, std::string* key) {
-  *key = StageKey(CanonicalOrganizeInputs(params, explore_key));
+  *key = OrganizeKey(params, explore_key);
   run.Begin(stage);
   absl::StatusOr<StageOutput<ConstrainedSpace>> out =
       CachedStage<ConstrainedSpace>(run.options, OrganizeCodec(space), *key, explore_key, [&](ConstrainedSpace* cs) {
@@ -447,8 +444,8 @@ absl::Status ExploreAndOrganizePairs(StageRun& run, const ResolvedJob& job, Quad
 // Explore Trunk Space and the trunk constraint (both cached).
 absl::Status TrunkStages(StageRun& run, const ResolvedJob& job, QuadSpaces* q) {
   const QuadSpec& spec = job.quad;
-  q->trunk_key = StageKey(CanonicalTrunkInputs(*job.model.trunk, q->space[0]->hip_height_cm,
-                                               q->space[1]->hip_height_cm, spec.trunk_sampling));
+  q->trunk_key =
+      TrunkKey(*job.model.trunk, q->space[0]->hip_height_cm, q->space[1]->hip_height_cm, spec.trunk_sampling);
   run.Begin("explore_trunk");
   absl::StatusOr<StageOutput<TrunkSpace>> trunk =
       CachedStage<TrunkSpace>(run.options, kTrunkCodec, q->trunk_key, "", [&](TrunkSpace* t) {
@@ -463,7 +460,7 @@ absl::Status TrunkStages(StageRun& run, const ResolvedJob& job, QuadSpaces* q) {
   const ConstrainedSpace& fore = *q->organized[1];
   const TrunkMatch match = ResolveTrunkMatch(spec, hind, fore);
   q->trunk_constraint_key =
-      StageKey(CanonicalTrunkConstraintInputs(match, q->organize_key[0], q->organize_key[1], q->trunk_key));
+      TrunkConstraintKey(match, q->organize_key[0], q->organize_key[1], q->trunk_key);
   TrunkConstraintStats stats;
   run.Begin("trunk_constraint");
   absl::StatusOr<StageOutput<ConstrainedPair>> pruned = CachedStage<ConstrainedPair>(
@@ -507,9 +504,9 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
   const ConstrainedPair& pruned = *q.pruned;
   // Find Quad Path, reusing the fore lists of an earlier job on the same
   // trunk-constrained spaces, phase, pose grid, weights and target heights.
-  const std::string list_key = StageKey(CanonicalQuadListInputs(
-      q.trunk_constraint_key, spec, spec.find_path.target_height_cm.value_or(hind.hip_height_cm),
-      spec.fore_target_height_cm.value_or(fore.hip_height_cm)));
+  const std::string list_key =
+      QuadListKey(q.trunk_constraint_key, spec, spec.find_path.target_height_cm.value_or(hind.hip_height_cm),
+                  spec.fore_target_height_cm.value_or(fore.hip_height_cm));
   absl::StatusOr<QuadPathResult> path =
       RunFindQuadPathStage(hind, pruned.hind, fore, pruned.fore, *q.trunk, spec, run.threads,
                            run.Control("find_path"), options.quad_lists, list_key);

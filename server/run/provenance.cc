@@ -16,7 +16,7 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_split.h"
 #include "core/model_ops.h"
-#include "core/stage_keys.h"
+#include "server/run/cache_keys.h"
 #include "gaga_build_info.h"
 #include "google/protobuf/struct.pb.h"
 #include "google/protobuf/util/json_util.h"
@@ -204,8 +204,8 @@ void AddStages(const ResolvedJob& job, const v1::JobResult& r, v1::Provenance* p
     else if (s == "organize_fore") key = r.quad().fore_organize().cache_key();
     else if (s == "trunk_constraint") key = r.quad().trunk().cache_key();
     else if (s == "explore_trunk" && job.model.trunk) {
-      key = Sha256Hex(CanonicalTrunkInputs(*job.model.trunk, r.explore().hip_height_cm(),
-                                           r.quad().fore_explore().hip_height_cm(), job.quad.trunk_sampling));
+      key = TrunkKey(*job.model.trunk, r.explore().hip_height_cm(), r.quad().fore_explore().hip_height_cm(),
+                     job.quad.trunk_sampling);
     } else {
       continue;  // computed every run (find_path, refine, animate, export)
     }

@@ -482,18 +482,6 @@ std::vector<SpoolBlobInfo> SpoolStageStore::written() const {
   return written_;
 }
 
-absl::StatusOr<JobStageKeys> StageKeysForJob(const ResolvedJob& job) {
-  absl::StatusOr<const Limb*> limb = job.model.GetLimb(job.limb);
-  if (!limb.ok()) return limb.status();
-  JobStageKeys keys;
-  keys.explore = Sha256Hex(CanonicalExploreInputs(**limb, job.sampling));
-  if (job.explore_only) return keys;
-  absl::StatusOr<OrganizeParams> organize = ResolveOrganizeParams(**limb, job.sampling, job.biped.organize);
-  if (!organize.ok()) return organize.status();
-  keys.organize = Sha256Hex(CanonicalOrganizeInputs(*organize, keys.explore));
-  return keys;
-}
-
 absl::StatusOr<int> PlaceStageBlobs(StageStore& cache, const ResolvedJob& job, const Spool& spool) {
   absl::StatusOr<JobStageKeys> keys = StageKeysForJob(job);
   if (!keys.ok()) return keys.status();

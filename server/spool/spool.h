@@ -58,6 +58,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "gaga/v1/job.pb.h"
+#include "server/run/cache_keys.h"  // StageKeysForJob: the keys a task looks up first
 #include "server/spec/job_spec.h"
 #include "server/spec/model_registry.h"
 #include "storage/stage_store.h"
@@ -161,14 +162,6 @@ class SpoolStageStore : public StageStore {
   mutable std::mutex mu_;
   std::vector<SpoolBlobInfo> written_;
 };
-
-// The cache keys RunJob looks up for a resolved job: Explore Space, and
-// Organize Space (empty for explore_only jobs).
-struct JobStageKeys {
-  std::string explore;
-  std::string organize;
-};
-absl::StatusOr<JobStageKeys> StageKeysForJob(const ResolvedJob& job);
 
 // Server side: copies the stage outputs `job` needs from `cache` (those it
 // holds) into the spool, skipping keys already there; returns how many were

@@ -171,6 +171,30 @@ TEST_F(SpoolTest, AColdTaskComputesAndSharesItsSpacesAndMatchesRunBitForBit) {
   }
 }
 
+// The keys the server places blobs under and a task looks up first
+// (StageKeysForJob) are those the job runner computes and reports, for every
+// kind of job: a biped with its own organize parameters, an explore-only job,
+// and a quadruped whose hind pair has its own (quad.hind).
+TEST_F(SpoolTest, StageKeysForJobAreTheJobRunnersKeys) {
+  const std::string small = R"("explore": {"angular_resolution_deg": 15},
+      "ga": {"population": 60, "iterations": 30, "seed": 2}, "animate": {"frames_per_cycle": 40})";
+  for (const std::string& json : std::vector<std::string>{
+           R"({"model": "dog", "organize": {"box_count": 40}, )" + small + "}",
+           R"({"model": "dog", "explore_only": true, "explore": {"angular_resolution_deg": 15}})",
+           R"({"model": "dog", "quad": {"hind": {"box_count": 40}}, )" + small + "}"}) {
+    SCOPED_TRACE(json);
+    absl::StatusOr<ResolvedJob> job = ResolveJobSpec(Spec(json), /*allow_model_paths=*/false);
+    ASSERT_TRUE(job.ok()) << job.status();
+    absl::StatusOr<JobStageKeys> keys = StageKeysForJob(*job);
+    ASSERT_TRUE(keys.ok()) << keys.status();
+    absl::StatusOr<JobOutput> run = RunJob(*job, {2, {}, nullptr});
+    ASSERT_TRUE(run.ok()) << run.status();
+    EXPECT_FALSE(keys->explore.empty());
+    EXPECT_EQ(keys->explore, run->result.explore().cache_key());
+    EXPECT_EQ(keys->organize, run->result.organize().cache_key());
+  }
+}
+
 TEST_F(SpoolTest, PreparedBlobsFromTheServerCacheAreUsedNotRecomputed) {
   // The server side: a job ran through the SQLite cache, then the spaces the
   // next job needs are placed in the spool.
