@@ -109,7 +109,15 @@ target_link_libraries(gaga_spool
 
 # The Slurm executor (`serve --executor slurm`): sbatch/squeue/scancel, task
 # records, the poller, and the array API for studies.
-add_library(gaga_slurm slurm/slurm_executor.cc slurm/slurm_commands.cc)
+add_library(gaga_slurm
+  slurm/slurm_executor.cc
+  slurm/slurm_submit.cc
+  slurm/slurm_poll.cc
+  slurm/slurm_run.cc
+  slurm/slurm_settings.cc
+  slurm/sbatch_command.cc
+  slurm/task_files.cc
+  slurm/slurm_commands.cc)
 target_include_directories(gaga_slurm PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(gaga_slurm
   PUBLIC gaga_spool gaga_jobs gaga_storage gaga_proto

@@ -8,6 +8,8 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <chrono>
 #include <cstdlib>
@@ -195,6 +197,27 @@ std::string CompactIndexList(const std::vector<int>& idx) {
     i = j + 1;
   }
   return absl::StrJoin(parts, ",");
+}
+
+std::string MasterId(const std::string& slurm_id) { return slurm_id.substr(0, slurm_id.find('_')); }
+
+std::string TrimOutput(std::string s) {
+  while (!s.empty() && (s.back() == '\n' || s.back() == ' ' || s.back() == '\r')) s.pop_back();
+  while (!s.empty() && (s.front() == '\n' || s.front() == ' ')) s.erase(0, 1);
+  return s;
+}
+
+bool ContainsNoCase(const std::string& haystack, const char* needle) {
+  std::string h = haystack, n = needle;
+  std::transform(h.begin(), h.end(), h.begin(), ::tolower);
+  std::transform(n.begin(), n.end(), n.begin(), ::tolower);
+  return h.find(n) != std::string::npos;
+}
+
+bool ControllerDown(const std::string& err) {
+  return ContainsNoCase(err, "unable to contact slurm controller") || ContainsNoCase(err, "socket timed out") ||
+         ContainsNoCase(err, "temporarily unavailable") || ContainsNoCase(err, "connection refused") ||
+         ContainsNoCase(err, "slurm_load_jobs error: unexpected");
 }
 
 }  // namespace gaga

@@ -59,6 +59,20 @@ std::map<std::string, std::string> ParseScontrolFields(const std::string& out);
 // Array index lists for `sbatch --array`: {0,1,2,5,7,8} -> "0-2,5,7-8".
 std::string CompactIndexList(const std::vector<int>& sorted_indices);
 
+// The job id of an array element's whole array ("123_4" -> "123"; "123" -> "123").
+std::string MasterId(const std::string& slurm_id);
+
+// A command's output without leading newlines and spaces and without
+// trailing newlines, spaces and carriage returns.
+std::string TrimOutput(std::string s);
+
+// True when `haystack` holds `needle`, ignoring ASCII case.
+bool ContainsNoCase(const std::string& haystack, const char* needle);
+
+// True when a Slurm command's error output says the controller did not
+// answer (unreachable, timed out, refused): an outage to retry, not a refusal.
+bool ControllerDown(const std::string& err);
+
 }  // namespace gaga
 
 #endif  // GAGA_SERVER_SLURM_COMMANDS_H_

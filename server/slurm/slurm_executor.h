@@ -57,6 +57,7 @@
 #include "absl/status/statusor.h"
 #include "server/jobs/executor.h"
 #include "server/slurm/slurm_commands.h"
+#include "server/slurm/slurm_settings.h"
 #include "server/spool/spool.h"
 #include "storage/job_store.h"
 #include "storage/model_store.h"
@@ -64,24 +65,6 @@
 #include "storage/stage_store.h"
 
 namespace gaga {
-
-// The settings, by their serve flag / config key (deploy/gaga-server.example.toml).
-struct SlurmSettings {
-  std::string partition;                // slurm-partition: sbatch --partition ("" = the cluster's default)
-  std::string account;                  // slurm-account: sbatch --account ("" = the user's default)
-  std::string time_limit = "01:00:00";  // slurm-time: sbatch --time, per task
-  int cpus_per_task = 1;                // slurm-cpus-per-task: sbatch --cpus-per-task, and the task's threads
-  std::string worker;                   // slurm-worker: gaga-server's absolute path on the compute nodes
-  std::string spool;                    // slurm-spool: the spool directory (shared filesystem)
-  int array_limit = 16;                 // slurm-array-limit: the %N of --array (elements running at once)
-  int retries = 2;                      // slurm-retries: resubmissions of a task that ended without an outcome
-  int poll_ms = 1000;                   // slurm-poll-ms: squeue / outcome poll interval, milliseconds
-  // Not flags: how long a task Slurm no longer runs may go without an outcome
-  // before it counts as lost (shared filesystems show files late), and the
-  // timeout of one Slurm command.
-  double lost_grace_seconds = 3;
-  int command_timeout_ms = 60000;
-};
 
 // Task states (TaskState, server/jobs/executor.h) as Slurm shows them:
 // kSubmitting: recorded, sbatch not (yet) returned; kQueued: PENDING (its
@@ -159,22 +142,59 @@ class SlurmExecutor : public Executor, public BatchExecutor {
   int collected_count();   // tasks whose outputs were ingested by Collect
 
  private:
+  // The parts of the executor, one file each: the record of a task
+  // (slurm_task.h); the executor glue (slurm_executor.cc); submission
+  // (slurm_submit.cc); the poller (slurm_poll.cc); Run and Collect
+  // (slurm_run.cc).
   struct TaskRec;
+  struct SubmitPlan;
+  struct PollSnap;
+  struct PollSeen;
   SlurmExecutor(SlurmSettings settings, Spool spool, std::unique_ptr<SlurmTaskStore> store, StageStore* cache,
                 JobStore* jobs, ModelStore* models);
   absl::Status Load();
-  void PollLoop();
-  void PollOnce();
-  // One sbatch for `group` (tasks of one batch); sets their Slurm ids. Needs submit_mu_.
+  // A task recorded before sbatch returned: its Slurm job found by name, or marked to submit.
+  void FindByName(TaskRec& t);
+
+  // Submission (slurm_submit.cc). All need submit_mu_.
+  // The requests not recorded yet (recorded ones are reattached); errors for bad requests.
+  absl::Status SelectFresh(const std::vector<TaskRequest>& requests, std::vector<const TaskRequest*>* fresh);
+  // Writes each task into the spool; `missing[i]`: the stage keys task i needs that the spool lacks.
+  absl::Status WriteTasks(const std::vector<const TaskRequest*>& fresh,
+                          std::vector<std::vector<std::string>>* missing);
+  // Records the tasks and decides who computes what (leaders, followers, dependents).
+  absl::StatusOr<SubmitPlan> RecordTasks(const std::string& owner, const std::string& batch,
+                                         const std::vector<const TaskRequest*>& fresh,
+                                         const std::vector<std::vector<std::string>>& missing);
+  absl::Status SubmitPlanned(const SubmitPlan& plan, const std::string& batch);
+  // One sbatch for `group` (tasks of one batch); sets their Slurm ids.
   absl::Status SubmitGroup(const std::vector<std::shared_ptr<TaskRec>>& group, const std::string& batch,
                            const std::vector<std::string>& depends_on, bool retry);
-  absl::Status Persist(const TaskRec& t);  // needs mu_
-  void Bump(const std::string& owner);     // needs mu_
+  // Records sbatch's answer `master` for `group`; the Slurm ids cancelled while sbatch ran.
+  std::vector<std::string> ApplySubmission(const std::vector<std::shared_ptr<TaskRec>>& group,
+                                           const std::string& batch, const absl::StatusOr<std::string>& master);
+
+  // The poller (slurm_poll.cc).
+  void PollLoop();
+  void PollOnce();
+  void ServiceRequests();  // pending releases and failed scancels
+  void ResubmitOrphans(const std::vector<std::shared_ptr<TaskRec>>& orphans);
+  // Outcomes and progress of `snaps`, read without the lock.
+  std::vector<PollSeen> ReadTaskFiles(const std::vector<PollSnap>& snaps, bool listed,
+                                      const std::map<std::string, SqueueEntry>& entries);
+  // Applies what the poll saw; returns the tasks lost past the grace period. Takes mu_.
+  std::vector<std::shared_ptr<TaskRec>> ApplyPoll(const std::vector<PollSnap>& snaps,
+                                                  const std::vector<PollSeen>& seen, bool listed);
+  bool ApplySqueue(TaskRec& t, const PollSeen& s, double now, bool* lost);  // needs mu_; true if changed
+  void ApplyOutcome(TaskRec& t, const TaskOutcome& outcome);                // needs mu_
   void Reap(std::vector<std::shared_ptr<TaskRec>> lost);
-  std::string Describe(const TaskRec& t);  // the Progress.detail line; needs mu_
+  std::string LossDetail(const TaskRec& t);  // why a lost task ended (scontrol, its log)
+
+  absl::Status Persist(const TaskRec& t);          // needs mu_
+  void Bump(const std::string& owner);             // needs mu_
+  void ForgetProducer(const std::string& task_id);  // needs mu_: the stage keys it no longer computes
+  std::string Describe(const TaskRec& t);          // the Progress.detail line; needs mu_
   void DoRelease(const std::string& owner, const std::string& task_id, bool cancel);
-  std::vector<std::string> CommonSbatchArgs() const;
-  absl::Status SbatchError(const CommandResult& r) const;
 
   const SlurmSettings settings_;
   std::optional<Spool> spool_;
@@ -204,11 +224,6 @@ class SlurmExecutor : public Executor, public BatchExecutor {
   uint64_t batch_counter_ = 0;
   std::thread poller_;
 };
-
-// Reads the settings' values that can be checked without Slurm (positive
-// numbers, an absolute worker path, a spool path); FAILED_PRECONDITION naming
-// the setting. Create calls it first.
-absl::Status ValidateSlurmSettings(const SlurmSettings& settings);
 
 }  // namespace gaga
 
