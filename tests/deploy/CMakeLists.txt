@@ -24,37 +24,28 @@ set_tests_properties(slurm_start PROPERTIES FIXTURES_SETUP slurm SKIP_RETURN_COD
 add_test(NAME slurm_stop COMMAND ${PROJECT_SOURCE_DIR}/deploy/slurm/stop-local.sh)
 set_tests_properties(slurm_stop PROPERTIES FIXTURES_CLEANUP slurm SKIP_RETURN_CODE 77 LABELS slurm)
 
-add_executable(slurm_test slurm_test.cc)
-target_link_libraries(slurm_test PRIVATE gaga_spool GTest::gtest_main gaga_warnings)
-target_compile_definitions(slurm_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>")
-add_dependencies(slurm_test gaga-server)
-gtest_discover_tests(slurm_test DISCOVERY_TIMEOUT 60
-                     PROPERTIES LABELS slurm FIXTURES_REQUIRED slurm RESOURCE_LOCK gaga_server
-                                ENVIRONMENT "${GAGA_SLURM_ENV}" TIMEOUT 300)
+# A test on the cluster: <name>.cc linked with LIBS, against gaga-server (and
+# with CLIENT the gaga CLI and the source tree), needing the "slurm" fixture.
+function(gaga_slurm_test name)
+  cmake_parse_arguments(ARG "CLIENT" "" "LIBS" ${ARGN})
+  add_executable(${name} ${name}.cc)
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest_main gaga_warnings)
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
+  target_compile_definitions(${name} PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>")
+  add_dependencies(${name} gaga-server)
+  if(ARG_CLIENT)
+    target_compile_definitions(${name} PRIVATE GAGA_CLIENT_BIN="$<TARGET_FILE:gaga>"
+                               GAGA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+    add_dependencies(${name} gaga)
+  endif()
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
+                       PROPERTIES LABELS slurm FIXTURES_REQUIRED slurm RESOURCE_LOCK gaga_server
+                                  ENVIRONMENT "${GAGA_SLURM_ENV}" TIMEOUT 300)
+endfunction()
 
+gaga_slurm_test(slurm_test LIBS gaga_spool)
 # serve --executor slurm through REST, and the executor's array API directly.
-add_executable(slurm_executor_test slurm_executor_test.cc)
-target_link_libraries(slurm_executor_test PRIVATE gaga_proto GTest::gtest_main Threads::Threads gaga_warnings)
-target_include_directories(slurm_executor_test PRIVATE ${PROJECT_SOURCE_DIR})
-target_compile_definitions(slurm_executor_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>"
-                           GAGA_CLIENT_BIN="$<TARGET_FILE:gaga>" GAGA_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-add_dependencies(slurm_executor_test gaga-server gaga)
-gtest_discover_tests(slurm_executor_test DISCOVERY_TIMEOUT 60
-                     PROPERTIES LABELS slurm FIXTURES_REQUIRED slurm RESOURCE_LOCK gaga_server
-                                ENVIRONMENT "${GAGA_SLURM_ENV}" TIMEOUT 300)
-add_executable(slurm_array_test slurm_array_test.cc)
-target_link_libraries(slurm_array_test PRIVATE gaga_slurm GTest::gtest_main gaga_warnings)
-target_compile_definitions(slurm_array_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>")
-add_dependencies(slurm_array_test gaga-server)
-gtest_discover_tests(slurm_array_test DISCOVERY_TIMEOUT 60
-                     PROPERTIES LABELS slurm FIXTURES_REQUIRED slurm RESOURCE_LOCK gaga_server
-                                ENVIRONMENT "${GAGA_SLURM_ENV}" TIMEOUT 300)
+gaga_slurm_test(slurm_executor_test CLIENT LIBS gaga_proto Threads::Threads)
+gaga_slurm_test(slurm_array_test LIBS gaga_slurm)
 # A study through serve --executor slurm: its children as one array.
-add_executable(slurm_study_test slurm_study_test.cc)
-target_link_libraries(slurm_study_test PRIVATE gaga_proto GTest::gtest_main Threads::Threads gaga_warnings)
-target_include_directories(slurm_study_test PRIVATE ${PROJECT_SOURCE_DIR})
-target_compile_definitions(slurm_study_test PRIVATE GAGA_SERVER_BIN="$<TARGET_FILE:gaga-server>")
-add_dependencies(slurm_study_test gaga-server)
-gtest_discover_tests(slurm_study_test DISCOVERY_TIMEOUT 60
-                     PROPERTIES LABELS slurm FIXTURES_REQUIRED slurm RESOURCE_LOCK gaga_server
-                                ENVIRONMENT "${GAGA_SLURM_ENV}" TIMEOUT 300)
+gaga_slurm_test(slurm_study_test LIBS gaga_proto Threads::Threads)

@@ -102,14 +102,6 @@ class SlurmArrayTest : public gaga::testing::SlurmTest {
       return !ts.empty();
     });
   }
-  std::string SlurmState(const std::string& slurm_id) {
-    const std::string log = (dir_ / "scontrol.log").string();
-    if (RunProgram({"/usr/bin/scontrol", "show", "job", slurm_id}, log) != 0) return "";
-    std::smatch m;
-    const std::string text = ReadText(log);
-    static const std::regex re("JobState=([A-Z_]+)");
-    return std::regex_search(text, m, re) ? m[1].str() : "";
-  }
   static v1::JobResult InProcess(const ResolvedJob& job) {
     absl::StatusOr<JobOutput> out = RunJob(job, {1, {}, nullptr});
     EXPECT_TRUE(out.ok()) << out.status();
@@ -192,13 +184,12 @@ TEST_F(SlurmArrayTest, CancellingTheOwnerCancelsEveryElementInSlurm) {
   for (const auto& t : tasks) {
     EXPECT_EQ(t.state, TaskState::kCancelled) << t.task_id;
     std::string state;
-    for (int i = 0; i < 100; ++i) {
+    PollUntil(10, [&] {
       // Cancelled pending elements fold into their array's own record.
       state = SlurmState(t.scheduler_id);
       if (state.empty()) state = SlurmState(Master(t.scheduler_id));
-      if (state == "CANCELLED") break;
-      std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    }
+      return state == "CANCELLED";
+    });
     EXPECT_EQ(state, "CANCELLED") << t.scheduler_id;
   }
   EXPECT_FALSE(e->Collect(tasks[0].task_id).ok());

@@ -55,15 +55,6 @@ v1::JobResult Result(int port, const std::string& id) {
 class SlurmExecutorTest : public gaga::testing::SlurmTest {
  protected:
   SlurmExecutorTest() : SlurmTest("gaga_slurm_exec_") {}
-  // squeue/scontrol's view of a Slurm job: its state ("" when not known).
-  std::string SlurmState(const std::string& slurm_id) {
-    const std::string log = (dir_ / "scontrol.log").string();
-    if (RunProgram({"/usr/bin/scontrol", "show", "job", slurm_id}, log) != 0) return "";
-    std::smatch m;
-    const std::string text = ReadText(log);
-    static const std::regex re("JobState=([A-Z_]+)");
-    return std::regex_search(text, m, re) ? m[1].str() : "";
-  }
 };
 
 TEST_F(SlurmExecutorTest, AJobMatchesTheLocalExecutorBitForBitAndItsSpacesAreIngested) {
@@ -211,11 +202,10 @@ TEST_F(SlurmExecutorTest, CancellingARunningJobRunsScancel) {
   EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(5));
   // Slurm ended the job (it was scancelled, not left to run to the end).
   std::string state;
-  for (int i = 0; i < 100; ++i) {
+  PollUntil(10, [&] {
     state = SlurmState(slurm_id);
-    if (state != "RUNNING" && state != "COMPLETING") break;
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  }
+    return state != "RUNNING" && state != "COMPLETING";
+  });
   EXPECT_EQ(state, "CANCELLED");
   EXPECT_NE(slurm.stderr_text().find("cancelled Slurm job(s) " + slurm_id), std::string::npos) << slurm.stderr_text();
 }
@@ -253,7 +243,7 @@ TEST_F(SlurmExecutorTest, ATaskKilledWithScancelSignalKillIsRetriedAndCompletes)
 
 TEST_F(SlurmExecutorTest, AServerKilledWhileTasksRunReattachesAndIngestsEachResultOnce) {
   std::vector<std::string> ids;
-  std::string first_log;
+  std::string first_log, at_kill;
   {
     ServerProcess slurm(GAGA_SERVER_BIN, Db("slurm.db"), SlurmArgs());
     ASSERT_TRUE(slurm.Start()) << slurm.stderr_text();
@@ -267,9 +257,10 @@ TEST_F(SlurmExecutorTest, AServerKilledWhileTasksRunReattachesAndIngestsEachResu
     }
     EXPECT_EQ(slurm.Stop(SIGKILL), 128 + SIGKILL);
     first_log = slurm.stderr_text();
+    at_kill = TaskFiles(ids);
   }
   // The tasks go on without the server.
-  std::this_thread::sleep_for(std::chrono::seconds(2));
+  ASSERT_TRUE(SomeTaskMovesOn(ids, at_kill)) << "no task moved on without the server: " << at_kill;
   ServerProcess again(GAGA_SERVER_BIN, Db("slurm.db"), SlurmArgs());
   ASSERT_TRUE(again.Start()) << again.stderr_text();
   for (const std::string& id : ids) {

@@ -59,16 +59,6 @@ v1::Job PollJob(int port, const std::string& id) {
   return r.status == 200 ? Parse<v1::Job>(r.body) : v1::Job();
 }
 
-template <typename F>
-bool WaitFor(double timeout_s, F done) {
-  const auto t0 = std::chrono::steady_clock::now();
-  while (std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() < timeout_s) {
-    if (done()) return true;
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  }
-  return done();
-}
-
 std::string ChildId(const std::string& study, int i) {
   char buf[16];
   std::snprintf(buf, sizeof buf, "-%05d", i);
@@ -224,7 +214,7 @@ TEST_F(SlurmStudyTest, CancellingTheStudyCancelsItsArray) {
   // The leader runs (stage and Slurm detail mirrored into the child); the
   // others wait in Slurm on its dependency, PENDING with Slurm's reason.
   v1::Job leader, follower;
-  ASSERT_TRUE(WaitFor(60, [&] {
+  ASSERT_TRUE(PollUntil(60, [&] {
     leader = PollJob(slurm.port(), ChildId(id, 0));
     follower = PollJob(slurm.port(), ChildId(id, n - 1));
     return leader.state() == v1::RUNNING && leader.progress().detail().find(" running") != std::string::npos &&
@@ -249,7 +239,7 @@ TEST_F(SlurmStudyTest, CancellingTheStudyCancelsItsArray) {
   EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(5));
   for (int i = 0; i < n; ++i) EXPECT_EQ(GetJob(slurm.port(), ChildId(id, i)).state(), v1::CANCELLED) << i;
   // Slurm no longer runs or queues any of them.
-  EXPECT_TRUE(WaitFor(15, [&] { return LiveSlurmJobsNamed(name) == 0; })) << ReadText((dir_ / "squeue_live.log").string());
+  EXPECT_TRUE(PollUntil(15, [&] { return LiveSlurmJobsNamed(name) == 0; })) << ReadText((dir_ / "squeue_live.log").string());
   EXPECT_NE(slurm.stderr_text().find("slurm: cancelled Slurm job(s) "), std::string::npos) << slurm.stderr_text();
 }
 
@@ -260,7 +250,7 @@ TEST_F(SlurmStudyTest, AChildKilledWithScancelSignalKillIsRetriedAndTheStudyComp
   ASSERT_TRUE(slurm.Start()) << slurm.stderr_text();
   const std::string id = Submit(slurm.port(), spec);
   v1::Job running;
-  ASSERT_TRUE(WaitFor(60, [&] {
+  ASSERT_TRUE(PollUntil(60, [&] {
     running = PollJob(slurm.port(), ChildId(id, 0));
     return Ended(running.state()) || (running.state() == v1::RUNNING && running.progress().stage() == "find_path");
   })) << running.ShortDebugString() << slurm.stderr_text();
@@ -300,7 +290,7 @@ TEST_F(SlurmStudyTest, AServerKilledWhileChildrenRunReattachesAndIngestsEachResu
     ASSERT_TRUE(slurm.Start()) << slurm.stderr_text();
     id = Submit(slurm.port(), spec);
     // Every child is in Slurm, and one runs.
-    ASSERT_TRUE(WaitFor(60, [&] {
+    ASSERT_TRUE(PollUntil(60, [&] {
       int in_slurm = 0, running = 0;
       for (int i = 0; i < n; ++i) {
         const v1::Job c = PollJob(slurm.port(), ChildId(id, i));
@@ -314,7 +304,10 @@ TEST_F(SlurmStudyTest, AServerKilledWhileChildrenRunReattachesAndIngestsEachResu
   }
   ASSERT_EQ(CountOf(first_log, "ingested the result"), 0) << "a child ended before the kill; make them longer";
   // The tasks go on without the server.
-  std::this_thread::sleep_for(std::chrono::seconds(2));
+  std::vector<std::string> child_ids;
+  for (int i = 0; i < n; ++i) child_ids.push_back(ChildId(id, i));
+  const std::string at_kill = TaskFiles(child_ids);
+  ASSERT_TRUE(SomeTaskMovesOn(child_ids, at_kill)) << "no child moved on without the server: " << at_kill;
   ServerProcess again(GAGA_SERVER_BIN, Db("slurm.db"), SlurmArgs());
   ASSERT_TRUE(again.Start()) << again.stderr_text();
   const v1::Job done = WaitEnded(again.port(), id);

@@ -9,9 +9,10 @@
 
 #include <chrono>
 #include <filesystem>
+#include <regex>
 #include <sstream>
-#include <thread>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -29,6 +30,17 @@ inline std::string TyrannosaurusSpec(int seed, int population = 200, int iterati
 }
 
 inline bool Ended(v1::JobState s) { return s == v1::SUCCEEDED || s == v1::FAILED || s == v1::CANCELLED; }
+
+// Polls `done()` every 100 ms until it holds (true) or `timeout_s` passes (false).
+template <typename F>
+bool PollUntil(double timeout_s, F done) {
+  const auto t0 = std::chrono::steady_clock::now();
+  while (!done()) {
+    if (std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() >= timeout_s) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  return true;
+}
 
 // Polls the job every 100 ms until `done(job)` or the timeout; returns the last job seen.
 template <typename F>
@@ -90,6 +102,32 @@ class SlurmTest : public ::testing::Test {
   }
   std::string spool() const { return (dir_ / "spool").string(); }
   std::string Db(const std::string& name) const { return (dir_ / name).string(); }
+  // scontrol's view of a Slurm job: its state ("" when Slurm does not know it).
+  std::string SlurmState(const std::string& slurm_id) const {
+    const std::string log = (dir_ / "scontrol.log").string();
+    if (RunProgram({"/usr/bin/scontrol", "show", "job", slurm_id}, log) != 0) return "";
+    std::smatch m;
+    const std::string text = ReadText(log);
+    static const std::regex re("JobState=([A-Z_]+)");
+    return std::regex_search(text, m, re) ? m[1].str() : "";
+  }
+  // What tasks `ids` have left in the spool: each one's progress.json (a task
+  // rewrites it at most once a second while it runs) and whether it wrote
+  // its outcome.
+  std::string TaskFiles(const std::vector<std::string>& ids) const {
+    std::string all;
+    for (const std::string& id : ids) {
+      const std::filesystem::path task = std::filesystem::path(spool()) / "tasks" / id;
+      all += ReadText((task / "progress.json").string()) +
+             (std::filesystem::exists(task / "outcome.json") ? "|ended\n" : "\n");
+    }
+    return all;
+  }
+  // True once one of tasks `ids` moves on from what TaskFiles read as
+  // `before` (within `timeout_s`): the tasks run without a server.
+  bool SomeTaskMovesOn(const std::vector<std::string>& ids, const std::string& before, double timeout_s = 60) const {
+    return PollUntil(timeout_s, [&] { return TaskFiles(ids) != before; });
+  }
   // `gaga-server serve` flags for the Slurm executor on this test's spool.
   std::vector<std::string> SlurmArgs() const {
     return {"--executor", "slurm", "--slurm-spool", spool(), "--slurm-cpus-per-task", "1", "--slurm-poll-ms", "200",
