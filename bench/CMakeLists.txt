@@ -37,3 +37,7 @@ target_compile_options(gap_table PRIVATE -O3)
 # The trunk constraint alone for a quadruped: timings and a digest of what it keeps.
 add_executable(trunk_bench trunk_bench.cc)
 target_link_libraries(trunk_bench PRIVATE gaga_run gaga_warnings)
+# Find Quad Path alone per model (first run and repeats sharing fore lists), with a result digest.
+add_executable(find_quad_path_bench find_quad_path_bench.cc)
+target_link_libraries(find_quad_path_bench PRIVATE gaga_run gaga_warnings)
+target_compile_options(find_quad_path_bench PRIVATE -O3)
