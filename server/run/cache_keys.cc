@@ -1,5 +1,6 @@
 #include "server/run/cache_keys.h"
 
+#include "absl/strings/str_cat.h"
 #include "core/pipeline.h"
 #include "storage/stage_cache.h"
 
@@ -26,6 +27,10 @@ std::string TrunkConstraintKey(const TrunkMatch& match, const std::string& hind_
 std::string QuadListKey(const std::string& trunk_constraint_key, const QuadSpec& spec, double hind_target_height_cm,
                         double fore_target_height_cm) {
   return Sha256Hex(CanonicalQuadListInputs(trunk_constraint_key, spec, hind_target_height_cm, fore_target_height_cm));
+}
+
+std::string QuadOptimumKey(const std::string& quad_list_key, int64_t max_hind_pairs) {
+  return Sha256Hex(absl::StrCat("quad_optimum/1|", quad_list_key, "|", max_hind_pairs));
 }
 
 absl::StatusOr<JobStageKeys> StageKeysForJob(const ResolvedJob& job) {

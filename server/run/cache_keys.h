@@ -6,6 +6,7 @@
 #ifndef GAGA_SERVER_RUN_CACHE_KEYS_H_
 #define GAGA_SERVER_RUN_CACHE_KEYS_H_
 
+#include <cstdint>
 #include <string>
 
 #include "absl/status/statusor.h"
@@ -27,6 +28,10 @@ std::string TrunkConstraintKey(const TrunkMatch& match, const std::string& hind_
 // Find Quad Path's fore lists (QuadListCache, core/quad.h).
 std::string QuadListKey(const std::string& trunk_constraint_key, const QuadSpec& spec, double hind_target_height_cm,
                         double fore_target_height_cm);
+// The quadrupedal optimum a GA run reports (QuadOptimumReport): it depends on
+// the same inputs as the fore lists and on the hind-pair limit, never on the
+// GA's parameters or seed, so a study's repeats and GA sweeps share one.
+std::string QuadOptimumKey(const std::string& quad_list_key, int64_t max_hind_pairs);
 
 // The keys a job looks up first, known before it runs: Explore Space and
 // Organize Space of its (hind) limb (organize empty for explore_only jobs),

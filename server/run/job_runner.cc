@@ -3,6 +3,7 @@
 #include <chrono>
 #include <functional>
 #include <memory>
+#include <cstring>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
@@ -313,6 +314,32 @@ const StageCodec<ConstrainedPair> kTrunkConstraintCodec{
     [](const ConstrainedPair& p) { return EncodeConstrainedPair(p.hind, p.fore); },
     [](const ConstrainedPair& p) { return ConstrainedSpaceBytes(p.hind) + ConstrainedSpaceBytes(p.fore); }};
 
+// The quadrupedal optimum: its fields in a fixed little-endian layout.
+const StageCodec<OptimumReport> kQuadOptimumCodec{
+    "quad_optimum",
+    [](std::string_view b, OptimumReport* r) {
+      constexpr size_t kSize = 2 + 2 * sizeof(double) + 2 * sizeof(int64_t);
+      if (b.size() != kSize) return absl::DataLossError("quad_optimum: wrong size");
+      r->computed = b[0] != 0;
+      r->bound = b[1] != 0;
+      std::memcpy(&r->fitness, b.data() + 2, sizeof(double));
+      std::memcpy(&r->seconds, b.data() + 2 + sizeof(double), sizeof(double));
+      std::memcpy(&r->pairs, b.data() + 2 + 2 * sizeof(double), sizeof(int64_t));
+      std::memcpy(&r->pairs_scored, b.data() + 2 + 2 * sizeof(double) + sizeof(int64_t), sizeof(int64_t));
+      return absl::OkStatus();
+    },
+    [](const OptimumReport& r) {
+      std::string b(2 + 2 * sizeof(double) + 2 * sizeof(int64_t), '\0');
+      b[0] = r.computed ? 1 : 0;
+      b[1] = r.bound ? 1 : 0;
+      std::memcpy(b.data() + 2, &r.fitness, sizeof(double));
+      std::memcpy(b.data() + 2 + sizeof(double), &r.seconds, sizeof(double));
+      std::memcpy(b.data() + 2 + 2 * sizeof(double), &r.pairs, sizeof(int64_t));
+      std::memcpy(b.data() + 2 + 2 * sizeof(double) + sizeof(int64_t), &r.pairs_scored, sizeof(int64_t));
+      return b;
+    },
+    [](const OptimumReport&) { return sizeof(OptimumReport); }};
+
 // Organize Space's codec: a cached entry must belong to `space`.
 StageCodec<ConstrainedSpace> OrganizeCodec(const LimbSpace& space) {
   return {"organize",
@@ -518,11 +545,20 @@ absl::StatusOr<JobOutput> RunQuadJob(const ResolvedJob& job, const RunOptions& o
                                    run.Control("find_path"), options.quad_lists, list_key);
   if (!path.ok()) return path.status();
   if (!exact && spec.find_path.report_optimum) {
-    absl::StatusOr<OptimumReport> b = QuadOptimumReport(hind, pruned.hind, fore, pruned.fore, *q.trunk, spec,
-                                                        run.threads, run.Control("find_path"), options.quad_lists,
-                                                        list_key);
+    // Once per spaces, phase, pose grid, weights and targets: a study's
+    // repeats and GA sweeps share it (its seconds are the search's own).
+    absl::StatusOr<StageOutput<OptimumReport>> b = CachedStage<OptimumReport>(
+        run.options, kQuadOptimumCodec, QuadOptimumKey(list_key, kQuadOptimumMaxHindPairs), q.trunk_constraint_key,
+        [&](OptimumReport* r) -> absl::Status {
+          absl::StatusOr<OptimumReport> computed =
+              QuadOptimumReport(hind, pruned.hind, fore, pruned.fore, *q.trunk, spec, run.threads,
+                                run.Control("find_path"), options.quad_lists, list_key);
+          if (!computed.ok()) return computed.status();
+          *r = *computed;
+          return absl::OkStatus();
+        });
     if (!b.ok()) return b.status();
-    bound = *b;
+    bound = *b->value;
   }
   const double t_path = run.End("find_path", false);
   // Animate.

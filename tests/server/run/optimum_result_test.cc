@@ -10,11 +10,14 @@
 #include "server/run/job_runner.h"
 #include "server/run/memory_cache.h"
 #include "server/spec/job_spec.h"
+#include "storage/stage_cache.h"
+#include "tests/storage/temp_db.h"
 
 namespace gaga {
 namespace {
 
-absl::StatusOr<JobOutput> RunSpec(const std::string& json, MemoryCache* memory, QuadListCache* lists) {
+absl::StatusOr<JobOutput> RunSpec(const std::string& json, MemoryCache* memory, QuadListCache* lists,
+                                  StageCache* cache = nullptr) {
   absl::StatusOr<v1::JobSpec> spec = ParseJobSpecJson(json);
   if (!spec.ok()) return spec.status();
   absl::StatusOr<ResolvedJob> job = ResolveJobSpec(*spec, false);
@@ -23,6 +26,7 @@ absl::StatusOr<JobOutput> RunSpec(const std::string& json, MemoryCache* memory, 
   options.threads = 2;
   options.memory = memory;
   options.quad_lists = lists;
+  options.cache = cache;
   return RunJob(*job, options);
 }
 
@@ -76,6 +80,46 @@ TEST(OptimumResult, AQuadrupedalGaJobIsMeasuredAgainstTheExactOptimumTheExactOpt
   EXPECT_EQ(off->result.gait().optimum_fitness(), 0.0);
   EXPECT_EQ(off->result.gait().optimum_seconds(), 0.0);
   EXPECT_EQ(off->result.gait().fitness(), g.fitness());
+}
+
+// The quadrupedal optimum depends on the spaces, phase, pose grid, weights and
+// targets, never on the GA: a study's repeats and GA sweeps compute it once
+// (one stage cache entry) and report the same optimum; other weights get
+// their own.
+TEST(OptimumResult, TheQuadrupedalOptimumIsComputedOncePerProblemNotPerGaRun) {
+  TempDbFile db("optimum_stage");
+  absl::StatusOr<std::unique_ptr<StageCache>> cache = StageCache::Open(db.path());
+  ASSERT_TRUE(cache.ok()) << cache.status();
+  const std::string base = R"({"model": "apatosaurus", "explore": {"angular_resolution_deg": 10}, "quad": {},
+      "animate": {"frames_per_cycle": 30}, )";
+  auto entries = [&]() -> int64_t {
+    absl::StatusOr<std::map<std::string, StageCounters>> stats = (*cache)->Stats();
+    if (!stats.ok() || !stats->contains("quad_optimum")) return 0;
+    return stats->at("quad_optimum").entries;
+  };
+  double optimum = 0, seconds = 0;
+  for (const char* ga : {R"("ga": {"population": 100, "iterations": 40, "seed": 2}})",
+                         R"("ga": {"population": 60, "iterations": 30, "seed": 5, "mutation": 2}})"}) {
+    MemoryCache memory(2ull << 30);  // a fresh server's memory: the optimum comes from SQLite
+    absl::StatusOr<JobOutput> out = RunSpec(base + ga, &memory, nullptr, cache->get());
+    ASSERT_TRUE(out.ok()) << out.status();
+    const v1::GaitResult& g = out->result.gait();
+    ASSERT_GT(g.optimum_fitness(), 0.0);
+    if (optimum == 0) {
+      optimum = g.optimum_fitness();
+      seconds = g.optimum_seconds();
+    }
+    EXPECT_EQ(g.optimum_fitness(), optimum);
+    EXPECT_EQ(g.optimum_seconds(), seconds) << "the second run takes the stored search, not a new one";
+    EXPECT_EQ(g.optimality_gap(), g.optimum_fitness() - g.fitness());
+    EXPECT_EQ(entries(), 1);
+  }
+  MemoryCache memory(2ull << 30);
+  absl::StatusOr<JobOutput> other = RunSpec(
+      base + R"("ga": {"population": 60, "iterations": 30, "weights": {"fdof": 0.5}}})", &memory, nullptr, cache->get());
+  ASSERT_TRUE(other.ok()) << other.status();
+  EXPECT_EQ(entries(), 2);
+  EXPECT_NE(other->result.gait().optimum_fitness(), optimum);
 }
 
 }  // namespace
