@@ -19,13 +19,6 @@ namespace {
 // (the width of a foot at these scales) counts as standing under it.
 constexpr double kUnderTolCm = 2.0;
 
-// Limbs whose printed data still cross the midline, reported in
-// models/README.md ("Model review") and not corrected yet: the Apatosaurus hip
-// sits 22 cm on the far side of the midline from its own foot (the pattern the
-// Tyrannosaurus hip had), and the Triceratops shoulder and manus both lie on
-// the side opposite the hind limb's. The test prints them and checks the rest.
-const char* const kOpenFindings[] = {"apatosaurus hind", "triceratops fore"};
-
 std::vector<std::string> ModelFiles() {
   // The built-in models; models/reptile_pole.textproto, the appendix's
   // straight pole kept for comparison, has its hip on the midline by design.
@@ -78,13 +71,6 @@ TEST(ModelAnatomy, GirdlesAreLateralOfTheMidlineAndFeetStandUnderOrOutsideThem) 
       NeutralStance(*limb, &right, &left);
       if (HasFatalFailure()) return;
       std::printf("%-50s %s  right girdle x %8.2f  foot x %8.2f\n", file.c_str(), kind, right.girdle_x, right.foot_x);
-      const std::string who = m->name + " " + kind;
-      bool open = false;
-      for (const char* f : kOpenFindings) open = open || who == f;
-      if (open) {
-        std::printf("  open finding (models/README.md): %s\n", who.c_str());
-        continue;
-      }
       // The right side is world -x.
       EXPECT_LT(right.girdle_x, 0) << "the right girdle joint is on the left of the midline";
       EXPECT_LE(right.foot_x, right.girdle_x + kUnderTolCm) << "the right foot stands medial of its girdle joint";
