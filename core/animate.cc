@@ -148,7 +148,10 @@ constexpr double kEventTol = 1e-9;
 struct CycleContext {
   const CyclicCurves* curves;            // the right limb's key curves
   const std::vector<Transform>* body;    // (frames) X_WB
-  const std::vector<uint8_t>* dual;      // (frames) both feet in their stance phase
+  // (frames) 1 where the stance feet are held on their prints by IK: dual
+  // support, and single-support frames whose body was moved off the stance
+  // limb's key curve (SmoothBodyShift); 0 where the key curve itself holds it.
+  const std::vector<uint8_t>* dual;
   const StageControl* control;
   int frames, fdofs, joints;
   double beta, stride_cm, step_height_cm;
@@ -168,13 +171,26 @@ struct LimbCycle {
   std::vector<uint8_t>* stance;    // (frames)
 };
 
+double SolveIk(const Limb& limb, const Transform& X_WR, const Transform& target, double orientation_weight_cm,
+               int max_iterations, bool release_bounds, std::span<double> values);
+
 // Stance IK: the full pose of the foot on its print, then the position
-// alone when the full pose is out of reach. Returns the position error (cm).
+// alone when the full pose is out of reach, then (still off the print) the
+// position with FDOFs released from the bounds they stalled at. Returns the
+// position error (cm).
 double HoldOnPrint(const Limb& limb, const Transform& root, const Transform& print, double orientation_weight_cm,
                    std::span<double> v) {
   SolveEndEffectorIk(limb, root, print, orientation_weight_cm, 50, v);
   double err = Norm((root * ChainTransform(limb, v)).p - print.p);
   if (err > kGroundToleranceCm) err = SolveEndEffectorIk(limb, root, print, 0.0, 50, v);
+  if (err > kGroundToleranceCm) {
+    std::vector<double> w(v.begin(), v.end());
+    const double released = SolveIk(limb, root, print, 0.0, 50, true, w);
+    if (released < err) {
+      std::copy(w.begin(), w.end(), v.begin());
+      err = released;
+    }
+  }
   return err;
 }
 
@@ -221,6 +237,15 @@ absl::StatusOr<double> ReconstructLimb(const CycleContext& c, const LimbCycle& L
           aim.p.y += 2 * (print.p.y - y) + kGroundToleranceCm;
           SolveEndEffectorIk(*L.limb, root, aim, 0.0, 50, v);
           miss = Norm((root * ChainTransform(*L.limb, v)).p - target.p);
+        }
+        // Still under it: the clamp may have stalled the search at a bound.
+        if (const double y = (root * ChainTransform(*L.limb, v)).p.y; y < print.p.y) {
+          std::vector<double> w(v.begin(), v.end());
+          SolveIk(*L.limb, root, aim, 0.0, 50, true, w);
+          if ((root * ChainTransform(*L.limb, w)).p.y > y) {
+            std::copy(w.begin(), w.end(), v.begin());
+            miss = Norm((root * ChainTransform(*L.limb, v)).p - target.p);
+          }
         }
         max_tracking = std::max(max_tracking, miss);
       }
@@ -328,8 +353,14 @@ std::string DescribeLimits(const GaitAnimation& a) {
 
 }  // namespace
 
-double SolveEndEffectorIk(const Limb& limb, const Transform& X_WR, const Transform& target,
-                          double orientation_weight_cm, int max_iterations, std::span<double> values) {
+namespace {
+
+// SolveEndEffectorIk; with release_bounds, an FDOF at a bound of [-1, 1]
+// whose step would push it further out is dropped from the Jacobian and the
+// step solved again without it (an active set), so that the other FDOFs
+// take up the motion instead of the clamp stalling the search.
+double SolveIk(const Limb& limb, const Transform& X_WR, const Transform& target, double orientation_weight_cm,
+               int max_iterations, bool release_bounds, std::span<double> values) {
   const int n = static_cast<int>(values.size());
   const int rows = orientation_weight_cm > 0 ? 6 : 3;
   std::vector<double> trial(values.begin(), values.end());
@@ -351,6 +382,7 @@ double SolveEndEffectorIk(const Limb& limb, const Transform& X_WR, const Transfo
   double err = error(values, e);
   double lambda = 1.0;  // cm
   std::vector<double> J(static_cast<size_t>(rows) * n);
+  std::vector<uint8_t> held(n, 0);
   constexpr double kStep = 1e-5;
   for (int it = 0; it < max_iterations && err > 1e-6; ++it) {
     // J = d(f)/dv = -d(e)/dv, by forward differences.
@@ -362,21 +394,32 @@ double SolveEndEffectorIk(const Limb& limb, const Transform& X_WR, const Transfo
     }
     bool improved = false;
     for (int attempt = 0; attempt < 8 && !improved; ++attempt) {
-      // dv = J^T (J J^T + lambda^2 I)^-1 e
-      double A[36], b[6];
-      for (int r = 0; r < rows; ++r) {
-        b[r] = e[r];
-        for (int c = 0; c < rows; ++c) {
-          double s = 0;
-          for (int k = 0; k < n; ++k) s += J[r * n + k] * J[c * n + k];
-          A[r * rows + c] = s + (r == c ? lambda * lambda : 0.0);
+      // dv = J^T (J J^T + lambda^2 I)^-1 e, over the FDOFs not held at a bound.
+      std::fill(held.begin(), held.end(), 0);
+      for (int pass = 0; pass <= (release_bounds ? n : 0); ++pass) {
+        double A[36], b[6];
+        for (int r = 0; r < rows; ++r) {
+          b[r] = e[r];
+          for (int c = 0; c < rows; ++c) {
+            double s = 0;
+            for (int k = 0; k < n; ++k)
+              if (!held[k]) s += J[r * n + k] * J[c * n + k];
+            A[r * rows + c] = s + (r == c ? lambda * lambda : 0.0);
+          }
         }
-      }
-      SolveDense(rows, A, b);
-      for (int k = 0; k < n; ++k) {
-        double dv = 0;
-        for (int r = 0; r < rows; ++r) dv += J[r * n + k] * b[r];
-        trial[k] = std::clamp(values[k] + dv, -1.0, 1.0);
+        SolveDense(rows, A, b);
+        bool newly_held = false;
+        for (int k = 0; k < n; ++k) {
+          double dv = 0;
+          if (!held[k])
+            for (int r = 0; r < rows; ++r) dv += J[r * n + k] * b[r];
+          trial[k] = std::clamp(values[k] + dv, -1.0, 1.0);
+          if (release_bounds && !held[k] && ((values[k] >= 1.0 && dv > 0) || (values[k] <= -1.0 && dv < 0))) {
+            held[k] = 1;
+            newly_held = true;
+          }
+        }
+        if (!newly_held) break;
       }
       const double err2 = error(trial, e2);
       if (err2 < err) {
@@ -394,6 +437,265 @@ double SolveEndEffectorIk(const Limb& limb, const Transform& X_WR, const Transfo
   return err;
 }
 
+}  // namespace
+
+double SolveEndEffectorIk(const Limb& limb, const Transform& X_WR, const Transform& target,
+                          double orientation_weight_cm, int max_iterations, std::span<double> values) {
+  return SolveIk(limb, X_WR, target, orientation_weight_cm, max_iterations, false, values);
+}
+
+namespace {
+
+// The fixed parts of one reconstruction: the two limbs, their neutral
+// placement, the prints and the limbs' root frames in the body frame.
+struct AnimateSetup {
+  const Limb& right;
+  Limb left;
+  NeutralPlacement neutral;
+  int nf = 0, nj = 0;
+  double beta = 0;
+  // Prints (Appendix H step 11): the right foot at its neutral world pose,
+  // shifted for the step width; the left print is its mirror half a stride
+  // on (PL0), or half a stride back (PLm, the print the left foot stands on
+  // before its touchdown at 0.5).
+  Transform PR0, PL0, PLm;
+  // The body frame B is world-aligned at neutral: X_WB = X_WR * R_WR0^T for
+  // the right root frame and X_WR' * R_WL0^T for the left one
+  // (R_WL0 = S R_WR0 S), so the two limbs' estimates of the body pose are
+  // comparable and blendable.
+  Transform R_BR, R_BL, R_RB, R_LB;
+
+  bool InRightStance(double t) const { return t <= beta + kEventTol; }
+  bool InLeftStance(double t) const { return t >= 0.5 - kEventTol || t <= beta - 0.5 + kEventTol; }
+  const Transform& LeftPrintAt(double t) const { return t >= 0.5 - kEventTol ? PL0 : PLm; }
+};
+
+AnimateSetup MakeSetup(const Limb& right, const NeutralPlacement& neutral, const ConstrainedSpace& cs) {
+  AnimateSetup s{right, MirrorLimb(right), neutral};
+  s.nf = right.FdofCount();
+  s.nj = static_cast<int>(right.joints.size());
+  s.beta = cs.timing.duty_factor;
+  const Transform shift = Transform::Translation({cs.grid.shift_x_cm, 0, 0});
+  s.PR0 = shift * neutral.X_WE0;
+  s.PL0 = Transform::Translation({0, 0, cs.timing.stride_cm / 2}) * MirrorWorld(s.PR0);
+  s.PLm = Transform::Translation({0, 0, -cs.timing.stride_cm / 2}) * MirrorWorld(s.PR0);
+  s.R_BR = Transform::Rotation(neutral.X_WR0.R);
+  s.R_BL = Transform::Rotation(MirrorWorld(neutral.X_WR0).R);
+  s.R_RB = s.R_BR.Inverse();
+  s.R_LB = s.R_BL.Inverse();
+  return s;
+}
+
+// Events, key samples and the key configurations (§10): RD at 0, RLU, RLD,
+// RU, and mid-swing at (1 + beta) / 2, that last one provisional (the mean
+// of RD and RU) until SolveMidSwingKey. Sizes every per-frame array.
+GaitAnimation StartAnimation(const AnimateSetup& s, const LimbSpace& space, const ConstrainedSpace& cs,
+                             BipedProblem::Pair pair, int frames) {
+  const int nf = s.nf, nj = s.nj, F = frames;
+  const double beta = s.beta;
+  GaitAnimation a;
+  a.timing = cs.timing;
+  a.fdofs = nf;
+  a.joints = nj;
+  a.frames = F;
+  // Left events: LD at 0.5, LU at beta + 0.5 - 1 = beta - 0.5, LRD at RD (0), LRU at RU (beta).
+  a.events = {0.0, beta - 0.5, 0.5, beta, 0.5, beta - 0.5, 0.0, beta};
+  a.rd_sample = cs.samples[pair.rd];
+  a.rlu_sample = cs.samples[pair.rlu];
+  a.rld_sample = cs.siblings[pair.rd];
+  a.ru_sample = cs.siblings[pair.rlu];
+  a.key_times = {0.0, beta - 0.5, 0.5, beta, (1.0 + beta) / 2.0};
+  a.key_values.assign(5 * nf, 0.0);
+  const uint32_t key_samples[4] = {a.rd_sample, a.rlu_sample, a.rld_sample, a.ru_sample};
+  for (int k = 0; k < 4; ++k) space.grid.Decode(key_samples[k], std::span<double>(&a.key_values[k * nf], nf));
+  for (int f = 0; f < nf; ++f) a.key_values[4 * nf + f] = 0.5 * (a.key_values[0 * nf + f] + a.key_values[3 * nf + f]);
+  a.right_print = s.PR0;
+  a.R_B_right_root = s.neutral.X_WR0.R;
+  a.left_print = s.PL0;
+  a.time.resize(F);
+  a.root_position_cm.resize(3 * F);
+  a.root_angles_rad.resize(3 * F);
+  a.root_pose.resize(F);
+  a.right_values.resize(static_cast<size_t>(F) * nf);
+  a.left_values.resize(static_cast<size_t>(F) * nf);
+  a.right_joints_cm.resize(static_cast<size_t>(F) * nj * 3);
+  a.left_joints_cm.resize(static_cast<size_t>(F) * nj * 3);
+  a.right_stance.resize(F);
+  a.left_stance.resize(F);
+  a.body_off_key.assign(F, 0);
+  return a;
+}
+
+// The mid-swing key: position IK of the right foot to step height, midway
+// between its prints, from the root the left stance limb gives.
+void SolveMidSwingKey(const AnimateSetup& s, double step_height_cm, GaitAnimation* a) {
+  const int nf = s.nf;
+  CyclicCurves provisional(a->key_times, a->key_values, nf);
+  const double t_mid = a->key_times[4];
+  std::vector<double> vl(nf);
+  provisional.Evaluate(t_mid - 0.5, vl);
+  const Transform root_mid_l = s.LeftPrintAt(t_mid) * ChainTransform(s.left, vl).Inverse();
+  const Transform root_mid = root_mid_l * Transform::Rotation(MirrorWorld(s.neutral.X_WR0).R.Transposed()) *
+                             Transform::Rotation(s.neutral.X_WR0.R);
+  Transform target = s.PR0;
+  target.p = {s.PR0.p.x, step_height_cm, s.PR0.p.z + a->timing.stride_cm / 2};
+  std::span<double> vmid(&a->key_values[4 * nf], nf);
+  a->mid_swing_ik_error_cm = SolveEndEffectorIk(s.right, root_mid, target, 0.0, 100, vmid);
+}
+
+void StoreRootPose(const Transform& body, int f, GaitAnimation* a) {
+  a->root_pose[f] = body;
+  const Vec3 ang = EulerFromRotation(body.R);
+  for (int k = 0; k < 3; ++k) {
+    a->root_position_cm[3 * f + k] = body.p[k];
+    a->root_angles_rad[3 * f + k] = ang[k];
+  }
+}
+
+// The body of every frame: the stance limb's key curve from its print in
+// single support; in dual support (§6) a blend from the trailing limb's pose
+// at touchdown to the leading limb's pose at the trailing limb's lift-off, so
+// it is continuous with both single-support phases. Fills a->time,
+// a->root_*, a->max_dual_support_mismatch_cm and the dual-support flags.
+absl::Status PlanBody(const AnimateSetup& s, const CyclicCurves& curves, const StageControl& control,
+                      GaitAnimation* a, std::vector<uint8_t>* dual) {
+  const int nf = s.nf, F = a->frames;
+  // Body estimates from one limb's key curve and foot print at stride time t.
+  auto body_from_right = [&](double t) {
+    std::vector<double> v(nf);
+    curves.Evaluate(t, v);
+    return s.PR0 * ChainTransform(s.right, v).Inverse() * s.R_RB;
+  };
+  auto body_from_left = [&](double t) {
+    std::vector<double> v(nf);
+    curves.Evaluate(t - 0.5, v);
+    return s.LeftPrintAt(t) * ChainTransform(s.left, v).Inverse() * s.R_LB;
+  };
+  const double ds = s.beta - 0.5;
+  const Transform ds1_start = body_from_left(0.0), ds1_end = body_from_right(ds);
+  const Transform ds2_start = body_from_right(0.5), ds2_end = body_from_left(s.beta);
+  dual->assign(F, 0);
+  for (int f = 0; f < F; ++f) {
+    if (control.IsCancelled()) return absl::CancelledError("animate: cancelled");
+    const double t = static_cast<double>(f) / F;
+    a->time[f] = t;
+    const bool rs = s.InRightStance(t), ls = s.InLeftStance(t);
+    const Transform body_r = body_from_right(t), body_l = body_from_left(t);
+    Transform body;
+    if (rs && ls) {
+      a->max_dual_support_mismatch_cm = std::max(a->max_dual_support_mismatch_cm, Norm(body_r.p - body_l.p));
+      body = t <= ds + kEventTol ? Blend(ds1_start, ds1_end, std::min(1.0, t / ds))
+                                 : Blend(ds2_start, ds2_end, std::clamp((t - 0.5) / ds, 0.0, 1.0));
+    } else {
+      body = rs ? body_r : body_l;
+    }
+    (*dual)[f] = rs && ls;
+    StoreRootPose(body, f, a);
+  }
+  return absl::OkStatus();
+}
+
+// One limb's frame f from its FDOF values on the frame's body: the values,
+// the joint positions and the stance flag (on its print).
+void StoreLimbFrame(const Limb& limb, const Transform& R_B_root, const Transform& print, std::span<const double> v,
+                    int f, const Transform& body, std::vector<double>* values, std::vector<double>* joints_cm,
+                    std::vector<uint8_t>* stance) {
+  const size_t nf = v.size(), nj = limb.joints.size();
+  std::copy(v.begin(), v.end(), values->begin() + static_cast<size_t>(f) * nf);
+  const std::vector<Transform> jw = JointWorldPoses(limb, v, body * R_B_root);
+  for (size_t j = 0; j < nj; ++j)
+    for (int d = 0; d < 3; ++d) (*joints_cm)[(static_cast<size_t>(f) * nj + j) * 3 + d] = jw[j].p[d];
+  (*stance)[f] = Norm(jw.back().p - print.p) <= kStanceSlipBoundCm;
+}
+
+// Dual-support frames where a foot missed its print: move the body
+// (SettleDualSupport) and store both limbs' frames again.
+void SettleDualSupportFrames(const AnimateSetup& s, const std::vector<uint8_t>& dual, double orientation_weight_cm,
+                             GaitAnimation* a) {
+  const int nf = s.nf;
+  for (int f = 0; f < a->frames; ++f) {
+    if (!dual[f]) continue;
+    const double t = a->time[f];
+    std::vector<double> vr(a->right_values.begin() + static_cast<size_t>(f) * nf,
+                           a->right_values.begin() + static_cast<size_t>(f + 1) * nf);
+    std::vector<double> vl(a->left_values.begin() + static_cast<size_t>(f) * nf,
+                           a->left_values.begin() + static_cast<size_t>(f + 1) * nf);
+    Transform body = a->root_pose[f];
+    const Transform& pl = s.LeftPrintAt(t);
+    const double miss = std::max(Norm((body * s.R_BR * ChainTransform(s.right, vr)).p - s.PR0.p),
+                                 Norm((body * s.R_BL * ChainTransform(s.left, vl)).p - pl.p));
+    if (miss <= 0.1 * kGroundToleranceCm) continue;
+    a->max_dual_support_body_shift_cm =
+        std::max(a->max_dual_support_body_shift_cm, SettleDualSupport(s.right, s.left, s.R_BR, s.R_BL, s.PR0, pl,
+                                                                      orientation_weight_cm, &body, &vr, &vl));
+    a->root_pose[f] = body;
+    for (int k = 0; k < 3; ++k) a->root_position_cm[3 * f + k] = body.p[k];
+    StoreLimbFrame(s.right, s.R_BR, s.PR0, vr, f, body, &a->right_values, &a->right_joints_cm, &a->right_stance);
+    StoreLimbFrame(s.left, s.R_BL, pl, vl, f, body, &a->left_values, &a->left_joints_cm, &a->left_stance);
+  }
+}
+
+// The cycle's bound figures, measured on its joint positions.
+void MeasureBounds(GaitAnimation* a) {
+  const FootTrackStats r = MeasureFootTrack(*a, 0), l = MeasureFootTrack(*a, 1);
+  a->max_stance_slip_cm = std::max(r.max_stance_slip_cm, l.max_stance_slip_cm);
+  a->min_foot_height_cm = std::min(r.min_height_cm, l.min_height_cm);
+  a->max_frame_step_ratio = std::max(r.max_frame_step_ratio, l.max_frame_step_ratio);
+  a->reconstruction_limit = DescribeLimits(*a);
+}
+
+// Both limbs on the frames' bodies: stance feet on their prints, swing feet
+// on their paths (ReconstructLimb); `held` as CycleContext::dual.
+absl::Status ReconstructLimbs(const AnimateSetup& s, const CyclicCurves& curves, const std::vector<uint8_t>& held,
+                              const AnimateParams& params, double orientation_weight_cm, GaitAnimation* a) {
+  const CycleContext context{&curves, &a->root_pose, &held, &params.control, a->frames, s.nf, s.nj, s.beta,
+                             a->timing.stride_cm, params.step_height_cm, orientation_weight_cm};
+  a->max_swing_tracking_error_cm = 0;
+  for (const LimbCycle& limb :
+       {LimbCycle{&s.right, s.R_BR, 0.0, s.PR0, &a->right_values, &a->right_joints_cm, &a->right_stance},
+        LimbCycle{&s.left, s.R_BL, 0.5, s.PL0, &a->left_values, &a->left_joints_cm, &a->left_stance}}) {
+    absl::StatusOr<double> tracking = ReconstructLimb(context, limb);
+    if (!tracking.ok()) return tracking.status();
+    a->max_swing_tracking_error_cm = std::max(a->max_swing_tracking_error_cm, *tracking);
+  }
+  return absl::OkStatus();
+}
+
+// Spreads the dual-support body shifts (the settled body minus the planned
+// one) over the single-support frames between them, linearly in time, so the
+// body does not jump where a dual-support phase begins or ends: a swing foot
+// then lands from the body it lands on. Marks the moved frames in `held` (a
+// copy of `dual` on return plus those frames). Returns whether any moved.
+bool SmoothBodyShift(const std::vector<Transform>& planned, const std::vector<uint8_t>& dual, GaitAnimation* a,
+                     std::vector<uint8_t>* held) {
+  const int F = a->frames;
+  *held = dual;
+  if (std::find(dual.begin(), dual.end(), 1) == dual.end()) return false;
+  auto shift = [&](int f) { return a->root_pose[f].p - planned[f].p; };
+  std::vector<Vec3> moved(F);
+  bool any = false;
+  for (int f = 0; f < F; ++f) {
+    if (dual[f]) continue;
+    int back = 1, ahead = 1;
+    while (!dual[(f - back + F) % F]) ++back;
+    while (!dual[(f + ahead) % F]) ++ahead;
+    const double w = static_cast<double>(back) / (back + ahead);
+    moved[f] = (1 - w) * shift((f - back + F) % F) + w * shift((f + ahead) % F);
+    any = any || Norm(moved[f]) > 0;
+  }
+  if (!any) return false;
+  for (int f = 0; f < F; ++f) {
+    if (dual[f] || !(Norm(moved[f]) > 0)) continue;
+    a->root_pose[f].p = a->root_pose[f].p + moved[f];
+    for (int k = 0; k < 3; ++k) a->root_position_cm[3 * f + k] = a->root_pose[f].p[k];
+    (*held)[f] = 1;
+    a->body_off_key[f] = 1;
+  }
+  return true;
+}
+
+}  // namespace
+
 absl::StatusOr<GaitAnimation> AnimateBipedGait(const Limb& right, const LimbSpace& space, const ConstrainedSpace& cs,
                                                BipedProblem::Pair pair, const AnimateParams& params) {
   if (params.frames_per_cycle < 8 || params.frames_per_cycle > 100000) {
@@ -405,161 +707,23 @@ absl::StatusOr<GaitAnimation> AnimateBipedGait(const Limb& right, const LimbSpac
   }
   absl::StatusOr<NeutralPlacement> neutral = ComputeNeutralPlacement(right);
   if (!neutral.ok()) return neutral.status();
-  const Limb left = MirrorLimb(right);
-  const int nf = right.FdofCount();
-  const int nj = static_cast<int>(right.joints.size());
-  const GaitTiming& tm = cs.timing;
-  const double beta = tm.duty_factor;
-
-  GaitAnimation a;
-  a.timing = tm;
-  a.fdofs = nf;
-  a.joints = nj;
-  a.frames = params.frames_per_cycle;
-  // Left events: LD at 0.5, LU at beta + 0.5 - 1 = beta - 0.5, LRD at RD (0), LRU at RU (beta).
-  a.events = {0.0, beta - 0.5, 0.5, beta, 0.5, beta - 0.5, 0.0, beta};
-  a.rd_sample = cs.samples[pair.rd];
-  a.rlu_sample = cs.samples[pair.rlu];
-  a.rld_sample = cs.siblings[pair.rd];
-  a.ru_sample = cs.siblings[pair.rlu];
-
-  // Key configurations (§10): RD at 0, RLU, RLD, RU, mid-swing at (1 + beta) / 2.
-  a.key_times = {0.0, beta - 0.5, 0.5, beta, (1.0 + beta) / 2.0};
-  a.key_values.assign(5 * nf, 0.0);
-  const uint32_t key_samples[4] = {a.rd_sample, a.rlu_sample, a.rld_sample, a.ru_sample};
-  for (int k = 0; k < 4; ++k) space.grid.Decode(key_samples[k], std::span<double>(&a.key_values[k * nf], nf));
-  for (int f = 0; f < nf; ++f) a.key_values[4 * nf + f] = 0.5 * (a.key_values[0 * nf + f] + a.key_values[3 * nf + f]);
-
-  // Prints (Appendix H step 11): the right foot at its neutral world pose,
-  // shifted for the step width; the left print is its mirror half a stride on.
-  const Transform shift = Transform::Translation({cs.grid.shift_x_cm, 0, 0});
-  const Transform PR0 = shift * neutral->X_WE0;
-  const Transform PL0 = Transform::Translation({0, 0, tm.stride_cm / 2}) * MirrorWorld(PR0);
-  const Transform PLm = Transform::Translation({0, 0, -tm.stride_cm / 2}) * MirrorWorld(PR0);
-  a.right_print = PR0;
-  a.R_B_right_root = neutral->X_WR0.R;
-  a.left_print = PL0;
-
-  auto in_right_stance = [&](double t) { return t <= beta + kEventTol; };
-  auto in_left_stance = [&](double t) { return t >= 0.5 - kEventTol || t <= beta - 0.5 + kEventTol; };
-  auto left_print_at = [&](double t) { return t >= 0.5 - kEventTol ? PL0 : PLm; };
-
-  // The mid-swing key: position IK of the right foot to step height, midway
-  // between its prints, from the root the left stance limb gives.
-  {
-    CyclicCurves provisional(a.key_times, a.key_values, nf);
-    const double t_mid = a.key_times[4];
-    std::vector<double> vl(nf);
-    provisional.Evaluate(t_mid - 0.5, vl);
-    const Transform root_mid_l = left_print_at(t_mid) * ChainTransform(left, vl).Inverse();
-    const Transform root_mid = root_mid_l * Transform::Rotation(MirrorWorld(neutral->X_WR0).R.Transposed()) *
-                               Transform::Rotation(neutral->X_WR0.R);
-    Transform target = PR0;
-    target.p = {PR0.p.x, params.step_height_cm, PR0.p.z + tm.stride_cm / 2};
-    std::span<double> vmid(&a.key_values[4 * nf], nf);
-    a.mid_swing_ik_error_cm = SolveEndEffectorIk(right, root_mid, target, 0.0, 100, vmid);
+  const AnimateSetup s = MakeSetup(right, *neutral, cs);
+  GaitAnimation a = StartAnimation(s, space, cs, pair, params.frames_per_cycle);
+  SolveMidSwingKey(s, params.step_height_cm, &a);
+  const CyclicCurves curves(a.key_times, a.key_values, s.nf);
+  std::vector<uint8_t> dual;
+  if (absl::Status planned = PlanBody(s, curves, params.control, &a, &dual); !planned.ok()) return planned;
+  if (absl::Status done = ReconstructLimbs(s, curves, dual, params, space.hip_height_cm, &a); !done.ok()) return done;
+  const std::vector<Transform> planned = a.root_pose;
+  SettleDualSupportFrames(s, dual, space.hip_height_cm, &a);
+  // Where the settle moved the body, spread that over single support and
+  // solve both limbs again on the smoothed bodies.
+  std::vector<uint8_t> held;
+  if (a.max_dual_support_body_shift_cm > 0 && SmoothBodyShift(planned, dual, &a, &held)) {
+    if (absl::Status done = ReconstructLimbs(s, curves, held, params, space.hip_height_cm, &a); !done.ok()) return done;
+    SettleDualSupportFrames(s, dual, space.hip_height_cm, &a);
   }
-  const CyclicCurves curves(a.key_times, a.key_values, nf);
-
-  const int F = a.frames;
-  a.time.resize(F);
-  a.root_position_cm.resize(3 * F);
-  a.root_angles_rad.resize(3 * F);
-  a.root_pose.resize(F);
-  a.right_values.resize(static_cast<size_t>(F) * nf);
-  a.left_values.resize(static_cast<size_t>(F) * nf);
-  a.right_joints_cm.resize(static_cast<size_t>(F) * nj * 3);
-  a.left_joints_cm.resize(static_cast<size_t>(F) * nj * 3);
-  a.right_stance.resize(F);
-  a.left_stance.resize(F);
-  // The body frame B is world-aligned at neutral: X_WB = X_WR * R_WR0^T for the
-  // right root frame and X_WR' * R_WL0^T for the left one (R_WL0 = S R_WR0 S),
-  // so the two limbs' estimates of the body pose are comparable and blendable.
-  const Transform R_BR = Transform::Rotation(neutral->X_WR0.R);
-  const Transform R_BL = Transform::Rotation(MirrorWorld(neutral->X_WR0).R);
-  const Transform R_RB = R_BR.Inverse(), R_LB = R_BL.Inverse();
-  // Body estimates from one limb's key curve and foot print at stride time t.
-  auto body_from_right = [&](double t) {
-    std::vector<double> v(nf);
-    curves.Evaluate(t, v);
-    return PR0 * ChainTransform(right, v).Inverse() * R_RB;
-  };
-  auto body_from_left = [&](double t) {
-    std::vector<double> v(nf);
-    curves.Evaluate(t - 0.5, v);
-    return left_print_at(t) * ChainTransform(left, v).Inverse() * R_LB;
-  };
-  // Dual support (§6): the body moves from the trailing limb's pose at
-  // touchdown to the leading limb's pose at the trailing limb's lift-off, so it
-  // is continuous with both single-support phases.
-  const double ds = beta - 0.5;
-  const Transform ds1_start = body_from_left(0.0), ds1_end = body_from_right(ds);
-  const Transform ds2_start = body_from_right(0.5), ds2_end = body_from_left(beta);
-  std::vector<uint8_t> dual(F);
-  for (int f = 0; f < F; ++f) {
-    if (params.control.IsCancelled()) return absl::CancelledError("animate: cancelled");
-    const double t = static_cast<double>(f) / F;
-    a.time[f] = t;
-    const bool rs = in_right_stance(t), ls = in_left_stance(t);
-    const Transform body_r = body_from_right(t), body_l = body_from_left(t);
-    Transform body;
-    if (rs && ls) {
-      a.max_dual_support_mismatch_cm = std::max(a.max_dual_support_mismatch_cm, Norm(body_r.p - body_l.p));
-      body = t <= ds + kEventTol ? Blend(ds1_start, ds1_end, std::min(1.0, t / ds))
-                                 : Blend(ds2_start, ds2_end, std::clamp((t - 0.5) / ds, 0.0, 1.0));
-    } else {
-      body = rs ? body_r : body_l;
-    }
-    dual[f] = rs && ls;
-    a.root_pose[f] = body;
-    const Vec3 ang = EulerFromRotation(body.R);
-    for (int k = 0; k < 3; ++k) {
-      a.root_position_cm[3 * f + k] = body.p[k];
-      a.root_angles_rad[3 * f + k] = ang[k];
-    }
-  }
-  // The limbs on that body: stance feet on their prints, swing feet on their paths.
-  const CycleContext context{&curves, &a.root_pose, &dual, &params.control, F, nf, nj, beta, tm.stride_cm,
-                             params.step_height_cm, space.hip_height_cm};
-  for (const LimbCycle& limb : {LimbCycle{&right, R_BR, 0.0, PR0, &a.right_values, &a.right_joints_cm, &a.right_stance},
-                                LimbCycle{&left, R_BL, 0.5, PL0, &a.left_values, &a.left_joints_cm, &a.left_stance}}) {
-    absl::StatusOr<double> tracking = ReconstructLimb(context, limb);
-    if (!tracking.ok()) return tracking.status();
-    a.max_swing_tracking_error_cm = std::max(a.max_swing_tracking_error_cm, *tracking);
-  }
-  // Dual-support frames where a foot missed its print: move the body.
-  for (int f = 0; f < F; ++f) {
-    if (!dual[f]) continue;
-    const double t = a.time[f];
-    std::vector<double> vr(a.right_values.begin() + static_cast<size_t>(f) * nf,
-                           a.right_values.begin() + static_cast<size_t>(f + 1) * nf);
-    std::vector<double> vl(a.left_values.begin() + static_cast<size_t>(f) * nf,
-                           a.left_values.begin() + static_cast<size_t>(f + 1) * nf);
-    Transform body = a.root_pose[f];
-    const Transform& pl = left_print_at(t);
-    const double miss = std::max(Norm((body * R_BR * ChainTransform(right, vr)).p - PR0.p),
-                                 Norm((body * R_BL * ChainTransform(left, vl)).p - pl.p));
-    if (miss <= 0.1 * kGroundToleranceCm) continue;
-    a.max_dual_support_body_shift_cm = std::max(
-        a.max_dual_support_body_shift_cm,
-        SettleDualSupport(right, left, R_BR, R_BL, PR0, pl, space.hip_height_cm, &body, &vr, &vl));
-    a.root_pose[f] = body;
-    for (int k = 0; k < 3; ++k) a.root_position_cm[3 * f + k] = body.p[k];
-    for (const auto& [limb, v, vals, joints, stance, R, print] :
-         {std::tuple{&right, &vr, &a.right_values, &a.right_joints_cm, &a.right_stance, &R_BR, &PR0},
-          std::tuple{&left, &vl, &a.left_values, &a.left_joints_cm, &a.left_stance, &R_BL, &pl}}) {
-      std::copy(v->begin(), v->end(), vals->begin() + static_cast<size_t>(f) * nf);
-      const std::vector<Transform> jw = JointWorldPoses(*limb, *v, body * *R);
-      for (int j = 0; j < nj; ++j)
-        for (int d = 0; d < 3; ++d) (*joints)[(static_cast<size_t>(f) * nj + j) * 3 + d] = jw[j].p[d];
-      (*stance)[f] = Norm(jw.back().p - print->p) <= kStanceSlipBoundCm;
-    }
-  }
-  const FootTrackStats r = MeasureFootTrack(a, 0), l = MeasureFootTrack(a, 1);
-  a.max_stance_slip_cm = std::max(r.max_stance_slip_cm, l.max_stance_slip_cm);
-  a.min_foot_height_cm = std::min(r.min_height_cm, l.min_height_cm);
-  a.max_frame_step_ratio = std::max(r.max_frame_step_ratio, l.max_frame_step_ratio);
-  a.reconstruction_limit = DescribeLimits(a);
+  MeasureBounds(&a);
   return a;
 }
 

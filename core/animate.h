@@ -54,9 +54,11 @@ struct GaitEvents {
 //   stance: in single support the key curve itself (the foot is on its print
 //           by construction); in dual support IK on that limb's FDOFs holds
 //           the foot on its print (full pose, then position first when the
-//           pose is out of reach); where a foot still misses its print,
-//           the body is shifted (translation) until both reach, as far as
-//           the ranges allow;
+//           pose is out of reach, then position with the FDOFs released from
+//           the bounds the search stalled at); where a foot still misses its
+//           print, the body is shifted (translation) until both reach, as far
+//           as the ranges allow, that shift is spread linearly over the single
+//           support between (body_off_key), and both limbs are solved again;
 //   swing:  position IK follows a path from the lift-off print to the next
 //           print one stride ahead: forward and lateral eased by
 //           (1 - cos(pi s)) / 2, lifted by step_height * sin(pi s) above the
@@ -88,6 +90,13 @@ struct GaitAnimation {
   std::vector<double> left_joints_cm;    // (frames x joints x 3)
   std::vector<uint8_t> right_stance;     // (frames) 1 while the right foot is down
   std::vector<uint8_t> left_stance;      // (frames)
+  // (frames) 1 where single support had its body moved off the stance limb's
+  // key curve, to spread a dual-support body shift over the phase (so a
+  // swing foot lands from the body it lands on): there the stance foot is
+  // held on its print by IK (position within kStanceSlipBoundCm; its
+  // orientation as far as the ranges allow), elsewhere in single support by
+  // construction.
+  std::vector<uint8_t> body_off_key;
   // Foot prints (touchdown poses of the end effector), right then left, cm.
   Transform right_print, left_print;     // this cycle's right (at RD) and left (at LD) prints
   double max_dual_support_mismatch_cm = 0;  // distance between the two limbs' root estimates

@@ -270,6 +270,11 @@ TEST(AnimateWalk, TheStanceFootStaysOnItsPrint) {
     if (rs && ls) {
       EXPECT_LT(er, kDualTolCm) << "frame " << f;
       EXPECT_LT(el, kDualTolCm) << "frame " << f;
+    } else if (a.body_off_key[f]) {
+      // The body moved off the key curve to spread a dual-support shift:
+      // the stance foot is held on its print by IK.
+      ++(rs ? single_r : single_l);
+      EXPECT_LE(rs ? er : el, kStanceSlipBoundCm) << "frame " << f;
     } else if (rs) {
       ++single_r;
       EXPECT_LT(er, kSlipTolCm) << "frame " << f;
