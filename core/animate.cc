@@ -383,6 +383,7 @@ double SolveIk(const Limb& limb, const Transform& X_WR, const Transform& target,
   double lambda = 1.0;  // cm
   std::vector<double> J(static_cast<size_t>(rows) * n);
   std::vector<uint8_t> held(n, 0);
+  constexpr double kPushOut = 1e-9;
   constexpr double kStep = 1e-5;
   for (int it = 0; it < max_iterations && err > 1e-6; ++it) {
     // J = d(f)/dv = -d(e)/dv, by forward differences.
@@ -414,7 +415,10 @@ double SolveIk(const Limb& limb, const Transform& X_WR, const Transform& target,
           if (!held[k])
             for (int r = 0; r < rows; ++r) dv += J[r * n + k] * b[r];
           trial[k] = std::clamp(values[k] + dv, -1.0, 1.0);
-          if (release_bounds && !held[k] && ((values[k] >= 1.0 && dv > 0) || (values[k] <= -1.0 && dv < 0))) {
+          // (A push below kPushOut is rounding: held on one side only, it
+          // would break the mirror symmetry of the two limbs' solves.)
+          const bool out = (values[k] >= 1.0 && dv > kPushOut) || (values[k] <= -1.0 && dv < -kPushOut);
+          if (release_bounds && !held[k] && out) {
             held[k] = 1;
             newly_held = true;
           }
@@ -635,6 +639,12 @@ void SettleDualSupportFrames(const AnimateSetup& s, const std::vector<uint8_t>& 
   }
 }
 
+// How many of the three bounds (core/animate.h) a measured cycle misses.
+int MissedBounds(const GaitAnimation& a) {
+  return (a.max_stance_slip_cm > kStanceSlipBoundCm) + (a.min_foot_height_cm < -kGroundToleranceCm) +
+         (a.max_frame_step_ratio > kFrameStepBoundRatio);
+}
+
 // The cycle's bound figures, measured on its joint positions.
 void MeasureBounds(GaitAnimation* a) {
   const FootTrackStats r = MeasureFootTrack(*a, 0), l = MeasureFootTrack(*a, 1);
@@ -716,14 +726,21 @@ absl::StatusOr<GaitAnimation> AnimateBipedGait(const Limb& right, const LimbSpac
   if (absl::Status done = ReconstructLimbs(s, curves, dual, params, space.hip_height_cm, &a); !done.ok()) return done;
   const std::vector<Transform> planned = a.root_pose;
   SettleDualSupportFrames(s, dual, space.hip_height_cm, &a);
-  // Where the settle moved the body, spread that over single support and
-  // solve both limbs again on the smoothed bodies.
-  std::vector<uint8_t> held;
-  if (a.max_dual_support_body_shift_cm > 0 && SmoothBodyShift(planned, dual, &a, &held)) {
-    if (absl::Status done = ReconstructLimbs(s, curves, held, params, space.hip_height_cm, &a); !done.ok()) return done;
-    SettleDualSupportFrames(s, dual, space.hip_height_cm, &a);
-  }
   MeasureBounds(&a);
+  // Where the settle moved the body, spread that shift over single support
+  // and solve both limbs again on the smoothed bodies; that cycle is kept
+  // unless it misses more bounds.
+  std::vector<uint8_t> held;
+  if (a.max_dual_support_body_shift_cm > 0) {
+    GaitAnimation smoothed = a;
+    if (SmoothBodyShift(planned, dual, &smoothed, &held)) {
+      absl::Status done = ReconstructLimbs(s, curves, held, params, space.hip_height_cm, &smoothed);
+      if (!done.ok()) return done;
+      SettleDualSupportFrames(s, dual, space.hip_height_cm, &smoothed);
+      MeasureBounds(&smoothed);
+      if (MissedBounds(smoothed) <= MissedBounds(a)) a = std::move(smoothed);
+    }
+  }
   return a;
 }
 

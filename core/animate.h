@@ -57,8 +57,9 @@ struct GaitEvents {
 //           pose is out of reach, then position with the FDOFs released from
 //           the bounds the search stalled at); where a foot still misses its
 //           print, the body is shifted (translation) until both reach, as far
-//           as the ranges allow, that shift is spread linearly over the single
-//           support between (body_off_key), and both limbs are solved again;
+//           as the ranges allow; that shift is then spread linearly over the
+//           single support between (body_off_key) and both limbs are solved
+//           again, and that cycle is kept unless it misses more bounds;
 //   swing:  position IK follows a path from the lift-off print to the next
 //           print one stride ahead: forward and lateral eased by
 //           (1 - cos(pi s)) / 2, lifted by step_height * sin(pi s) above the

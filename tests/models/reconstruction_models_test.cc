@@ -6,7 +6,8 @@
 //   - no end effector goes below the ground (y = 0);
 //   - no end effector moves more in one frame than twice its mean per-frame
 //     displacement over its swing;
-// and a stance flag is 1 only while the foot is on its print. The models come
+// and a stance flag is 1 only while the foot is on its print; every case
+// keeps all three (an empty GaitAnimation::reconstruction_limit). The models come
 // from the model files (server/spec/model_io), so this test links gaga_spec
 // besides the core. Find Path runs a short GA: the bounds concern the
 // reconstruction of whatever pair it returns.
@@ -180,6 +181,9 @@ TEST_P(Reconstruction, FeetStayOnTheirPrintsAboveTheGroundAndMoveSmoothly) {
                 a.max_frame_step_ratio <= kStepBoundRatio)
       << a.reconstruction_limit;
   if (!a.reconstruction_limit.empty()) std::printf("[ limit    ] %s\n", a.reconstruction_limit.c_str());
+  // And every shipped gait keeps all three: the key poses of these pairs
+  // allow it, so a missed bound is a reconstruction fault.
+  EXPECT_TRUE(a.reconstruction_limit.empty()) << a.reconstruction_limit;
 }
 
 std::string Name(const ::testing::TestParamInfo<Case>& info) {
