@@ -1,5 +1,6 @@
 // Internal helper: a chunked parallel loop over [0, n) with cooperative
-// cancellation, for the stages' hot loops.
+// cancellation, for the stages' hot loops, and the cores a server's jobs may
+// lend each other (CpuBudget).
 #ifndef GAGA_CORE_PARALLEL_H_
 #define GAGA_CORE_PARALLEL_H_
 
@@ -9,6 +10,7 @@
 #include <condition_variable>
 #include <cstdint>
 #include <exception>
+#include <functional>
 #include <utility>
 #include <type_traits>
 #include <mutex>
@@ -19,9 +21,110 @@
 
 namespace gaga::internal {
 
+// The cores of one machine shared by the jobs that run on it (one per job
+// manager). A job's thread holds one core while it computes; a job that
+// waits for another (for its stage output, say) gives its core back
+// (Release) and takes one again when its wait ends (Acquire). A ParallelFor
+// called on a thread inside a CpuBudget::Scope borrows the cores nobody holds
+// (one helper thread each, beyond its own `threads`) and gives each back
+// between two chunks as soon as someone waits in Acquire, so a stage runs on
+// every idle core while nothing else needs them. Results do not change: a
+// loop's chunks are the same on any number of threads.
+//
+// Thread safety: every method is thread-safe. Units: cores (threads).
+class CpuBudget {
+ public:
+  // Who waits for a core: a job resuming after a wait goes before a job
+  // starting (it holds memory and may hold other jobs up).
+  enum class Turn { kStart = 0, kResume = 1 };
+
+  explicit CpuBudget(int cores) : cores_(std::max(1, cores)) {}
+  CpuBudget(const CpuBudget&) = delete;
+  CpuBudget& operator=(const CpuBudget&) = delete;
+
+  int cores() const { return cores_; }
+  // Cores nobody holds now.
+  int idle() const { return cores_ - held_.load(std::memory_order_relaxed); }
+  // True while someone waits in Acquire (lent cores are then given back).
+  bool wanted() const { return waiters() > 0; }
+  int waiters() const { return waiting_.load(std::memory_order_relaxed); }
+
+  // Blocks until the caller holds a core (true), or until give_up() holds
+  // (false, holding none); give_up is checked at every wake-up (Interrupt
+  // wakes every waiter). A kStart waiter lets every kResume waiter go first.
+  bool Acquire(Turn turn, const std::function<bool()>& give_up) {
+    std::unique_lock lock(mu_);
+    int& mine = turn == Turn::kResume ? resuming_ : starting_;
+    ++mine;
+    waiting_.fetch_add(1, std::memory_order_relaxed);
+    bool got = false;
+    while (true) {
+      if (give_up && give_up()) break;
+      const bool my_turn = turn == Turn::kResume || resuming_ == 0;
+      if (my_turn && held_.load(std::memory_order_relaxed) < cores_) {
+        held_.fetch_add(1, std::memory_order_relaxed);
+        got = true;
+        break;
+      }
+      freed_.wait(lock);
+    }
+    --mine;
+    waiting_.fetch_sub(1, std::memory_order_relaxed);
+    if (!got) freed_.notify_all();  // a kStart waiter may go now
+    return got;
+  }
+  // A core nobody holds and nobody waits for, without blocking.
+  bool TryAcquire() {
+    if (idle() <= 0 || wanted()) return false;
+    std::lock_guard lock(mu_);
+    if (held_.load(std::memory_order_relaxed) >= cores_ || waiting_.load(std::memory_order_relaxed) > 0) return false;
+    held_.fetch_add(1, std::memory_order_relaxed);
+    return true;
+  }
+  void Release() {
+    {
+      std::lock_guard lock(mu_);
+      held_.fetch_sub(1, std::memory_order_relaxed);
+    }
+    freed_.notify_all();
+  }
+  // Wakes every Acquire to check its give_up.
+  void Interrupt() {
+    { std::lock_guard lock(mu_); }
+    freed_.notify_all();
+  }
+
+  // The budget the calling thread's ParallelFor borrows from (null: none).
+  static CpuBudget*& Current() {
+    static thread_local CpuBudget* current = nullptr;
+    return current;
+  }
+  // Sets Current() for the calling thread for its lifetime (null: none).
+  class Scope {
+   public:
+    explicit Scope(CpuBudget* b) : previous_(std::exchange(Current(), b)) {}
+    ~Scope() { Current() = previous_; }
+    Scope(const Scope&) = delete;
+    Scope& operator=(const Scope&) = delete;
+
+   private:
+    CpuBudget* previous_;
+  };
+
+ private:
+  const int cores_;
+  std::mutex mu_;
+  std::condition_variable freed_;
+  std::atomic<int> held_{0}, waiting_{0};
+  int resuming_ = 0, starting_ = 0;  // waiters by turn, guarded by mu_
+};
+
 // Calls fn(begin, end) over chunks of [0, n) on `threads` workers (<= 1: the
-// caller's thread). Stops handing out chunks once control is cancelled, and
-// then sets *cancelled. fn must be safe to call concurrently on disjoint ranges.
+// caller's thread), plus, on a thread with a CpuBudget::Current(), one helper
+// per idle core of that budget while chunks remain (see CpuBudget). Stops
+// handing out chunks once control is cancelled, and then sets *cancelled. fn
+// must be safe to call concurrently on disjoint ranges; which thread runs a
+// chunk must not change its result.
 // An exception thrown by fn (std::bad_alloc, say) stops the other workers
 // from taking chunks and is rethrown on the calling thread once all have
 // joined; the first one thrown wins. No exception ends the process.
@@ -32,30 +135,58 @@ void ParallelFor(int threads, int64_t n, int64_t chunk, const StageControl& cont
   std::atomic<bool> failed{false};
   std::mutex error_mu;
   std::exception_ptr error;
-  auto worker = [&]() {
+  // One chunk: false once none is left (or the loop stops).
+  auto one = [&]() -> bool {
     try {
-      while (true) {
-        const int64_t begin = next.fetch_add(chunk);
-        if (begin >= n || cancelled->load(std::memory_order_relaxed) || failed.load(std::memory_order_relaxed)) return;
-        if (control.IsCancelled()) {
-          *cancelled = true;
-          return;
-        }
-        fn(begin, std::min(n, begin + chunk));
+      const int64_t begin = next.fetch_add(chunk);
+      if (begin >= n || cancelled->load(std::memory_order_relaxed) || failed.load(std::memory_order_relaxed)) {
+        return false;
       }
+      if (control.IsCancelled()) {
+        *cancelled = true;
+        return false;
+      }
+      fn(begin, std::min(n, begin + chunk));
+      return true;
     } catch (...) {
       std::lock_guard lock(error_mu);
       if (!error) error = std::current_exception();
       failed = true;
+      return false;
     }
   };
-  if (threads <= 1) {
-    worker();
+  auto worker = [&]() {
+    while (one()) {
+    }
+  };
+  CpuBudget* const budget = CpuBudget::Current();
+  std::vector<std::thread> helpers;
+  // A lent core's helper gives it back between chunks once someone wants it.
+  auto helper = [&]() {
+    while (!budget->wanted() && one()) {
+    }
+    budget->Release();
+  };
+  auto lend = [&]() {
+    while (next.load(std::memory_order_relaxed) + chunk < n && budget->TryAcquire()) {
+      try {
+        helpers.emplace_back(helper);
+      } catch (...) {  // no thread: the core goes back
+        budget->Release();
+        return;
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int t = 1; t < threads; ++t) pool.emplace_back(worker);
+  if (budget) {
+    lend();
+    while (one()) lend();
   } else {
-    std::vector<std::thread> pool;
-    for (int t = 0; t < threads; ++t) pool.emplace_back(worker);
-    for (auto& t : pool) t.join();
+    worker();
   }
+  for (auto& t : pool) t.join();
+  for (auto& t : helpers) t.join();
   if (error) std::rethrow_exception(error);
 }
 

@@ -1,15 +1,19 @@
 // WorkerPool and ParallelFor (core/parallel.h): every index is visited
-// exactly once, loop after loop, on any thread count.
+// exactly once, loop after loop, on any thread count; a ParallelFor borrows
+// the idle cores of its CpuBudget and gives them back when a job wants one.
 #include "core/parallel.h"
 
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <condition_variable>
+#include <mutex>
 #include <chrono>
 #include <new>
 #include <numeric>
 #include <stdexcept>
 #include <set>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -118,6 +122,139 @@ TEST(WorkerPool, AnExceptionInACallIsRethrownAndThePoolRunsTheNextLoop) {
     for (auto& h : hits) wrong += h.load() != 1;
     EXPECT_EQ(wrong, 0);
   }
+}
+
+// Waits (at most 20 s) until pred() holds; its last value.
+template <typename Pred>
+bool Eventually(Pred&& pred) {
+  const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  while (!pred() && std::chrono::steady_clock::now() < until) std::this_thread::yield();
+  return pred();
+}
+
+// One thread asked for, two cores, one of them idle: the loop runs on two
+// threads at once (each of the first chunks waits for a second thread inside).
+TEST(ParallelFor, BorrowsTheIdleCoresOfItsBudget) {
+  CpuBudget budget(2);
+  ASSERT_TRUE(budget.Acquire(CpuBudget::Turn::kStart, {}));  // the caller's own core
+  CpuBudget::Scope scope(&budget);
+  std::mutex mu;
+  std::set<std::thread::id> seen;
+  std::atomic<int> inside{0};
+  std::atomic<bool> overlapped{false};
+  std::atomic<bool> cancelled{false};
+  std::vector<std::atomic<int>> hits(64);
+  for (auto& h : hits) h.store(0);
+  ParallelFor(1, 64, 1, StageControl{}, &cancelled, [&](int64_t b, int64_t e) {
+    {
+      std::lock_guard lock(mu);
+      seen.insert(std::this_thread::get_id());
+    }
+    inside.fetch_add(1);
+    if (b < 2) Eventually([&] { return overlapped.load() || inside.load() > 1; });
+    if (inside.load() > 1) overlapped = true;
+    inside.fetch_sub(1);
+    for (int64_t i = b; i < e; ++i) hits[i].fetch_add(1);
+  });
+  EXPECT_TRUE(overlapped.load());
+  EXPECT_EQ(seen.size(), 2u);
+  int64_t wrong = 0;
+  for (auto& h : hits) wrong += h.load() != 1;
+  EXPECT_EQ(wrong, 0);
+  EXPECT_EQ(budget.idle(), 1) << "the borrowed core was not given back";
+  budget.Release();
+}
+
+// Without a budget (or with none idle) the loop stays on its own threads.
+TEST(ParallelFor, BorrowsNothingWhenNoCoreIsIdle) {
+  CpuBudget budget(1);
+  ASSERT_TRUE(budget.Acquire(CpuBudget::Turn::kStart, {}));
+  CpuBudget::Scope scope(&budget);
+  std::mutex mu;
+  std::set<std::thread::id> seen;
+  std::atomic<bool> cancelled{false};
+  ParallelFor(1, 256, 1, StageControl{}, &cancelled, [&](int64_t, int64_t) {
+    std::lock_guard lock(mu);
+    seen.insert(std::this_thread::get_id());
+  });
+  EXPECT_EQ(seen.size(), 1u);
+  budget.Release();
+}
+
+// A job that wants a core while a loop has borrowed the last idle one gets it
+// before the loop ends: the helper gives it back between two chunks.
+TEST(ParallelFor, GivesABorrowedCoreBackWhenAJobWantsOne) {
+  CpuBudget budget(2);
+  ASSERT_TRUE(budget.Acquire(CpuBudget::Turn::kStart, {}));
+  CpuBudget::Scope scope(&budget);
+  std::atomic<bool> borrowed{false}, taken{false}, asked{false}, cancelled{false};
+  const std::thread::id caller = std::this_thread::get_id();
+  std::thread job;
+  ParallelFor(1, 100000, 1, StageControl{}, &cancelled, [&](int64_t, int64_t) {
+    if (std::this_thread::get_id() != caller) borrowed = true;
+    if (std::this_thread::get_id() == caller && !asked.exchange(true)) {
+      // A chunk of the caller's waits until a helper runs, lets a job ask
+      // for a core, and waits until it has one: only a helper that gives its
+      // core back lets the job in while chunks remain.
+      EXPECT_TRUE(Eventually([&] { return borrowed.load(); }));
+      job = std::thread([&] {
+        if (budget.Acquire(CpuBudget::Turn::kResume, {})) taken = true;
+      });
+      EXPECT_TRUE(Eventually([&] { return taken.load(); })) << "the job got no core while the loop ran";
+    }
+  });
+  job.join();
+  EXPECT_TRUE(taken.load());
+  EXPECT_EQ(budget.idle(), 0);  // the caller's and the job's
+  budget.Release();
+  budget.Release();
+}
+
+// A job resuming after a wait takes a freed core before a job that starts.
+TEST(CpuBudget, AResumingJobGoesBeforeAStartingOne) {
+  CpuBudget budget(1);
+  ASSERT_TRUE(budget.Acquire(CpuBudget::Turn::kStart, {}));
+  std::mutex mu;
+  std::vector<std::string> order;
+  std::thread starting([&] {
+    ASSERT_TRUE(budget.Acquire(CpuBudget::Turn::kStart, {}));
+    {
+      std::lock_guard lock(mu);
+      order.push_back("start");
+    }
+    budget.Release();
+  });
+  ASSERT_TRUE(Eventually([&] { return budget.waiters() == 1; }));
+  std::thread resuming([&] {
+    ASSERT_TRUE(budget.Acquire(CpuBudget::Turn::kResume, {}));
+    {
+      std::lock_guard lock(mu);
+      order.push_back("resume");
+    }
+    budget.Release();
+  });
+  ASSERT_TRUE(Eventually([&] { return budget.waiters() == 2; }));  // both inside Acquire
+  budget.Release();
+  starting.join();
+  resuming.join();
+  EXPECT_EQ(order, (std::vector<std::string>{"resume", "start"}));
+  EXPECT_EQ(budget.idle(), 1);
+}
+
+// Acquire gives up when asked (Interrupt wakes it to check).
+TEST(CpuBudget, AcquireGivesUpWhenToldTo) {
+  CpuBudget budget(1);
+  ASSERT_TRUE(budget.Acquire(CpuBudget::Turn::kStart, {}));
+  std::atomic<bool> stop{false}, got{true};
+  std::thread t([&] { got = budget.Acquire(CpuBudget::Turn::kStart, [&] { return stop.load(); }); });
+  ASSERT_TRUE(Eventually([&] { return budget.wanted(); }));
+  stop = true;
+  budget.Interrupt();
+  t.join();
+  EXPECT_FALSE(got.load());
+  EXPECT_FALSE(budget.wanted());
+  EXPECT_EQ(budget.idle(), 0);
+  budget.Release();
 }
 
 }  // namespace
