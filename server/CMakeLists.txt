@@ -78,6 +78,7 @@ add_library(gaga_jobs
   jobs/executor.cc
   jobs/provenance_service.cc
   jobs/study_runner.cc
+  jobs/study_batch.cc
   jobs/job_log.cc)
 target_include_directories(gaga_jobs PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(gaga_jobs

@@ -566,7 +566,9 @@ void DefineServeOptions(CLI::App* serve, ServeFlags& serve_flags) {
                     "Bearer token required by every state-changing call (gRPC and REST); reads stay open")
       ->envname("GAGA_TOKEN")
       ->capture_default_str();
-  serve->add_option("--workers", serve_flags.workers, "Concurrent jobs (0 = cores)")
+  serve->add_option("--workers", serve_flags.workers,
+                    "Jobs computing at once, one core each; a job waiting for another's stage output lends its core "
+                    "(0 = cores)")
       ->check(CLI::Range(0, 256))
       ->capture_default_str();
   serve->add_option("--threads-per-job", serve_flags.threads_per_job, "Threads inside one job")

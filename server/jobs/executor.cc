@@ -39,20 +39,28 @@ absl::StatusOr<JobOutput> LocalExecutor::Run(const ExecutionRequest& request) {
   opts.memory = &memory_;
   opts.holder = request.job_id;
   opts.on_stage = request.on_stage;
-  if (request.on_detail) {
-    auto on_detail = request.on_detail;
-    opts.on_wait = [on_detail](const char* stage, const std::string& holder) {
-      on_detail(holder.empty() ? ""
-                               : absl::StrCat("waiting for job ", holder, " computing the same ", stage, " output"));
-    };
-  }
+  // While the job waits for another job's stage output its core is lent; it
+  // takes one back (before any queued job starts) when the wait ends.
+  JobCore* core = request.core;
+  const std::atomic<bool>* cancelled = request.cancelled;
+  auto on_detail = request.on_detail;
+  opts.on_wait = [on_detail, core, cancelled](const char* stage, const std::string& holder) {
+    if (core && !holder.empty()) core->Lend();
+    if (core && holder.empty()) (void)core->Reclaim([cancelled] { return cancelled && cancelled->load(); });
+    if (!on_detail) return;
+    on_detail(holder.empty() ? "" : absl::StrCat("waiting for job ", holder, " computing the same ", stage, " output"));
+  };
+  // The stages' parallel loops borrow the budget's idle cores.
+  internal::CpuBudget::Scope lend(core ? core->budget() : nullptr);
   // An exception from a stage (an allocation that failed, say) ends this job
   // with its status; it never reaches the worker thread.
+  absl::StatusOr<JobOutput> out = absl::UnknownError("not run");
   try {
-    return RunJob(*request.job, opts);
+    out = RunJob(*request.job, opts);
   } catch (...) {
-    return StatusFromCurrentException("job runner");
+    out = StatusFromCurrentException("job runner");
   }
+  return out;  // (a wait a cancel cut short leaves the core lent: JobCore counts it)
 }
 
 }  // namespace gaga

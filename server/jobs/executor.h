@@ -31,6 +31,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "core/parallel.h"
 #include "gaga/v1/job.pb.h"
 #include "server/run/job_runner.h"
 #include "server/spec/job_spec.h"
@@ -41,12 +42,52 @@ namespace gaga {
 class StageStore;
 class BatchExecutor;
 
+// The core a running job holds on its job manager's CpuBudget
+// (core/parallel.h; server/jobs/job_manager.h). Made by the worker that took
+// the core for the job; gives it back when destroyed. An executor lends it
+// while the job waits for something another job computes (Lend), so a
+// queued job or a running stage uses it, and takes a core back before it
+// computes again (Reclaim). Not thread-safe: used by the job's own thread.
+class JobCore {
+ public:
+  // `budget` may be null (nothing is counted); the caller holds one of its cores.
+  explicit JobCore(internal::CpuBudget* budget) : budget_(budget), held_(budget != nullptr) {}
+  ~JobCore() {
+    if (held_) budget_->Release();
+  }
+  JobCore(const JobCore&) = delete;
+  JobCore& operator=(const JobCore&) = delete;
+  internal::CpuBudget* budget() const { return budget_; }
+  bool held() const { return held_; }
+  // Gives the core back while the job waits (no-op when not held).
+  void Lend() {
+    if (!held_) return;
+    held_ = false;
+    budget_->Release();
+  }
+  // Takes a core again, before every job that has not started; false (and no
+  // core) when give_up() holds first (a cancel, say). No-op when held.
+  bool Reclaim(const std::function<bool()>& give_up) {
+    if (held_ || !budget_) return true;
+    held_ = budget_->Acquire(internal::CpuBudget::Turn::kResume, give_up);
+    return held_;
+  }
+
+ private:
+  internal::CpuBudget* const budget_;
+  bool held_;
+};
+
 // One job to run. Pointers are not owned and outlive the Run call.
 struct ExecutionRequest {
   std::string job_id;
   v1::JobSpec spec;                        // as submitted
   const ResolvedJob* job = nullptr;        // `spec` resolved (model loaded, defaults filled in)
   int threads = 1;                         // threads inside the job (the local executor's setting)
+  // The core the job holds (see JobCore; may be null): lent while the job
+  // waits for another job, and the budget its stages' parallel loops borrow
+  // idle cores from.
+  JobCore* core = nullptr;
   const std::atomic<bool>* cancelled = nullptr;  // set by CancelJob (and by shutdown, after Detach)
   // The stage running and its fraction done, as RunOptions::on_stage.
   std::function<void(const char* stage, double fraction)> on_stage;
@@ -154,7 +195,9 @@ class BatchExecutor {
 };
 
 // In-process execution through the SQLite stage cache (may be null: no
-// cache); concurrent jobs that need the same stage output compute it once.
+// cache); concurrent jobs that need the same stage output compute it once,
+// and a job waiting for another's output lends its core (ExecutionRequest::core)
+// until the wait ends; its stages' parallel loops borrow idle cores.
 // The default in-memory space budget: a third of physical memory, at most 8
 // GiB (the reptile's two explored spaces at 5 deg take 2.7 GB; the other
 // quadrupeds' at most 0.4 GB).

@@ -60,6 +60,7 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Create(JobStore* store, 
                                                                const JobManagerOptions& options) {
   std::unique_ptr<JobManager> m(new JobManager(store, cache, options));
   if (m->options_.workers <= 0) m->options_.workers = std::max(1u, std::thread::hardware_concurrency());
+  m->cpu_ = std::make_unique<internal::CpuBudget>(m->options_.workers);
   m->writable_ = store->write_fault().ok();
   // Recovery: jobs a crash left pending or running run again.
   absl::StatusOr<std::vector<JobRow>> rows = store->WithStates({v1::PENDING, v1::RUNNING});
@@ -109,7 +110,7 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Create(JobStore* store, 
       spdlog::info("recovered after restart; its study {} resumes it", job->parent_id());
       continue;
     }
-    m->queue_[{-row.priority, row.seq}] = row.id;
+    m->QueueLocked(row.id, row.priority, row.seq, IsStudySpec(job->spec()));
     if (row.state == v1::RUNNING && row.attempts > 0 && !IsStudySpec(job->spec())) {
       spdlog::warn("recovered after restart: the server stopped while running it ({} of {} such runs); queued again",
                    row.attempts, kMaxInterruptedRuns);
@@ -128,8 +129,31 @@ JobManager::~JobManager() { Shutdown(); }
 
 void JobManager::Start() {
   std::lock_guard lock(mu_);
-  for (int i = 0; i < options_.workers; ++i) workers_.emplace_back([this] { WorkerLoop(); });
+  // Standby workers start queued jobs on the cores that waiting jobs lend
+  // (an executor that runs jobs in process; a remote one lends none). A
+  // waiting job costs a blocked thread and little memory (what it shares
+  // with the job it waits for), so several may wait per core.
+  const int threads = options_.workers * (executor_->runs_in_process() ? kThreadsPerCore : 1);
+  for (int i = 0; i < threads; ++i) workers_.emplace_back([this] { WorkerLoop(); });
+  if (!parent_loop_.joinable()) parent_loop_ = std::thread([this] { ParentLoop(); });
   if (!writer_.joinable()) writer_ = std::thread([this] { WriterLoop(); });
+}
+
+void JobManager::QueueLocked(const std::string& id, int priority, int64_t seq, bool study) {
+  (study ? study_queue_ : queue_)[{-priority, seq}] = id;
+  work_cv_.notify_all();
+}
+
+bool JobManager::UnqueueLocked(const std::string& id) {
+  for (auto* q : {&queue_, &study_queue_}) {
+    for (auto it = q->begin(); it != q->end(); ++it) {
+      if (it->second == id) {
+        q->erase(it);
+        return true;
+      }
+    }
+  }
+  return false;
 }
 
 int JobManager::Drain(double grace_seconds) {
@@ -145,7 +169,9 @@ void JobManager::Shutdown() {
     std::lock_guard lock(mu_);
     if (stopping_ && workers_.empty()) return;
     stopping_ = true;
+    stopped_ = true;
   }
+  cpu_->Interrupt();  // standby workers waiting for a core
   // Before the cancel flags: a remote job interrupted by shutdown is left
   // running (and reattached at the next start), not cancelled.
   executor_->Detach();
@@ -153,10 +179,16 @@ void JobManager::Shutdown() {
     std::lock_guard lock(mu_);
     for (auto& [id, a] : active_) a->cancel = true;
   }
+  cpu_->Interrupt();  // jobs waiting to take their core back see their cancel
   work_cv_.notify_all();
   change_cv_.notify_all();
   for (std::thread& t : workers_) t.join();
   workers_.clear();
+  // The study parents (interrupted by the cancel flags).
+  if (parent_loop_.joinable()) parent_loop_.join();
+  for (auto& [tid, t] : parents_) t.join();
+  parents_.clear();
+  ended_parents_.clear();
   // Then the writer's last pass over outcomes still not stored.
   {
     std::lock_guard lock(mu_);
@@ -244,7 +276,7 @@ absl::StatusOr<v1::Job> JobManager::Submit(const v1::SubmitJobRequest& request) 
   std::lock_guard lock(mu_);
   if (stopping_ || draining_) return absl::UnavailableError("the server is shutting down; not admitting jobs");
   if (!writable_) return WriteFaultLocked();  // it could not be recorded
-  if (static_cast<int>(queue_.size()) >= options_.max_queue) {
+  if (static_cast<int>(queue_.size() + study_queue_.size()) >= options_.max_queue) {
     return absl::ResourceExhaustedError(
         absl::StrCat("the job queue is full (", options_.max_queue, " pending jobs); retry later"));
   }
@@ -276,25 +308,42 @@ absl::StatusOr<v1::Job> JobManager::Submit(const v1::SubmitJobRequest& request) 
   }
   auto a = std::make_shared<Active>(job, row.seq);
   active_[job.id()] = a;
-  queue_[{-job.priority(), row.seq}] = job.id();
+  QueueLocked(job.id(), job.priority(), row.seq, IsStudySpec(job.spec()));
   ScopedJobLog scope(&a->log);
   spdlog::info("submitted: model {}, priority {}", job.model(), job.priority());
-  work_cv_.notify_one();
   return job;
 }
 
-void JobManager::WorkerLoop() {
+bool JobManager::NextJob(std::string* id) {
   while (true) {
-    std::string id;
     {
       std::unique_lock lock(mu_);
       work_cv_.wait(lock, [&] { return stopping_ || (!draining_ && writable_ && !queue_.empty()); });
-      if (stopping_) return;
-      id = queue_.begin()->second;
-      queue_.erase(queue_.begin());
-      ++running_;
+      if (stopping_) return false;
     }
-    RunOneGuarded(id);
+    // A core first (without mu_: it may take until a running job ends or
+    // lends its core), then the job at the head of the queue, if any is left.
+    if (!cpu_->Acquire(internal::CpuBudget::Turn::kStart, [this] { return stopped_.load(); })) return false;
+    std::lock_guard lock(mu_);
+    if (stopping_ || draining_ || !writable_ || queue_.empty()) {
+      cpu_->Release();
+      if (stopping_) return false;
+      continue;
+    }
+    *id = queue_.begin()->second;
+    queue_.erase(queue_.begin());
+    ++running_;
+    return true;
+  }
+}
+
+void JobManager::WorkerLoop() {
+  std::string id;
+  while (NextJob(&id)) {
+    {
+      JobCore core(cpu_.get());  // the core NextJob took, given back at the job's end
+      RunOneGuarded(id, &core);
+    }
     {
       std::lock_guard lock(mu_);
       --running_;
@@ -303,10 +352,45 @@ void JobManager::WorkerLoop() {
   }
 }
 
-void JobManager::RunOneGuarded(const std::string& id) {
+void JobManager::ParentLoop() {
+  std::unique_lock lock(mu_);
+  while (true) {
+    work_cv_.wait(lock, [&] {
+      return stopping_ || !ended_parents_.empty() || (!draining_ && writable_ && !study_queue_.empty());
+    });
+    std::vector<std::thread::id> ended;
+    ended.swap(ended_parents_);
+    for (const std::thread::id& tid : ended) {
+      auto it = parents_.find(tid);
+      if (it == parents_.end()) continue;
+      std::thread t = std::move(it->second);
+      parents_.erase(it);
+      lock.unlock();
+      t.join();
+      lock.lock();
+    }
+    if (stopping_) return;
+    if (draining_ || !writable_ || study_queue_.empty()) continue;
+    const std::string id = study_queue_.begin()->second;
+    study_queue_.erase(study_queue_.begin());
+    ++running_;
+    // The parent's thread; it tells this loop to join it once it ended.
+    std::thread t([this, id] {
+      RunOneGuarded(id, nullptr);
+      std::lock_guard done(mu_);
+      --running_;
+      ended_parents_.push_back(std::this_thread::get_id());
+      work_cv_.notify_all();
+      change_cv_.notify_all();
+    });
+    parents_[t.get_id()] = std::move(t);
+  }
+}
+
+void JobManager::RunOneGuarded(const std::string& id, JobCore* core) {
   absl::Status escaped;
   try {
-    RunOne(id);
+    RunOne(id, core);
     return;
   } catch (...) {
     escaped = StatusFromCurrentException("job manager");
@@ -332,7 +416,35 @@ void JobManager::RunOneGuarded(const std::string& id) {
   }
 }
 
-void JobManager::RunOne(const std::string& id) {
+bool JobManager::StartLocked(const std::string& id, const std::shared_ptr<Active>& a) {
+  // The start is stored before the job runs, with an attempt when its
+  // stages run in this process (a job that kills the server is counted).
+  const bool study = IsStudySpec(a->job.spec());
+  const bool count = executor_->runs_in_process() && !study;
+  v1::Job running = a->job;
+  running.set_state(v1::RUNNING);
+  running.set_start_time_ms(NowMs());
+  running.mutable_progress()->set_stage("explore");
+  const absl::Status started = store_->Update(id, v1::RUNNING, running.SerializeAsString(),
+                                              count ? JobStore::Attempt::kStarted : JobStore::Attempt::kKeep);
+  NoteWriteLocked(started);
+  ScopedJobLog start_scope(&a->log);
+  if (!started.ok() && !writable_) {  // the disk takes no writes: back to the queue until it does
+    QueueLocked(id, a->job.priority(), a->seq, study);
+    spdlog::warn("not started: its start could not be recorded ({})", started.ToString());
+    return false;
+  }
+  if (!started.ok()) spdlog::warn("its start was not recorded: {}", started.ToString());
+  a->counted = count && started.ok();
+  a->log.SetStage("explore");
+  a->job = std::move(running);
+  a->job.clear_stages();
+  a->started = a->stage_started = SteadySeconds();
+  Touch(a.get());
+  return true;
+}
+
+void JobManager::RunOne(const std::string& id, JobCore* core) {
   std::shared_ptr<Active> a;
   v1::JobSpec spec;
   {
@@ -341,29 +453,7 @@ void JobManager::RunOne(const std::string& id) {
     if (it == active_.end()) return;
     a = it->second;
     spec = a->job.spec();
-    // The start is stored before the job runs, with an attempt when its
-    // stages run in this process (a job that kills the server is counted).
-    const bool count = executor_->runs_in_process() && !IsStudySpec(spec);
-    v1::Job running = a->job;
-    running.set_state(v1::RUNNING);
-    running.set_start_time_ms(NowMs());
-    running.mutable_progress()->set_stage("explore");
-    const absl::Status started = store_->Update(id, v1::RUNNING, running.SerializeAsString(),
-                                                count ? JobStore::Attempt::kStarted : JobStore::Attempt::kKeep);
-    NoteWriteLocked(started);
-    ScopedJobLog start_scope(&a->log);
-    if (!started.ok() && !writable_) {  // the disk takes no writes: back to the queue until it does
-      queue_[{-a->job.priority(), a->seq}] = id;
-      spdlog::warn("not started: its start could not be recorded ({})", started.ToString());
-      return;
-    }
-    if (!started.ok()) spdlog::warn("its start was not recorded: {}", started.ToString());
-    a->counted = count && started.ok();
-    a->log.SetStage("explore");
-    a->job = std::move(running);
-    a->job.clear_stages();
-    a->started = a->stage_started = SteadySeconds();
-    Touch(a.get());
+    if (!StartLocked(id, a)) return;
   }
   ScopedJobLog scope(&a->log);
   spdlog::info("running");
@@ -384,6 +474,7 @@ void JobManager::RunOne(const std::string& id) {
       opts.spec = spec;
       opts.job = &*resolved;
       opts.threads = options_.threads_per_job;
+      opts.core = core;
       opts.cancelled = &a->cancel;
       opts.on_detail = [this, a](const std::string& detail) {
         std::lock_guard lock(mu_);
@@ -682,18 +773,14 @@ absl::StatusOr<v1::Job> JobManager::Cancel(const std::string& id) {
     return absl::FailedPreconditionError(absl::StrCat("job '", id, "' has already ended"));
   }
   a->cancel = true;
+  cpu_->Interrupt();  // a job waiting to take its core back sees its cancel
   if (IsStudySpec(a->job.spec())) CancelChildrenLocked(id);
   if (a->job.state() == v1::RUNNING) {
     ScopedJobLog scope(&a->log);
     spdlog::info("cancel requested");
   }
   if (a->job.state() == v1::PENDING) {
-    for (auto q = queue_.begin(); q != queue_.end(); ++q) {
-      if (q->second == id) {
-        queue_.erase(q);
-        break;
-      }
-    }
+    UnqueueLocked(id);
     a->job.set_state(v1::CANCELLED);
     a->job.set_end_time_ms(NowMs());
     if (absl::Status s = Persist(a->job); !s.ok()) return s;

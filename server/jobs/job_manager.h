@@ -11,6 +11,15 @@
 //     where two jobs that need the same stage output at once compute it once
 //     (server/run/single_flight.h; the waiter's progress.detail says so), or as
 //     Slurm tasks (server/slurm/slurm_executor.h).
+//   - Cores: options.workers jobs compute at once, each holding one core of
+//     the manager's CpuBudget (core/parallel.h) while it runs. A job that
+//     waits for another job's stage output lends its core
+//     (ExecutionRequest::core): a queued job starts on it (on one of
+//     kThreadsPerCore - 1 standby workers per core, for an executor that runs
+//     jobs in process), or, with nothing queued, the stage being waited for runs
+//     on it too (its parallel loops borrow idle cores and give them back
+//     between chunks when a job wants one). A job whose wait ends takes a
+//     core back before any queued job starts. Results do not depend on it.
 //   - Cancel sets the job's flag; every stage polls it (explore per block,
 //     organize per chunk, the GA every iteration), so it lands within ~200 ms.
 //   - On start, jobs left PENDING or RUNNING by a crash are queued again,
@@ -42,12 +51,15 @@
 //     jobs a grace period to finish; Shutdown then interrupts what still runs
 //     and leaves it PENDING in the store, so the next start runs it.
 //   - Log lines about a job carry "[job=ID stage=STAGE]" (server/jobs/job_log.h).
-//   - A study spec (server/spec/study.h) runs as a parent job on one worker: it
-//     creates its child jobs (ordinary records with parent_id, queued with the
-//     parent's priority, not counted against max_queue), runs its own queued
-//     children on that worker while other workers take them too, follows
-//     their progress, and stores the table as its result. A drain lets its
-//     running children finish and then leaves the study PENDING. Cancelling the
+//   - A study spec (server/spec/study.h) runs as a parent job on a thread of
+//     its own, not on a worker: it creates its child jobs (ordinary records
+//     with parent_id, queued with the parent's priority, not counted against
+//     max_queue), follows their progress (woken by their changes) while the
+//     workers run them in the queue's order with every other queued job, and
+//     stores the table as its result. Parents start as soon as they are
+//     admitted (in priority order), so every submitted study has its children
+//     queued and no worker waits on a parent. A drain lets its running
+//     children finish and then leaves the study PENDING. Cancelling the
 //     parent cancels its children; after a restart the parent finds the
 //     children it already has and reruns none that ended; deleting it
 //     deletes them.
@@ -80,6 +92,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "core/parallel.h"
 #include "gaga/v1/service.pb.h"
 #include "server/jobs/executor.h"
 #include "server/jobs/job_log.h"
@@ -90,6 +103,8 @@
 
 namespace gaga {
 
+struct StudyPlan;  // server/spec/study.h
+
 // Whether the manager can take work now (Health()).
 struct JobManagerHealth {
   bool accepting_work = true;  // Submit would be admitted (queue room aside)
@@ -99,7 +114,9 @@ struct JobManagerHealth {
 };
 
 struct JobManagerOptions {
-  int workers = 0;           // concurrent jobs; 0 = hardware concurrency
+  // Jobs computing at once (the cores of the CpuBudget; see above); 0 =
+  // hardware concurrency.
+  int workers = 0;
   int threads_per_job = 1;   // worker threads inside one job's stages
   int max_queue = 256;       // pending jobs admitted before RESOURCE_EXHAUSTED
   // Resolves JobSpec.model at submit and at run time (not owned; must outlive
@@ -123,6 +140,10 @@ struct JobManagerOptions {
 
 // Runs a job may start without ending before the server stops it for good.
 inline constexpr int kMaxInterruptedRuns = 2;
+// Worker threads per core for an executor that runs jobs in process: one
+// computes, the others stand by to start queued jobs on cores that waiting
+// jobs lend (see "Cores" above).
+inline constexpr int kThreadsPerCore = 4;
 
 class JobManager {
  public:
@@ -188,9 +209,22 @@ class JobManager {
     executor_ = options_.executor ? options_.executor : own_executor_.get();
   }
   void WorkerLoop();
-  // RunOne, and an exception that escapes it fails the job (logged).
-  void RunOneGuarded(const std::string& id);
-  void RunOne(const std::string& id);
+  // Takes a core and the first queued job (false: stopping). Sets *id.
+  bool NextJob(std::string* id);
+  // Starts admitted study parents, each on a thread of its own, and joins
+  // those that ended.
+  void ParentLoop();
+  // Queues `id` for a worker, or a study parent for ParentLoop (requires mu_).
+  void QueueLocked(const std::string& id, int priority, int64_t seq, bool study);
+  // Drops a queued job from its queue (requires mu_); false when not queued.
+  bool UnqueueLocked(const std::string& id);
+  // RunOne, and an exception that escapes it fails the job (logged). `core`:
+  // the core the job holds (null for a study parent).
+  void RunOneGuarded(const std::string& id, JobCore* core);
+  void RunOne(const std::string& id, JobCore* core);
+  // RunOne's start: the RUNNING record (an attempt counted for an in-process
+  // run); false when it could not be stored and the job went back to the queue.
+  bool StartLocked(const std::string& id, const std::shared_ptr<Active>& a);
   // Writes a job's end (or, when interrupted by shutdown, its return to
   // PENDING) as RunOne does after the executor: the record, the result and
   // exports of a SUCCEEDED one in one transaction, and drops it from active_.
@@ -229,14 +263,38 @@ class JobManager {
   static void EndStageLocked(Active* a, v1::Job* job);
   // Studies (server/jobs/study_runner.cc).
   absl::StatusOr<JobOutput> RunStudy(const std::string& id, const std::shared_ptr<Active>& a);
-  // Until every child in `ids` has ended: on the worker pool (queued
-  // children, some run on this worker), or as one batch of `batch`.
+  // Creates the study's child records not made before (a restart keeps
+  // those it finds) and queues them for the workers (not with a batch
+  // executor). Fills `ids`.
+  absl::Status CreateStudyChildren(const std::string& id, const std::shared_ptr<Active>& a, const StudyPlan& plan,
+                                   bool batch, std::vector<std::string>* ids);
+  // The study's table from its children's stored records and results.
+  absl::StatusOr<JobOutput> StudyTable(const std::string& id, const StudyPlan& plan,
+                                       const std::vector<std::string>& ids, const std::string& model);
+  // Until every child in `ids` has ended: on the worker pool (the parent
+  // follows them), or as one batch of `batch`.
   // CANCELLED when the parent is cancelled or the server stops, UNAVAILABLE
   // when a drain interrupts it.
   absl::Status RunChildrenOnWorkers(const std::string& id, const std::shared_ptr<Active>& a,
                                     const std::vector<std::string>& ids);
   absl::Status RunChildrenAsBatch(const std::string& id, const std::shared_ptr<Active>& a, BatchExecutor& batch,
                                   const std::vector<std::string>& ids);
+  // The batch path's steps (server/jobs/study_batch.cc): a batch's children
+  // as the parent follows them.
+  struct Batch;
+  // Resolves the open children's specs and submits them as one batch; ends
+  // those that do not resolve or that the executor recorded no task for.
+  // CANCELLED when the executor detached meanwhile.
+  absl::Status SubmitBatch(const std::string& id, const std::shared_ptr<Active>& a, Batch& b);
+  // Cancels the batch's tasks of cancelled children (all with the parent);
+  // true when the parent was cancelled.
+  bool CancelBatchTasks(const std::string& id, const std::shared_ptr<Active>& a, Batch& b);
+  // Mirrors the batch's tasks into the children's records (ends the ended).
+  void MirrorBatchTasks(const std::string& id, Batch& b);
+  // A batch child RUNNING from the first sign of it running (requires mu_).
+  void StartBatchChildLocked(const std::shared_ptr<Active>& c, const std::string& detail);
+  // A batch child's end, recorded as RunOne records a job's (then its task is dropped).
+  void EndBatchChild(Batch& b, const std::string& cid, absl::StatusOr<JobOutput> out, const std::string& detail);
   // Updates the parent's progress over its children (done = left active_)
   // when the counts changed or the fraction moved since `last`; returns the
   // counts. Requires mu_.
@@ -259,12 +317,19 @@ class JobManager {
   std::mutex mu_;
   std::condition_variable work_cv_, change_cv_;
   bool stopping_ = false;
+  std::atomic<bool> stopped_{false};  // stopping_, readable without mu_ (the budget's waits)
   bool draining_ = false;  // no admission, no new starts
   int running_ = 0;
-  // Pending queue ordered by (-priority, seq).
-  std::map<std::pair<int, int64_t>, std::string> queue_;
+  // Pending queues ordered by (-priority, seq): jobs for the workers, and
+  // study parents for ParentLoop.
+  std::map<std::pair<int, int64_t>, std::string> queue_, study_queue_;
   std::map<std::string, std::shared_ptr<Active>> active_;  // pending and running jobs
+  std::unique_ptr<internal::CpuBudget> cpu_;  // options_.workers cores (made by Create)
   std::vector<std::thread> workers_;
+  // Study parents' threads, and those of them that ended (ParentLoop joins them).
+  std::thread parent_loop_;
+  std::map<std::thread::id, std::thread> parents_;
+  std::vector<std::thread::id> ended_parents_;
   // Disk faults: whether the store takes writes (from its last write), and
   // the ended jobs whose outcome it has not taken yet.
   bool writable_ = true;

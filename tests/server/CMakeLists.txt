@@ -125,6 +125,10 @@ gtest_discover_tests(http_limits_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS ser
 add_executable(stage_timings_test jobs/stage_timings_test.cc)
 target_link_libraries(stage_timings_test PRIVATE gaga_api GTest::gtest_main gaga_warnings)
 gtest_discover_tests(stage_timings_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS server)
+# Scheduling across jobs and studies over a test executor: parents hold no worker, waiting jobs lend their core.
+add_executable(scheduling_test jobs/scheduling_test.cc)
+target_link_libraries(scheduling_test PRIVATE gaga_api GTest::gtest_main gaga_warnings)
+gtest_discover_tests(scheduling_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS server)
 # API conventions checked with real consumers (Python grpcio, http.client)
 # against a real server: rich gRPC errors, GetJobSpace's size bound, REST
 # defaults, export headers, gzip and caching (tests/client has the fixture).
