@@ -191,8 +191,14 @@ TEST(ParallelFor, GivesABorrowedCoreBackWhenAJobWantsOne) {
   const std::thread::id caller = std::this_thread::get_id();
   std::thread job;
   ParallelFor(1, 100000, 1, StageControl{}, &cancelled, [&](int64_t, int64_t) {
-    if (std::this_thread::get_id() != caller) borrowed = true;
-    if (std::this_thread::get_id() == caller && !asked.exchange(true)) {
+    if (std::this_thread::get_id() != caller) {
+      borrowed = true;
+      // A helper's chunk lasts until the job waits for a core: it can give
+      // the core back only between chunks, with most still to come.
+      EXPECT_TRUE(Eventually([&] { return budget.wanted() || taken.load(); }));
+      return;
+    }
+    if (!asked.exchange(true)) {
       // A chunk of the caller's waits until a helper runs, lets a job ask
       // for a core, and waits until it has one: only a helper that gives its
       // core back lets the job in while chunks remain.
