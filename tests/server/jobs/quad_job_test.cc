@@ -139,7 +139,9 @@ TEST_F(QuadJobTest, ADogWalkSucceedsAndAPhaseChangeReusesEverySpace) {
   const v1::Job third_done = service.WaitForEnd(third.id());
   ASSERT_EQ(third_done.state(), v1::SUCCEEDED) << third_done.error().message();
   const v1::JobResult r3 = service.Result(third.id());
-  EXPECT_EQ(r3.quad().reused_lists(), q.memoised_lists());
+  // It imports the first job's lists: its GA's and those its optimum search
+  // added (so at least the GA's), and computes none.
+  EXPECT_GE(r3.quad().reused_lists(), q.memoised_lists());
   EXPECT_EQ(r3.quad().memoised_lists(), 0u);  // the same seed visits the same lists
   EXPECT_EQ(r3.gait().fitness(), r.gait().fitness());
   EXPECT_EQ(r3.gait().best_iteration(), r.gait().best_iteration());
