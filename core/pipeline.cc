@@ -5,6 +5,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "core/exact.h"
+#include "core/exact_quad.h"
 
 namespace gaga {
 
@@ -155,15 +156,7 @@ absl::StatusOr<QuadPathResult> RunFindQuadPathStage(const LimbSpace& hind, const
                                                     const TrunkSpace& trunk, const QuadSpec& spec, int threads,
                                                     const StageControl& control, QuadListCache* list_cache,
                                                     const std::string& list_key) {
-  QuadProblemParams p;
-  p.weights = spec.find_path.weights;
-  p.hind_target_height_cm = spec.find_path.target_height_cm.value_or(hind.hip_height_cm);
-  p.fore_target_height_cm = spec.fore_target_height_cm.value_or(fore.hip_height_cm);
-  p.ipsilateral_phase = spec.ipsilateral_phase;
-  p.pose_grid = spec.pose_grid;
-  p.match = ResolveTrunkMatch(spec, hind_cs, fore_cs);
-  p.threads = threads;
-  p.cancelled = control.cancelled;
+  const QuadProblemParams p = QuadProblemParamsFor(hind, hind_cs, fore, fore_cs, spec, threads, control);
   absl::StatusOr<QuadProblem> problem = QuadProblem::Build(hind, hind_cs, fore, fore_cs, trunk, p);
   if (!problem.ok()) return problem.status();
   if (list_cache) {

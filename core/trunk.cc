@@ -605,43 +605,43 @@ absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace&
                               kTrunkPredictionBatch);
 }
 
-absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace& hind_cs, const LimbSpace& fore,
-                                  const ConstrainedSpace& fore_cs, const TrunkSpace& trunk, const TrunkMatch& match,
-                                  int threads, const StageControl& control, ConstrainedSpace* hind_out,
-                                  ConstrainedSpace* fore_out, TrunkConstraintStats* stats,
-                                  int64_t max_batch_predictions) {
-  if (max_batch_predictions < 1) return absl::InvalidArgumentError("max_batch_predictions: must be >= 1");
-  const auto t_start = std::chrono::steady_clock::now();
-  auto seconds_since = [](std::chrono::steady_clock::time_point t) {
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
-  };
-  if (!(match.tolerance_rad > 0 && match.tolerance_rad <= 45 * kDegToRad)) {
-    return absl::InvalidArgumentError("quad.trunk_tolerance_deg: must be in (0, 45]");
-  }
-  if (!(match.box_cm > 0)) return absl::InvalidArgumentError("quad.trunk_box_cm: must be > 0");
-  if (threads <= 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  const double tol = match.tolerance_rad, box = match.box_cm, min_trace = match.MinTrace();
-  const int64_t nh = hind_cs.ConstrainedCount(), nf = fore_cs.ConstrainedCount();
-  const int64_t nt = trunk.size();
-  std::vector<Transform> X_f(nf);
+namespace {
+
+// What both phases of the trunk constraint test against: the fore samples'
+// poses and their index, the NearMaps of where a prediction can match at all
+// (per trunk sample, and per block of trunk samples), and the blocks.
+struct ForeSide {
+  ForeSide(const LimbSpace& fore, const ConstrainedSpace& fore_cs, const TrunkSpace& trunk, double box, double tol,
+           int threads);
+  std::vector<Transform> X_f;  // (fore constrained samples) body poses, trackway frame
+  PredictionGrid index;
+  double lo[5], hi[5];         // the fore samples' key ranges
+  double near_rad[5];          // the index's radii, widened for float entries
+  NearMap near_fore, near_predicted, near_block;
+  TrunkBlocks blocks;
+};
+
+ForeSide::ForeSide(const LimbSpace& fore, const ConstrainedSpace& fore_cs, const TrunkSpace& trunk, double box,
+                   double tol, int threads)
+    : blocks(trunk) {
+  const int64_t nf = fore_cs.ConstrainedCount();
+  X_f.resize(nf);
   for (int64_t i = 0; i < nf; ++i) X_f[i] = BodyPose(fore, fore_cs, fore_cs.samples[i]);
-  PredictionGrid fore_index;
   // Half-radius cells: queries meet 3 or 4 cells per axis but test several
   // times fewer entries of this dense set (measured faster; the batches of
   // predictions below keep whole-radius cells).
-  fore_index.BuildFromPoses(X_f, box, tol, threads, 0.5);
+  index.BuildFromPoses(X_f, box, tol, threads, 0.5);
   // Which predictions can match at all: a NearMap over the fore samples with
   // the radii of the index (widened for the float entries), and a second one
   // over the same box for the predictions of each fore batch.
-  double lo[5], hi[5];
   for (int k = 0; k < 5; ++k) lo[k] = 1e300, hi[k] = -1e300;
   for (const Transform& X : X_f) {
     double q[5], Rq[9];
     PoseIndex::QueryVector(X, q, Rq);
     for (int k = 0; k < 5; ++k) lo[k] = std::min(lo[k], q[k]), hi[k] = std::max(hi[k], q[k]);
   }
-  const double near_rad[5] = {box + 2e-3, box + 2e-3, tol + 2e-5, tol + 2e-5, tol + 2e-5};
-  NearMap near_fore, near_predicted;
+  const double r[5] = {box + 2e-3, box + 2e-3, tol + 2e-5, tol + 2e-5, tol + 2e-5};
+  std::copy(r, r + 5, near_rad);
   near_fore.Init(lo, hi, near_rad, nf == 0);
   near_predicted.Init(lo, hi, near_rad, nf == 0);
   for (const Transform& X : X_f) {
@@ -652,11 +652,9 @@ absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace&
   near_fore.Dilate();
   // The same for whole blocks of trunk samples: radii widened by the blocks'
   // reach, queried with the block centre's prediction.
-  const TrunkBlocks blocks(trunk);
   const double block_rad[5] = {near_rad[0] + blocks.reach_cm, near_rad[1] + blocks.reach_cm,
                                near_rad[2] + blocks.reach_axis, near_rad[3] + blocks.reach_axis,
                                near_rad[4] + blocks.reach_axis};
-  NearMap near_block;
   near_block.Init(lo, hi, block_rad, nf == 0);
   for (const Transform& X : X_f) {
     double q[5], Rq[9];
@@ -665,17 +663,34 @@ absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace&
   }
   near_block.Dilate();
 
-  std::atomic<bool> cancelled{false};
+}
+
+// Progress over both phases (hind samples decided, then fore samples).
+struct TrunkProgress {
+  const StageControl& control;
+  double total_work;
   std::atomic<int64_t> done{0};
-  const double total_work = static_cast<double>(nh + nf);
-  auto progress = [&](int64_t n) {
+  void Add(int64_t n) {
     const int64_t d = done.fetch_add(n) + n;
     if (control.on_progress) control.on_progress(std::min(1.0, static_cast<double>(d) / total_work));
-  };
-  // Hind: the first trunk sample (blocks least bent first) whose prediction
-  // matches a fore sample keeps the hind sample; blocks and predictions not
-  // near any fore sample skip the index.
-  std::vector<uint8_t> keep_h(nh, 0);
+  }
+};
+
+// The hind phase: keep_h[i] = 1 when hind sample i matches a fore sample
+// through some trunk sample.
+void KeepHindSamples(const LimbSpace& hind, const ConstrainedSpace& hind_cs, const TrunkSpace& trunk,
+                     const ForeSide& f, double box, double tol, double min_trace, int threads,
+                     const StageControl& control, std::atomic<bool>* cancelled_flag, TrunkProgress* tp,
+                     std::vector<uint8_t>* keep_out) {
+  const int64_t nh = hind_cs.ConstrainedCount();
+  std::atomic<bool>& cancelled = *cancelled_flag;
+  auto progress = [tp](int64_t n) { tp->Add(n); };
+  const NearMap& near_fore = f.near_fore;
+  const NearMap& near_block = f.near_block;
+  const PredictionGrid& fore_index = f.index;
+  const TrunkBlocks& blocks = f.blocks;
+  std::vector<uint8_t>& keep_h = *keep_out;
+  keep_h.assign(nh, 0);
   // Per hind sample up to trunk.size() (40,401) queries: the flag is polled
   // per sample, not only per chunk.
   ParallelFor(threads, nh, 64, control, &cancelled, [&](int64_t begin, int64_t end) {
@@ -711,21 +726,32 @@ absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace&
     }
     progress(end - begin);
   });
-  if (cancelled || control.IsCancelled()) return absl::CancelledError("trunk constraint cancelled");
-  // Fore: a fore sample is kept when some kept hind sample's prediction
-  // matches it (the rule is a symmetric distance). Only the predictions near
-  // some fore sample are indexed, in batches of whole kept hind samples; every
-  // fore sample not yet reached and near some prediction of the batch looks
-  // itself up there, stopping at its first match, so later batches see only
-  // the samples earlier ones missed.
-  const double hind_seconds = seconds_since(t_start);
-  const auto t_fore = std::chrono::steady_clock::now();
+}
+
+// The fore phase: keep_f[j] = 1 when some kept hind sample's prediction
+// matches fore sample j. Returns the fore samples no prediction reached
+// (for the progress).
+int64_t ReachForeSamples(const LimbSpace& hind, const ConstrainedSpace& hind_cs, const TrunkSpace& trunk,
+                         const std::vector<uint8_t>& keep_h, ForeSide& f, double box, double tol, double min_trace,
+                         int threads, int64_t max_batch_predictions, const StageControl& control,
+                         std::atomic<bool>* cancelled_flag, TrunkProgress* tp, std::vector<uint8_t>* keep_out) {
+  const int64_t nh = hind_cs.ConstrainedCount();
+  const int64_t nf = static_cast<int64_t>(f.X_f.size());
+  const int64_t nt = trunk.size();
+  std::atomic<bool>& cancelled = *cancelled_flag;
+  auto progress = [tp](int64_t n) { tp->Add(n); };
+  const std::vector<Transform>& X_f = f.X_f;
+  const NearMap& near_fore = f.near_fore;
+  NearMap& near_predicted = f.near_predicted;
+  const NearMap& near_block = f.near_block;
+  const TrunkBlocks& blocks = f.blocks;
   std::vector<uint32_t> kept_h;
   for (int64_t i = 0; i < nh; ++i)
     if (keep_h[i]) kept_h.push_back(static_cast<uint32_t>(i));
   std::vector<Transform> X_h(kept_h.size());
   for (size_t k = 0; k < kept_h.size(); ++k) X_h[k] = BodyPose(hind, hind_cs, hind_cs.samples[kept_h[k]]);
-  std::vector<uint8_t> keep_f(nf, 0);
+  std::vector<uint8_t>& keep_f = *keep_out;
+  keep_f.assign(nf, 0);
   std::vector<uint32_t> open(nf), still;
   std::iota(open.begin(), open.end(), 0u);
   std::vector<uint8_t> hit;
@@ -795,7 +821,49 @@ absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace&
     for (int64_t c = 0; c < chunks; ++c) batch.insert(batch.end(), part[c].begin(), part[c].end());
   }
   if (!cancelled) flush();
-  if (!cancelled) progress(static_cast<int64_t>(open.size()));  // the fore samples no prediction reaches
+  return static_cast<int64_t>(open.size());
+}
+
+}  // namespace
+
+absl::Status ApplyTrunkConstraint(const LimbSpace& hind, const ConstrainedSpace& hind_cs, const LimbSpace& fore,
+                                  const ConstrainedSpace& fore_cs, const TrunkSpace& trunk, const TrunkMatch& match,
+                                  int threads, const StageControl& control, ConstrainedSpace* hind_out,
+                                  ConstrainedSpace* fore_out, TrunkConstraintStats* stats,
+                                  int64_t max_batch_predictions) {
+  if (max_batch_predictions < 1) return absl::InvalidArgumentError("max_batch_predictions: must be >= 1");
+  const auto t_start = std::chrono::steady_clock::now();
+  auto seconds_since = [](std::chrono::steady_clock::time_point t) {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+  };
+  if (!(match.tolerance_rad > 0 && match.tolerance_rad <= 45 * kDegToRad)) {
+    return absl::InvalidArgumentError("quad.trunk_tolerance_deg: must be in (0, 45]");
+  }
+  if (!(match.box_cm > 0)) return absl::InvalidArgumentError("quad.trunk_box_cm: must be > 0");
+  if (threads <= 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  const double tol = match.tolerance_rad, box = match.box_cm, min_trace = match.MinTrace();
+  const int64_t nh = hind_cs.ConstrainedCount(), nf = fore_cs.ConstrainedCount();
+  ForeSide f(fore, fore_cs, trunk, box, tol, threads);
+  std::atomic<bool> cancelled{false};
+  TrunkProgress tp{control, static_cast<double>(nh + nf)};
+  // Hind: the first trunk sample (blocks least bent first) whose prediction
+  // matches a fore sample keeps the hind sample; blocks and predictions not
+  // near any fore sample skip the index.
+  std::vector<uint8_t> keep_h;
+  KeepHindSamples(hind, hind_cs, trunk, f, box, tol, min_trace, threads, control, &cancelled, &tp, &keep_h);
+  if (cancelled || control.IsCancelled()) return absl::CancelledError("trunk constraint cancelled");
+  // Fore: a fore sample is kept when some kept hind sample's prediction
+  // matches it (the rule is a symmetric distance). Only the predictions near
+  // some fore sample are indexed, in batches of whole kept hind samples; every
+  // fore sample not yet reached and near some prediction of the batch looks
+  // itself up there, stopping at its first match, so later batches see only
+  // the samples earlier ones missed.
+  const double hind_seconds = seconds_since(t_start);
+  const auto t_fore = std::chrono::steady_clock::now();
+  std::vector<uint8_t> keep_f;
+  const int64_t unreached = ReachForeSamples(hind, hind_cs, trunk, keep_h, f, box, tol, min_trace, threads,
+                                             max_batch_predictions, control, &cancelled, &tp, &keep_f);
+  if (!cancelled) tp.Add(unreached);  // the fore samples no prediction reaches
   if (cancelled || control.IsCancelled()) return absl::CancelledError("trunk constraint cancelled");
   TrunkConstraintStats st;
   st.hind_before = nh;
