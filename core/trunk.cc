@@ -644,12 +644,6 @@ ForeSide::ForeSide(const LimbSpace& fore, const ConstrainedSpace& fore_cs, const
   std::copy(r, r + 5, near_rad);
   near_fore.Init(lo, hi, near_rad, nf == 0);
   near_predicted.Init(lo, hi, near_rad, nf == 0);
-  for (const Transform& X : X_f) {
-    double q[5], Rq[9];
-    PoseIndex::QueryVector(X, q, Rq);
-    near_fore.Mark(q);
-  }
-  near_fore.Dilate();
   // The same for whole blocks of trunk samples: radii widened by the blocks'
   // reach, queried with the block centre's prediction.
   const double block_rad[5] = {near_rad[0] + blocks.reach_cm, near_rad[1] + blocks.reach_cm,
@@ -659,10 +653,11 @@ ForeSide::ForeSide(const LimbSpace& fore, const ConstrainedSpace& fore_cs, const
   for (const Transform& X : X_f) {
     double q[5], Rq[9];
     PoseIndex::QueryVector(X, q, Rq);
+    near_fore.Mark(q);
     near_block.Mark(q);
   }
+  near_fore.Dilate();
   near_block.Dilate();
-
 }
 
 // Progress over both phases (hind samples decided, then fore samples).

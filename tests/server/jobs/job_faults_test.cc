@@ -21,22 +21,15 @@
 #include "storage/stage_store.h"
 #include "tests/storage/disk_faults.h"
 
+#include "tests/server/small_job.h"
+
 namespace gaga {
 namespace {
 
 using testing::ScopedFileSizeLimit;
 
 // A small job spec; `seed` tells the test executor what to do.
-v1::JobSpec Spec(int seed) {
-  v1::JobSpec spec;
-  EXPECT_TRUE(google::protobuf::util::JsonStringToMessage(
-                  absl::StrCat(R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 8},
-                                   "ga": {"population": 200, "iterations": 300, "seed": )",
-                               seed, "}}"),
-                  &spec)
-                  .ok());
-  return spec;
-}
+v1::JobSpec Spec(int seed) { return SmallJobSpec(seed); }
 
 v1::JobSpec StudySpec(int seed, int repeats) {
   v1::JobSpec spec;

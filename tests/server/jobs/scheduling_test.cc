@@ -23,21 +23,15 @@
 #include "server/spec/study.h"
 #include "storage/job_store.h"
 
+#include "tests/server/small_job.h"
+
 namespace gaga {
 namespace {
 
 constexpr int kLends = 7;  // ga.seed of a job that lends its core while it waits at its gate
 
-v1::JobSpec Spec(int seed) {
-  v1::JobSpec spec;
-  EXPECT_TRUE(google::protobuf::util::JsonStringToMessage(
-                  absl::StrCat(R"({"model": "tyrannosaurus", "explore": {"angular_resolution_deg": 8},
-                                   "ga": {"population": 200, "iterations": 300, "seed": )",
-                               seed, "}}"),
-                  &spec)
-                  .ok());
-  return spec;
-}
+// A small job spec; `seed` tells the test executor what to do.
+v1::JobSpec Spec(int seed) { return SmallJobSpec(seed); }
 
 v1::JobSpec StudySpec(int repeats) {
   v1::JobSpec spec;
