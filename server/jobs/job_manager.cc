@@ -144,6 +144,15 @@ void JobManager::QueueLocked(const std::string& id, int priority, int64_t seq, b
   work_cv_.notify_all();
 }
 
+int JobManager::PendingSubmittedLocked() const {
+  int n = static_cast<int>(study_queue_.size());
+  for (const auto& [key, id] : queue_) {
+    const auto it = active_.find(id);
+    n += it == active_.end() || it->second->job.parent_id().empty();
+  }
+  return n;
+}
+
 bool JobManager::UnqueueLocked(const std::string& id) {
   for (auto* q : {&queue_, &study_queue_}) {
     for (auto it = q->begin(); it != q->end(); ++it) {
@@ -276,7 +285,7 @@ absl::StatusOr<v1::Job> JobManager::Submit(const v1::SubmitJobRequest& request) 
   std::lock_guard lock(mu_);
   if (stopping_ || draining_) return absl::UnavailableError("the server is shutting down; not admitting jobs");
   if (!writable_) return WriteFaultLocked();  // it could not be recorded
-  if (static_cast<int>(queue_.size() + study_queue_.size()) >= options_.max_queue) {
+  if (PendingSubmittedLocked() >= options_.max_queue) {
     return absl::ResourceExhaustedError(
         absl::StrCat("the job queue is full (", options_.max_queue, " pending jobs); retry later"));
   }

@@ -216,6 +216,8 @@ class JobManager {
   void ParentLoop();
   // Queues `id` for a worker, or a study parent for ParentLoop (requires mu_).
   void QueueLocked(const std::string& id, int priority, int64_t seq, bool study);
+  // Queued jobs that a client submitted (studies' children are not counted): what max_queue bounds.
+  int PendingSubmittedLocked() const;
   // Drops a queued job from its queue (requires mu_); false when not queued.
   bool UnqueueLocked(const std::string& id);
   // RunOne, and an exception that escapes it fails the job (logged). `core`:

@@ -126,9 +126,10 @@ class SchedulingTest : public ::testing::Test {
     store_.reset();
     std::filesystem::remove_all(dir_);
   }
-  void CreateManager(int workers) {
+  void CreateManager(int workers, int max_queue = 256) {
     JobManagerOptions o;
     o.workers = workers;
+    o.max_queue = max_queue;
     o.executor = &executor_;
     auto m = JobManager::Create(store_.get(), nullptr, o);
     ASSERT_TRUE(m.ok()) << m.status();
@@ -164,6 +165,32 @@ class SchedulingTest : public ::testing::Test {
   std::unique_ptr<JobStore> store_;
   std::unique_ptr<JobManager> jobs_;
 };
+
+// max_queue bounds what clients submit, not the children a study queues:
+// with a bound of 3, a study of 6 repeats queues 5 children behind its first
+// and two more jobs are still admitted; the fourth pending submission is
+// refused, and a slot frees when a submitted job starts.
+TEST_F(SchedulingTest, AStudysQueuedChildrenDoNotFillTheQueue) {
+  CreateManager(/*workers=*/1, /*max_queue=*/3);
+  jobs_->Start();
+  const std::string a = Submit(StudySpec(6));
+  ASSERT_TRUE(executor_.WaitRunning(StudyChildId(a, 0)));
+  const std::string plain1 = Submit(Spec(1), /*priority=*/1);
+  const std::string plain2 = Submit(Spec(2), /*priority=*/1);
+  const std::string plain3 = Submit(Spec(3), /*priority=*/1);
+  EXPECT_FALSE(plain1.empty());
+  EXPECT_FALSE(plain2.empty());
+  EXPECT_FALSE(plain3.empty());
+  v1::SubmitJobRequest req;
+  *req.mutable_spec() = Spec(4);
+  req.set_priority(1);
+  const absl::StatusOr<v1::Job> refused = jobs_->Submit(req);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kResourceExhausted) << refused.status();
+  executor_.Open(StudyChildId(a, 0));
+  ASSERT_TRUE(executor_.WaitRunning(plain1));  // of higher priority than the study's other children
+  const absl::StatusOr<v1::Job> admitted = jobs_->Submit(req);
+  EXPECT_TRUE(admitted.ok()) << admitted.status();
+}
 
 // Two workers: a plain job and study A's first child run; the plain job ends
 // and A's second child takes its worker; A's first child ends. The worker it
