@@ -41,3 +41,7 @@ target_link_libraries(trunk_bench PRIVATE gaga_run gaga_warnings)
 add_executable(find_quad_path_bench find_quad_path_bench.cc)
 target_link_libraries(find_quad_path_bench PRIVATE gaga_run gaga_warnings)
 target_compile_options(find_quad_path_bench PRIVATE -O3)
+# Animate Path per model and limb: cycles per second, a cycle digest, and the IK's Jacobian through LimbChain against ChainTransform.
+add_executable(animate_bench animate_bench.cc)
+target_link_libraries(animate_bench PRIVATE gaga_run gaga_warnings)
+target_compile_options(animate_bench PRIVATE -O3)

@@ -3,6 +3,8 @@
 #define GAGA_BENCH_BENCH_UTIL_H_
 
 #include <chrono>
+#include <cstdint>
+#include <cstring>
 #include <cstdio>
 #include <cstdlib>
 #include <string>
@@ -13,6 +15,23 @@
 #include "server/spec/model_io.h"
 
 namespace gaga::bench {
+
+// FNV-1a over 64-bit words, for printed result digests (equal digests:
+// bit-identical results).
+struct Fnv {
+  uint64_t h = 0xcbf29ce484222325ULL;
+  void Add(uint64_t v) {
+    for (int k = 0; k < 8; ++k) {
+      h ^= (v >> (8 * k)) & 0xff;
+      h *= 0x100000001b3ULL;
+    }
+  }
+  void Add(double x) {
+    uint64_t b;
+    std::memcpy(&b, &x, sizeof b);
+    Add(b);
+  }
+};
 
 // Steady-clock seconds.
 inline double Now() {

@@ -39,19 +39,8 @@ uint64_t Bits(double x) {
   return b;
 }
 
-// FNV-1a over 64-bit words.
-struct Hash {
-  uint64_t h = 0xcbf29ce484222325ULL;
-  void Add(uint64_t v) {
-    for (int k = 0; k < 8; ++k) {
-      h ^= (v >> (8 * k)) & 0xff;
-      h *= 0x100000001b3ULL;
-    }
-  }
-};
-
 uint64_t TraceHash(const gaga::GaResult& r) {
-  Hash h;
+  gaga::bench::Fnv h;
   h.Add(r.trace.iteration.size());
   for (size_t i = 0; i < r.trace.iteration.size(); ++i) {
     h.Add(static_cast<uint64_t>(r.trace.iteration[i]));

@@ -162,7 +162,7 @@ struct CycleContext {
 // 0.5 left: the left replays the right's curves half a stride later), its
 // touchdown print this cycle, and where its frames go.
 struct LimbCycle {
-  const Limb* limb;
+  const LimbChain* chain;
   Transform R_B_root;
   double touchdown;
   Transform print;
@@ -171,21 +171,21 @@ struct LimbCycle {
   std::vector<uint8_t>* stance;    // (frames)
 };
 
-double SolveIk(const Limb& limb, const Transform& X_WR, const Transform& target, double orientation_weight_cm,
+double SolveIk(const LimbChain& chain, const Transform& X_WR, const Transform& target, double orientation_weight_cm,
                int max_iterations, bool release_bounds, std::span<double> values);
 
 // Stance IK: the full pose of the foot on its print, then the position
 // alone when the full pose is out of reach, then (still off the print) the
 // position with FDOFs released from the bounds they stalled at. Returns the
 // position error (cm).
-double HoldOnPrint(const Limb& limb, const Transform& root, const Transform& print, double orientation_weight_cm,
+double HoldOnPrint(const LimbChain& chain, const Transform& root, const Transform& print, double orientation_weight_cm,
                    std::span<double> v) {
-  SolveEndEffectorIk(limb, root, print, orientation_weight_cm, 50, v);
-  double err = Norm((root * ChainTransform(limb, v)).p - print.p);
-  if (err > kGroundToleranceCm) err = SolveEndEffectorIk(limb, root, print, 0.0, 50, v);
+  SolveIk(chain, root, print, orientation_weight_cm, 50, false, v);
+  double err = Norm((root * chain.Evaluate(v)).p - print.p);
+  if (err > kGroundToleranceCm) err = SolveIk(chain, root, print, 0.0, 50, false, v);
   if (err > kGroundToleranceCm) {
     std::vector<double> w(v.begin(), v.end());
-    const double released = SolveIk(limb, root, print, 0.0, 50, true, w);
+    const double released = SolveIk(chain, root, print, 0.0, 50, true, w);
     if (released < err) {
       std::copy(w.begin(), w.end(), v.begin());
       err = released;
@@ -220,31 +220,31 @@ absl::StatusOr<double> ReconstructLimb(const CycleContext& c, const LimbCycle& L
     } else {
       for (int i = 0; i < nf; ++i) v[i] = std::clamp(key[i] + delta[i], -1.0, 1.0);
       if (stance) {
-        HoldOnPrint(*L.limb, root, print, c.orientation_weight_cm, v);
+        HoldOnPrint(*L.chain, root, print, c.orientation_weight_cm, v);
       } else {
         const double s = (u - c.beta) / (1 - c.beta);
         Transform target = print;
         target.p.z += c.stride_cm * 0.5 * (1 - std::cos(std::numbers::pi * s));
         target.p.y += c.step_height_cm * std::sin(std::numbers::pi * s);
-        double miss = SolveEndEffectorIk(*L.limb, root, target, 0.0, 50, v);
+        double miss = SolveIk(*L.chain, root, target, 0.0, 50, false, v);
         // Out of reach below the ground: the nearest reachable point of the
         // path is under it, so aim higher (trading forward accuracy for
         // clearance) until the foot is above the ground, a few times at most.
         Transform aim = target;
         for (int retry = 0; retry < 6; ++retry) {
-          const double y = (root * ChainTransform(*L.limb, v)).p.y;
+          const double y = (root * L.chain->Evaluate(v)).p.y;
           if (y >= print.p.y) break;
           aim.p.y += 2 * (print.p.y - y) + kGroundToleranceCm;
-          SolveEndEffectorIk(*L.limb, root, aim, 0.0, 50, v);
-          miss = Norm((root * ChainTransform(*L.limb, v)).p - target.p);
+          SolveIk(*L.chain, root, aim, 0.0, 50, false, v);
+          miss = Norm((root * L.chain->Evaluate(v)).p - target.p);
         }
         // Still under it: the clamp may have stalled the search at a bound.
-        if (const double y = (root * ChainTransform(*L.limb, v)).p.y; y < print.p.y) {
+        if (const double y = (root * L.chain->Evaluate(v)).p.y; y < print.p.y) {
           std::vector<double> w(v.begin(), v.end());
-          SolveIk(*L.limb, root, aim, 0.0, 50, true, w);
-          if ((root * ChainTransform(*L.limb, w)).p.y > y) {
+          SolveIk(*L.chain, root, aim, 0.0, 50, true, w);
+          if ((root * L.chain->Evaluate(w)).p.y > y) {
             std::copy(w.begin(), w.end(), v.begin());
-            miss = Norm((root * ChainTransform(*L.limb, v)).p - target.p);
+            miss = Norm((root * L.chain->Evaluate(v)).p - target.p);
           }
         }
         max_tracking = std::max(max_tracking, miss);
@@ -252,7 +252,7 @@ absl::StatusOr<double> ReconstructLimb(const CycleContext& c, const LimbCycle& L
     }
     for (int i = 0; i < nf; ++i) delta[i] = single ? 0.0 : v[i] - key[i];
     std::copy(v.begin(), v.end(), L.values->begin() + static_cast<size_t>(f) * nf);
-    const std::vector<Transform> joints = JointWorldPoses(*L.limb, v, root);
+    const std::vector<Transform> joints = JointWorldPoses(L.chain->limb(), v, root);
     for (int j = 0; j < nj; ++j) {
       for (int d = 0; d < 3; ++d) (*L.joints_cm)[(static_cast<size_t>(f) * nj + j) * 3 + d] = joints[j].p[d];
     }
@@ -265,7 +265,7 @@ absl::StatusOr<double> ReconstructLimb(const CycleContext& c, const LimbCycle& L
 // moves the body (translation only) by damped Gauss-Newton on the two feet's
 // position errors after HoldOnPrint, so that both reach their prints where
 // the ranges allow. Updates body, vr and vl; returns the shift (cm).
-double SettleDualSupport(const Limb& right, const Limb& left, const Transform& R_BR, const Transform& R_BL,
+double SettleDualSupport(const LimbChain& right, const LimbChain& left, const Transform& R_BR, const Transform& R_BL,
                          const Transform& print_r, const Transform& print_l, double orientation_weight_cm,
                          Transform* body, std::vector<double>* vr, std::vector<double>* vl) {
   const Vec3 start = body->p;
@@ -274,8 +274,8 @@ double SettleDualSupport(const Limb& right, const Limb& left, const Transform& R
     b.p = p;
     HoldOnPrint(right, b * R_BR, print_r, orientation_weight_cm, wr);
     HoldOnPrint(left, b * R_BL, print_l, orientation_weight_cm, wl);
-    const Vec3 dr = print_r.p - (b * R_BR * ChainTransform(right, wr)).p;
-    const Vec3 dl = print_l.p - (b * R_BL * ChainTransform(left, wl)).p;
+    const Vec3 dr = print_r.p - (b * R_BR * right.Evaluate(wr)).p;
+    const Vec3 dl = print_l.p - (b * R_BL * left.Evaluate(wl)).p;
     e = {dr.x, dr.y, dr.z, dl.x, dl.y, dl.z};
     double n = 0;
     for (double x : e) n += x * x;
@@ -359,13 +359,16 @@ namespace {
 // whose step would push it further out is dropped from the Jacobian and the
 // step solved again without it (an active set), so that the other FDOFs
 // take up the motion instead of the clamp stalling the search.
-double SolveIk(const Limb& limb, const Transform& X_WR, const Transform& target, double orientation_weight_cm,
+double SolveIk(const LimbChain& chain, const Transform& X_WR, const Transform& target, double orientation_weight_cm,
                int max_iterations, bool release_bounds, std::span<double> values) {
   const int n = static_cast<int>(values.size());
   const int rows = orientation_weight_cm > 0 ? 6 : 3;
   std::vector<double> trial(values.begin(), values.end());
-  auto error = [&](std::span<const double> v, std::array<double, 6>& e) {
-    const Transform X = X_WR * ChainTransform(limb, v);
+  // The chain at `values` is kept (at), so each Jacobian column recomputes
+  // one joint; a trial is kept too (at_trial) and becomes it when accepted.
+  ChainScratch at, at_trial;
+  auto error = [&](const Transform& M, std::array<double, 6>& e) {
+    const Transform X = X_WR * M;
     const Vec3 dp = target.p - X.p;
     e = {dp.x, dp.y, dp.z, 0, 0, 0};
     if (rows == 6) {
@@ -379,7 +382,7 @@ double SolveIk(const Limb& limb, const Transform& X_WR, const Transform& target,
     return std::sqrt(s);
   };
   std::array<double, 6> e{}, e2{};
-  double err = error(values, e);
+  double err = error(chain.Evaluate(values, &at), e);
   double lambda = 1.0;  // cm
   std::vector<double> J(static_cast<size_t>(rows) * n);
   std::vector<uint8_t> held(n, 0);
@@ -388,9 +391,7 @@ double SolveIk(const Limb& limb, const Transform& X_WR, const Transform& target,
   for (int it = 0; it < max_iterations && err > 1e-6; ++it) {
     // J = d(f)/dv = -d(e)/dv, by forward differences.
     for (int k = 0; k < n; ++k) {
-      std::copy(values.begin(), values.end(), trial.begin());
-      trial[k] += kStep;
-      error(trial, e2);
+      error(chain.EvaluateWith(&at, k, values[k] + kStep), e2);
       for (int r = 0; r < rows; ++r) J[r * n + k] = (e[r] - e2[r]) / kStep;
     }
     bool improved = false;
@@ -425,9 +426,10 @@ double SolveIk(const Limb& limb, const Transform& X_WR, const Transform& target,
         }
         if (!newly_held) break;
       }
-      const double err2 = error(trial, e2);
+      const double err2 = error(chain.Evaluate(trial, &at_trial), e2);
       if (err2 < err) {
         std::copy(trial.begin(), trial.end(), values.begin());
+        std::swap(at, at_trial);
         e = e2;
         err = err2;
         lambda = std::max(1e-3, lambda * 0.5);
@@ -445,7 +447,7 @@ double SolveIk(const Limb& limb, const Transform& X_WR, const Transform& target,
 
 double SolveEndEffectorIk(const Limb& limb, const Transform& X_WR, const Transform& target,
                           double orientation_weight_cm, int max_iterations, std::span<double> values) {
-  return SolveIk(limb, X_WR, target, orientation_weight_cm, max_iterations, false, values);
+  return SolveIk(LimbChain(limb), X_WR, target, orientation_weight_cm, max_iterations, false, values);
 }
 
 namespace {
@@ -456,6 +458,7 @@ struct AnimateSetup {
   const Limb& right;
   Limb left;
   NeutralPlacement neutral;
+  LimbChain right_chain, left_chain;  // of right and left, for the IK
   int nf = 0, nj = 0;
   double beta = 0;
   // Prints (Appendix H step 11): the right foot at its neutral world pose,
@@ -475,7 +478,7 @@ struct AnimateSetup {
 };
 
 AnimateSetup MakeSetup(const Limb& right, const NeutralPlacement& neutral, const ConstrainedSpace& cs) {
-  AnimateSetup s{right, MirrorLimb(right), neutral};
+  AnimateSetup s{right, MirrorLimb(right), neutral, LimbChain(right), LimbChain(MirrorLimb(right))};
   s.nf = right.FdofCount();
   s.nj = static_cast<int>(right.joints.size());
   s.beta = cs.timing.duty_factor;
@@ -544,7 +547,7 @@ void SolveMidSwingKey(const AnimateSetup& s, double step_height_cm, GaitAnimatio
   Transform target = s.PR0;
   target.p = {s.PR0.p.x, step_height_cm, s.PR0.p.z + a->timing.stride_cm / 2};
   std::span<double> vmid(&a->key_values[4 * nf], nf);
-  a->mid_swing_ik_error_cm = SolveEndEffectorIk(s.right, root_mid, target, 0.0, 100, vmid);
+  a->mid_swing_ik_error_cm = SolveIk(s.right_chain, root_mid, target, 0.0, 100, false, vmid);
 }
 
 void StoreRootPose(const Transform& body, int f, GaitAnimation* a) {
@@ -630,7 +633,7 @@ void SettleDualSupportFrames(const AnimateSetup& s, const std::vector<uint8_t>& 
                                  Norm((body * s.R_BL * ChainTransform(s.left, vl)).p - pl.p));
     if (miss <= 0.1 * kGroundToleranceCm) continue;
     a->max_dual_support_body_shift_cm =
-        std::max(a->max_dual_support_body_shift_cm, SettleDualSupport(s.right, s.left, s.R_BR, s.R_BL, s.PR0, pl,
+        std::max(a->max_dual_support_body_shift_cm, SettleDualSupport(s.right_chain, s.left_chain, s.R_BR, s.R_BL, s.PR0, pl,
                                                                       orientation_weight_cm, &body, &vr, &vl));
     a->root_pose[f] = body;
     for (int k = 0; k < 3; ++k) a->root_position_cm[3 * f + k] = body.p[k];
@@ -662,8 +665,8 @@ absl::Status ReconstructLimbs(const AnimateSetup& s, const CyclicCurves& curves,
                              a->timing.stride_cm, params.step_height_cm, orientation_weight_cm};
   a->max_swing_tracking_error_cm = 0;
   for (const LimbCycle& limb :
-       {LimbCycle{&s.right, s.R_BR, 0.0, s.PR0, &a->right_values, &a->right_joints_cm, &a->right_stance},
-        LimbCycle{&s.left, s.R_BL, 0.5, s.PL0, &a->left_values, &a->left_joints_cm, &a->left_stance}}) {
+       {LimbCycle{&s.right_chain, s.R_BR, 0.0, s.PR0, &a->right_values, &a->right_joints_cm, &a->right_stance},
+        LimbCycle{&s.left_chain, s.R_BL, 0.5, s.PL0, &a->left_values, &a->left_joints_cm, &a->left_stance}}) {
     absl::StatusOr<double> tracking = ReconstructLimb(context, limb);
     if (!tracking.ok()) return tracking.status();
     a->max_swing_tracking_error_cm = std::max(a->max_swing_tracking_error_cm, *tracking);

@@ -62,6 +62,50 @@ Transform ChainTransform(const Limb& limb, std::span<const double> values) {
   return M;
 }
 
+LimbChain::LimbChain(const Limb& limb) : limb_(limb) {
+  offset_.push_back(0);
+  for (size_t j = 0; j < limb_.joints.size(); ++j) {
+    base_.push_back(PoseTransform(limb_.joints[j].base));
+    offset_.push_back(offset_.back() + static_cast<int>(limb_.joints[j].fdofs.size()));
+    joint_of_.insert(joint_of_.end(), limb_.joints[j].fdofs.size(), static_cast<int>(j));
+  }
+}
+
+Transform LimbChain::JointAt(int j, std::span<const double> values) const {
+  const Joint& joint = limb_.joints[j];
+  return base_[j] * PoseTransform(RomConfiguration(joint, values.subspan(offset_[j], joint.fdofs.size())));
+}
+
+Transform LimbChain::Evaluate(std::span<const double> values) const {
+  Transform M = Transform::Identity();
+  for (int j = 0; j < static_cast<int>(base_.size()); ++j) M = M * JointAt(j, values);
+  return M;
+}
+
+Transform LimbChain::Evaluate(std::span<const double> values, ChainScratch* s) const {
+  const int n = static_cast<int>(base_.size());
+  s->values.assign(values.begin(), values.end());
+  s->joint.resize(n);
+  s->before.resize(n);
+  Transform M = Transform::Identity();
+  for (int j = 0; j < n; ++j) {
+    s->before[j] = M;
+    s->joint[j] = JointAt(j, values);
+    M = M * s->joint[j];
+  }
+  return M;
+}
+
+Transform LimbChain::EvaluateWith(ChainScratch* s, int k, double v) const {
+  const int j0 = joint_of_[k], n = static_cast<int>(base_.size());
+  const double kept = s->values[k];
+  s->values[k] = v;
+  Transform M = s->before[j0] * JointAt(j0, s->values);
+  s->values[k] = kept;
+  for (int j = j0 + 1; j < n; ++j) M = M * s->joint[j];
+  return M;
+}
+
 std::vector<Transform> JointWorldPoses(const Limb& limb, std::span<const double> values,
                                        const Transform& X_WR) {
   std::vector<Transform> out;

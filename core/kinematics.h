@@ -42,6 +42,42 @@ Transform JointTransform(const Joint& joint, std::span<const double> values);
 // M(v) for the limb; `values` has limb.FdofCount() entries in joint order.
 Transform ChainTransform(const Limb& limb, std::span<const double> values);
 
+// What LimbChain keeps of one evaluation (the caller's scratch; any number
+// per chain, one per thread).
+struct ChainScratch {
+  std::vector<double> values;     // (fdofs) the values evaluated
+  std::vector<Transform> joint;   // (joints) X_PJ of each joint at them
+  std::vector<Transform> before;  // (joints) the chain up to each joint: I * X_0 * ... * X_(j-1)
+};
+
+// M(v) of one limb for many nearby v (the IK's line searches and numeric
+// Jacobians): each joint's base transform is computed once, and an
+// evaluation kept in a ChainScratch lets one FDOF move recompute one joint
+// and the products after it. Every method returns ChainTransform's value bit
+// for bit (the same products in the same order). Holds a copy of the limb;
+// immutable after construction, so one chain may serve many threads, each
+// with its own scratch.
+class LimbChain {
+ public:
+  explicit LimbChain(const Limb& limb);
+  const Limb& limb() const { return limb_; }
+  int fdofs() const { return static_cast<int>(joint_of_.size()); }
+  // ChainTransform(limb, values); `values` has fdofs() entries.
+  Transform Evaluate(std::span<const double> values) const;
+  // The same, keeping the values, joints and partial products in *scratch.
+  Transform Evaluate(std::span<const double> values, ChainScratch* scratch) const;
+  // ChainTransform at scratch's values with FDOF k set to v, from the
+  // evaluation kept in *scratch (which it leaves as it found it).
+  Transform EvaluateWith(ChainScratch* scratch, int k, double v) const;
+
+ private:
+  Transform JointAt(int j, std::span<const double> values) const;  // X_PJ; `values` the limb's
+  Limb limb_;
+  std::vector<Transform> base_;  // (joints) PoseTransform(joint.base)
+  std::vector<int> offset_;      // (joints + 1) each joint's first FDOF
+  std::vector<int> joint_of_;    // (fdofs) each FDOF's joint
+};
+
 // World poses of every joint frame (index 0 = first joint) at FDOF values
 // `values`, given the root's world pose X_WR.
 std::vector<Transform> JointWorldPoses(const Limb& limb, std::span<const double> values,

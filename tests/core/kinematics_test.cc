@@ -1,9 +1,12 @@
 #include "core/kinematics.h"
 
 #include <cmath>
+#include <random>
 #include <vector>
 
 #include <gtest/gtest.h>
+
+#include "tests/core/dog_limb.h"
 
 namespace gaga {
 namespace {
@@ -158,4 +161,44 @@ TEST(Mirror, LeftLimbIsTheReflectionOfTheRightAcrossTheSagittalPlane) {
 }
 
 }  // namespace
+// LimbChain gives ChainTransform's value bit for bit: at the values, and with
+// each FDOF moved by the IK's step or across its whole range, on a limb with
+// a two-FDOF joint, a translating FDOF and a joint without FDOFs, and leaves
+// the scratch as it found it.
+TEST(LimbChain, EqualsChainTransformBitForBitForEveryFdofMoved) {
+  const Limb limb = DogLikeHindlimb([](Limb& l) {
+    l.joints[1].fdofs.push_back({"knee_slide", {{}, {0, 0, -2}}, {}, {{}, {0, 1, 3}}});
+    l.joints.insert(l.joints.begin() + 2, Joint{"fixed", {{3, -4, 5}, {0, 1, 2}}, {}});
+  });
+  const LimbChain chain(limb);
+  ASSERT_EQ(chain.fdofs(), limb.FdofCount());
+  auto same = [](const Transform& a, const Transform& b) {
+    return a.R.m == b.R.m && a.p.x == b.p.x && a.p.y == b.p.y && a.p.z == b.p.z;
+  };
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  ChainScratch scratch;
+  int checked = 0;
+  for (int trial = 0; trial < 200; ++trial) {
+    std::vector<double> v(limb.FdofCount());
+    for (double& x : v) x = u(rng);
+    ASSERT_TRUE(same(chain.Evaluate(v, &scratch), ChainTransform(limb, v))) << trial;
+    ASSERT_TRUE(same(chain.Evaluate(v), ChainTransform(limb, v))) << trial;
+    for (int k = 0; k < chain.fdofs(); ++k) {
+      for (double moved : {v[k] + 1e-5, u(rng)}) {
+        std::vector<double> w = v;
+        w[k] = moved;
+        ASSERT_TRUE(same(chain.EvaluateWith(&scratch, k, moved), ChainTransform(limb, w))) << trial << " fdof " << k;
+        ++checked;
+      }
+      ASSERT_EQ(scratch.values, v);
+    }
+  }
+  EXPECT_EQ(checked, 200 * 2 * limb.FdofCount());
+  // A different chain: the moved joint's transform differs from the kept one.
+  std::vector<double> v(limb.FdofCount(), 0.25);
+  chain.Evaluate(v, &scratch);
+  EXPECT_FALSE(same(chain.EvaluateWith(&scratch, 0, -0.75), ChainTransform(limb, v)));
+}
+
 }  // namespace gaga
