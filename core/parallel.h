@@ -48,6 +48,11 @@ class CpuBudget {
   // True while someone waits in Acquire (lent cores are then given back).
   bool wanted() const { return waiters() > 0; }
   int waiters() const { return waiting_.load(std::memory_order_relaxed); }
+  // Of them, those resuming (Turn::kResume) now.
+  int resuming() const {
+    std::lock_guard lock(mu_);
+    return resuming_;
+  }
 
   // Blocks until the caller holds a core (true), or until give_up() holds
   // (false, holding none); give_up is checked at every wake-up (Interrupt
@@ -113,7 +118,7 @@ class CpuBudget {
 
  private:
   const int cores_;
-  std::mutex mu_;
+  mutable std::mutex mu_;
   std::condition_variable freed_;
   std::atomic<int> held_{0}, waiting_{0};
   int resuming_ = 0, starting_ = 0;  // waiters by turn, guarded by mu_

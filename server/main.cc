@@ -581,7 +581,7 @@ void DefineServeOptions(CLI::App* serve, ServeFlags& serve_flags) {
       ->check(CLI::Range(int64_t{1}, int64_t{1} << 30))
       ->capture_default_str();
   serve->add_option("--memory-cache-mb", serve_flags.memory_cache_mb,
-                    "Spaces kept decoded in memory between jobs, MiB (0 = a third of RAM, at most 8192)")
+                    "Spaces kept decoded in memory between jobs, MiB (0 = a quarter of RAM, at most 4096)")
       ->check(CLI::Range(int64_t{0}, int64_t{1} << 30))
       ->capture_default_str();
   serve->add_option("--max-job-memory-mb", serve_flags.max_job_memory_mb, kMaxJobMemoryHelp)

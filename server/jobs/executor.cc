@@ -25,8 +25,8 @@ const char* TaskStateName(TaskState s) {
 size_t DefaultSpaceMemoryBytes() {
   const long pages = sysconf(_SC_PHYS_PAGES), page = sysconf(_SC_PAGE_SIZE);
   const size_t physical = pages > 0 && page > 0 ? static_cast<size_t>(pages) * static_cast<size_t>(page) : 0;
-  const size_t cap = size_t{8} << 30;
-  return physical > 0 ? std::min(cap, physical / 3) : (size_t{2} << 30);
+  const size_t cap = size_t{4} << 30;
+  return physical > 0 ? std::min(cap, physical / 4) : (size_t{2} << 30);
 }
 
 absl::StatusOr<JobOutput> LocalExecutor::Run(const ExecutionRequest& request) {

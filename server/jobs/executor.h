@@ -198,9 +198,10 @@ class BatchExecutor {
 // cache); concurrent jobs that need the same stage output compute it once,
 // and a job waiting for another's output lends its core (ExecutionRequest::core)
 // until the wait ends; its stages' parallel loops borrow idle cores.
-// The default in-memory space budget: a third of physical memory, at most 8
+// The default in-memory space budget: a quarter of physical memory, at most 4
 // GiB (the reptile's two explored spaces at 5 deg take 2.7 GB; the other
-// quadrupeds' at most 0.4 GB).
+// quadrupeds' at most 0.4 GB), so that the whole results chapter, with its
+// running jobs' own memory, stays under 8 GiB.
 size_t DefaultSpaceMemoryBytes();
 
 class LocalExecutor : public Executor {

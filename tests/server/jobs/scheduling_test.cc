@@ -57,10 +57,15 @@ class GateExecutor : public Executor {
       order_.push_back("start " + id);
     }
     cv_.notify_all();
+    if (lends && request.core) {
+      std::lock_guard lock(mu_);
+      budget_ = request.core->budget();
+    }
     if (lends && request.core) request.core->Lend();
     {
       std::unique_lock lock(mu_);
-      cv_.wait(lock, [&] { return open_.contains(id) || *request.cancelled; });
+      // The cancel flag is raised without a notify of cv_: poll it too.
+      while (!open_.contains(id) && !*request.cancelled) cv_.wait_for(lock, std::chrono::milliseconds(5));
     }
     if (lends && request.core) {
       (void)request.core->Reclaim([&] { return request.cancelled->load(); });
@@ -94,6 +99,18 @@ class GateExecutor : public Executor {
     std::unique_lock lock(mu_);
     return cv_.wait_for(lock, std::chrono::duration<double>(seconds), [&] { return running_.contains(id); });
   }
+  // Waits (at most `seconds`) until a lending job waits in Reclaim for its core; false if none did.
+  bool WaitResuming(double seconds = 20) {
+    const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+    while (std::chrono::steady_clock::now() < until) {
+      {
+        std::lock_guard lock(mu_);
+        if (budget_ && budget_->resuming() > 0) return true;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+    return false;
+  }
   bool Started(const std::string& id) {
     std::lock_guard lock(mu_);
     return started_.contains(id);
@@ -108,6 +125,7 @@ class GateExecutor : public Executor {
   std::condition_variable cv_;
   std::set<std::string> started_, running_, open_, reclaimed_;
   std::vector<std::string> order_;
+  internal::CpuBudget* budget_ = nullptr;  // the lending job's
 };
 
 class SchedulingTest : public ::testing::Test {
@@ -253,6 +271,9 @@ TEST_F(SchedulingTest, AWaitingJobLendsItsCoreAndTakesItBackBeforeQueuedJobs) {
   EXPECT_TRUE(executor_.WaitRunning(second)) << "the lent core was not used";
   const std::string third = Submit(Spec(1));
   executor_.Open(waiter);  // its Reclaim waits: `second` holds the only core
+  // Only once the waiter waits for its core may `second` end: else the
+  // worker standing by for `third` takes the core first, as the rule allows.
+  ASSERT_TRUE(executor_.WaitResuming()) << "the waiter never asked for its core back";
   executor_.Open(second);
   ASSERT_EQ(WaitForState(waiter, v1::SUCCEEDED).state(), v1::SUCCEEDED);
   ASSERT_TRUE(executor_.WaitRunning(third));
