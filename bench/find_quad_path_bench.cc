@@ -27,12 +27,6 @@
 
 namespace {
 
-double CpuNow() {
-  timespec ts{};
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
-}
-
 uint64_t Bits(double x) {
   uint64_t b;
   std::memcpy(&b, &x, sizeof b);
@@ -109,10 +103,10 @@ int main(int argc, char** argv) {
       QuadListCache lists;  // one data point's runs share their lists
       for (int s = 0; s < repeats; ++s) {
         spec.find_path.ga.seed = 1 + static_cast<uint64_t>(s);
-        const double c0 = CpuNow(), t0 = bench::Now();
+        const double c0 = bench::CpuNow(), t0 = bench::Now();
         absl::StatusOr<QuadPathResult> path =
             RunFindQuadPathStage(hind, hind_tc, fore, fore_tc, trunk, spec, threads, {}, &lists, "point");
-        const double cpu = CpuNow() - c0, wall = bench::Now() - t0;
+        const double cpu = bench::CpuNow() - c0, wall = bench::Now() - t0;
         check(path.status());
         cpu_total += cpu;
         if (s == 0) cpu_first += cpu;

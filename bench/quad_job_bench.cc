@@ -16,15 +16,6 @@
 #include "core/pipeline.h"
 #include "server/spec/model_io.h"
 
-
-// CPU-seconds of this process (all threads): on a loaded machine the wall
-// times above stretch, these much less.
-static double CpuNow() {
-  timespec ts{};
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
-}
-
 int main(int argc, char** argv) {
   using namespace gaga;
   const std::string name = argc > 1 ? argv[1] : "apatosaurus";
@@ -51,11 +42,11 @@ int main(int argc, char** argv) {
   const double t2 = bench::Now();
   std::fprintf(stderr, "organized %.2f s: hind %lld fore %lld\n", t2 - t1, (long long)hind_cs.ConstrainedCount(), (long long)fore_cs.ConstrainedCount());
   check(RunExploreTrunkStage(*model, hind, fore, spec.trunk_sampling, &trunk));
-  const double c2 = CpuNow();
+  const double c2 = bench::CpuNow();
   TrunkConstraintStats st;
   check(ApplyTrunkConstraint(hind, hind_cs, fore, fore_cs, trunk, ResolveTrunkMatch(spec, hind_cs, fore_cs), threads,
                              {}, &hind_tc, &fore_tc, &st));
-  const double t3 = bench::Now(), c3 = CpuNow();
+  const double t3 = bench::Now(), c3 = bench::CpuNow();
   std::fprintf(stderr, "trunk %.2f s (hind %lld -> %lld in %.2f s, fore %lld -> %lld in %.2f s)\n", t3 - t2,
                (long long)st.hind_before, (long long)st.hind_after, st.hind_seconds, (long long)st.fore_before,
                (long long)st.fore_after, st.fore_seconds);
@@ -63,7 +54,7 @@ int main(int argc, char** argv) {
   absl::StatusOr<QuadPathResult> path =
       RunFindQuadPathStage(hind, hind_tc, fore, fore_tc, trunk, spec, threads, {}, &lists, "bench");
   check(path.status());
-  const double t4 = bench::Now(), c4 = CpuNow();
+  const double t4 = bench::Now(), c4 = bench::CpuNow();
   absl::StatusOr<QuadAnimationResult> anim = RunAnimateQuadStage(*model, hind, hind_tc, fore, fore_tc, trunk, *path, spec);
   check(anim.status());
   const double t5 = bench::Now();

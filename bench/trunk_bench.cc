@@ -24,29 +24,12 @@
 
 namespace {
 
-// CPU-seconds of this process (all threads).
-double CpuNow() {
-  timespec ts{};
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
-}
-
-struct Fnv {
-  uint64_t h = 14695981039346656037ull;
-  void Add(uint64_t v) {
-    for (int b = 0; b < 8; ++b) {
-      h ^= (v >> (8 * b)) & 0xff;
-      h *= 1099511628211ull;
-    }
-  }
-};
-
 uint64_t Digest(const gaga::ConstrainedSpace& hind, const gaga::ConstrainedSpace& fore) {
-  Fnv f;
-  f.Add(hind.samples.size());
-  for (uint32_t s : hind.samples) f.Add(s);
-  f.Add(fore.samples.size());
-  for (uint32_t s : fore.samples) f.Add(s);
+  gaga::bench::Fnv f;
+  f.Add(uint64_t{hind.samples.size()});
+  for (uint32_t s : hind.samples) f.Add(uint64_t{s});
+  f.Add(uint64_t{fore.samples.size()});
+  for (uint32_t s : fore.samples) f.Add(uint64_t{s});
   return f.h;
 }
 
@@ -99,10 +82,10 @@ int main(int argc, char** argv) {
   for (int r = 0; r < repeats; ++r) {
     ConstrainedSpace hind_tc, fore_tc;
     TrunkConstraintStats st;
-    const double w0 = bench::Now(), c0 = CpuNow();
+    const double w0 = bench::Now(), c0 = bench::CpuNow();
     check(ApplyTrunkConstraint(hind, hind_cs, fore, fore_cs, trunk, match, threads, {}, &hind_tc, &fore_tc, &st,
                                batch));
-    const double w1 = bench::Now(), c1 = CpuNow();
+    const double w1 = bench::Now(), c1 = bench::CpuNow();
     const uint64_t digest = Digest(hind_tc, fore_tc);
     if (r == 0) first = digest;
     std::printf("  run %d: %.3f s wall, %.3f CPU-s (hind %lld -> %lld in %.3f s, fore %lld -> %lld in %.3f s); "
