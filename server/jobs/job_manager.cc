@@ -145,7 +145,8 @@ void JobManager::QueueLocked(const std::string& id, int priority, int64_t seq, b
 }
 
 int JobManager::PendingSubmittedLocked() const {
-  int n = static_cast<int>(study_queue_.size());
+  int n = 0;
+  for (const auto& [id, a] : active_) n += IsStudySpec(a->job.spec());  // open studies, pending or running
   for (const auto& [key, id] : queue_) {
     const auto it = active_.find(id);
     n += it == active_.end() || it->second->job.parent_id().empty();

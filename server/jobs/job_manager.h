@@ -54,8 +54,9 @@
 //   - A study spec (server/spec/study.h) runs as a parent job on a thread of
 //     its own, not on a worker: it creates its child jobs (ordinary records
 //     with parent_id, queued with the parent's priority, not counted against
-//     max_queue), follows their progress (woken by their changes) while the
-//     workers run them in the queue's order with every other queued job, and
+//     max_queue; the study itself counts against it until it ends), follows
+//     their progress (woken by their changes) while the workers run them in
+//     the queue's order with every other queued job, and
 //     stores the table as its result. Parents start as soon as they are
 //     admitted (in priority order), so every submitted study has its children
 //     queued and no worker waits on a parent. A drain lets its running
@@ -216,7 +217,9 @@ class JobManager {
   void ParentLoop();
   // Queues `id` for a worker, or a study parent for ParentLoop (requires mu_).
   void QueueLocked(const std::string& id, int priority, int64_t seq, bool study);
-  // Queued jobs that a client submitted (studies' children are not counted): what max_queue bounds.
+  // What max_queue bounds: queued jobs that a client submitted and studies
+  // not yet ended (pending or running). A study's children are not counted;
+  // each study has at most kMaxStudyChildren, so open studies bound them.
   int PendingSubmittedLocked() const;
   // Drops a queued job from its queue (requires mu_); false when not queued.
   bool UnqueueLocked(const std::string& id);

@@ -185,9 +185,9 @@ class SchedulingTest : public ::testing::Test {
 };
 
 // max_queue bounds what clients submit, not the children a study queues:
-// with a bound of 3, a study of 6 repeats queues 5 children behind its first
-// and two more jobs are still admitted; the fourth pending submission is
-// refused, and a slot frees when a submitted job starts.
+// with a bound of 3, a study of 6 repeats (open: it counts) queues 5
+// children behind its first and two more jobs are still admitted; the next
+// submission is refused, and a slot frees when a submitted job starts.
 TEST_F(SchedulingTest, AStudysQueuedChildrenDoNotFillTheQueue) {
   CreateManager(/*workers=*/1, /*max_queue=*/3);
   jobs_->Start();
@@ -195,10 +195,8 @@ TEST_F(SchedulingTest, AStudysQueuedChildrenDoNotFillTheQueue) {
   ASSERT_TRUE(executor_.WaitRunning(StudyChildId(a, 0)));
   const std::string plain1 = Submit(Spec(1), /*priority=*/1);
   const std::string plain2 = Submit(Spec(2), /*priority=*/1);
-  const std::string plain3 = Submit(Spec(3), /*priority=*/1);
   EXPECT_FALSE(plain1.empty());
   EXPECT_FALSE(plain2.empty());
-  EXPECT_FALSE(plain3.empty());
   v1::SubmitJobRequest req;
   *req.mutable_spec() = Spec(4);
   req.set_priority(1);
