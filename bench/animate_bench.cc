@@ -121,7 +121,7 @@ int main(int argc, char** argv) {
       ConstrainedSpace cs;
       bench::CheckOrExit(RunExploreStage(**limb, {}, 2, {}, &space));
       OrganizeSpec organize;
-      if (name == "reptile") organize.step_length_hip_heights = 0.3;  // its study's step: 2.2 hip heights cannot walk
+      organize.step_length_hip_heights = bench::StudyStepHipHeights(name);
       bench::CheckOrExit(RunOrganizeStage(**limb, space, organize, 2, {}, &cs));
       const absl::StatusOr<BipedProblem> problem = BipedProblem::Build(space, cs, {}, space.hip_height_cm);
       bench::CheckOrExit(problem.status());

@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <ctime>
+#include <optional>
 #include <string>
 
 #include "absl/status/status.h"
@@ -45,6 +46,14 @@ inline double CpuNow() {
   timespec ts{};
   clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
   return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
+// The hind step (hip heights) a model's study files walk at, where the
+// model's default does not organize: the reptile's 2.2 cannot walk, its
+// studies use 0.3 (studies/05-ipsilateral-phase). Unset for the others.
+inline std::optional<double> StudyStepHipHeights(const std::string& model) {
+  if (model == "reptile") return 0.3;
+  return std::nullopt;
 }
 
 // Prints `s` and exits 1 unless it is OK.

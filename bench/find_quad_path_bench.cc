@@ -85,7 +85,7 @@ int main(int argc, char** argv) {
     const absl::StatusOr<Model> model = bench::LoadQuadrupedOrExit(name);
     QuadSpec spec;
     spec.find_path.ga.iterations = iterations;
-    if (name == "reptile") spec.hind_organize.step_length_hip_heights = 0.3;
+    spec.hind_organize.step_length_hip_heights = bench::StudyStepHipHeights(name);
     LimbSpace hind, fore;
     ConstrainedSpace hind_cs, fore_cs, hind_tc, fore_tc;
     TrunkSpace trunk;

@@ -31,8 +31,7 @@ int main(int argc, char** argv) {
   const absl::StatusOr<Model> model = bench::LoadQuadrupedOrExit(name);
   QuadSpec spec;
   spec.ipsilateral_phase = phase;
-  // The reptile's study walks at 0.3 hip heights (studies/05-ipsilateral-phase).
-  if (name == "reptile") spec.hind_organize.step_length_hip_heights = 0.3;
+  spec.hind_organize.step_length_hip_heights = bench::StudyStepHipHeights(name);
   const auto check = bench::CheckOrExit;
   // The spaces, on 2 threads (not measured).
   LimbSpace hind, fore;

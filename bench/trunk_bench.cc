@@ -58,8 +58,7 @@ int main(int argc, char** argv) {
   const absl::StatusOr<Model> model = bench::LoadQuadrupedOrExit(name);
   const auto check = bench::CheckOrExit;
   QuadSpec spec;
-  // The reptile's default step does not organize; its study files use 0.3 hip heights.
-  if (name == "reptile") spec.hind_organize.step_length_hip_heights = 0.3;
+  spec.hind_organize.step_length_hip_heights = bench::StudyStepHipHeights(name);
   const int stage_threads = 2;
   LimbSpace hind, fore;
   ConstrainedSpace hind_cs, fore_cs;

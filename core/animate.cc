@@ -541,7 +541,7 @@ void SolveMidSwingKey(const AnimateSetup& s, double step_height_cm, GaitAnimatio
   const double t_mid = a->key_times[4];
   std::vector<double> vl(nf);
   provisional.Evaluate(t_mid - 0.5, vl);
-  const Transform root_mid_l = s.LeftPrintAt(t_mid) * ChainTransform(s.left, vl).Inverse();
+  const Transform root_mid_l = s.LeftPrintAt(t_mid) * s.left_chain.Evaluate(vl).Inverse();
   const Transform root_mid = root_mid_l * Transform::Rotation(MirrorWorld(s.neutral.X_WR0).R.Transposed()) *
                              Transform::Rotation(s.neutral.X_WR0.R);
   Transform target = s.PR0;
@@ -571,12 +571,12 @@ absl::Status PlanBody(const AnimateSetup& s, const CyclicCurves& curves, const S
   auto body_from_right = [&](double t) {
     std::vector<double> v(nf);
     curves.Evaluate(t, v);
-    return s.PR0 * ChainTransform(s.right, v).Inverse() * s.R_RB;
+    return s.PR0 * s.right_chain.Evaluate(v).Inverse() * s.R_RB;
   };
   auto body_from_left = [&](double t) {
     std::vector<double> v(nf);
     curves.Evaluate(t - 0.5, v);
-    return s.LeftPrintAt(t) * ChainTransform(s.left, v).Inverse() * s.R_LB;
+    return s.LeftPrintAt(t) * s.left_chain.Evaluate(v).Inverse() * s.R_LB;
   };
   const double ds = s.beta - 0.5;
   const Transform ds1_start = body_from_left(0.0), ds1_end = body_from_right(ds);
@@ -629,8 +629,8 @@ void SettleDualSupportFrames(const AnimateSetup& s, const std::vector<uint8_t>& 
                            a->left_values.begin() + static_cast<size_t>(f + 1) * nf);
     Transform body = a->root_pose[f];
     const Transform& pl = s.LeftPrintAt(t);
-    const double miss = std::max(Norm((body * s.R_BR * ChainTransform(s.right, vr)).p - s.PR0.p),
-                                 Norm((body * s.R_BL * ChainTransform(s.left, vl)).p - pl.p));
+    const double miss = std::max(Norm((body * s.R_BR * s.right_chain.Evaluate(vr)).p - s.PR0.p),
+                                 Norm((body * s.R_BL * s.left_chain.Evaluate(vl)).p - pl.p));
     if (miss <= 0.1 * kGroundToleranceCm) continue;
     a->max_dual_support_body_shift_cm =
         std::max(a->max_dual_support_body_shift_cm, SettleDualSupport(s.right_chain, s.left_chain, s.R_BR, s.R_BL, s.PR0, pl,

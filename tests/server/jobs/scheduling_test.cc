@@ -58,10 +58,12 @@ class GateExecutor : public Executor {
     }
     cv_.notify_all();
     if (lends && request.core) {
-      std::lock_guard lock(mu_);
-      budget_ = request.core->budget();
+      {
+        std::lock_guard lock(mu_);
+        budget_ = request.core->budget();
+      }
+      request.core->Lend();
     }
-    if (lends && request.core) request.core->Lend();
     {
       std::unique_lock lock(mu_);
       // The cancel flag is raised without a notify of cv_: poll it too.
